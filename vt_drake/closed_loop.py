@@ -1,0 +1,103 @@
+"""One function wires the full closed loop; one runs an episode."""
+
+import dataclasses
+
+import numpy as np
+from pydrake.common import RandomGenerator
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import DiagramBuilder, EventStatus
+from pydrake.systems.primitives import LogVectorOutput
+
+from vt_drake.policies import make_policy
+from vt_drake.scenario import Scenario
+from vt_drake.station import build_station
+from vt_drake.systems.task_reward import Stage
+
+
+@dataclasses.dataclass(frozen=True)
+class ClosedLoop:
+    diagram: object
+    station: object  # station.Station
+    policy: object
+    reward_log: object  # VectorLogSink of task.reward at the policy rate
+
+    def reset(self, context, seed: int) -> None:
+        """Time 0 and a fresh random state drawn from ``seed`` (same seed, same state)."""
+        context.SetTime(0.0)
+        generator = RandomGenerator(seed)
+        self.diagram.SetRandomContext(context, generator)
+        self.station.sample_initial_state(context, generator)
+
+
+def build_closed_loop(scenario: Scenario, policy="heuristic") -> ClosedLoop:
+    """Station + policy: every policy input is wired from the station output of the same name."""
+    builder = DiagramBuilder()
+    station = build_station(scenario)
+    builder.AddNamedSystem("station", station.diagram)
+    policy_system = make_policy(policy, scenario) if isinstance(policy, str) else policy
+    builder.AddNamedSystem("policy", policy_system)
+    station_outputs = {station.diagram.get_output_port(i).get_name() for i in range(station.diagram.num_output_ports())}
+    for i in range(policy_system.num_input_ports()):
+        port = policy_system.get_input_port(i)
+        if port.get_name() not in station_outputs:
+            raise ValueError(f"policy input {port.get_name()!r} names no station output ({sorted(station_outputs)})")
+        builder.Connect(station.diagram.GetOutputPort(port.get_name()), port)
+    builder.Connect(policy_system.GetOutputPort("action"), station.diagram.GetInputPort("policy.action"))
+    reward_log = LogVectorOutput(
+        station.diagram.GetOutputPort("task.reward"), builder, publish_period=scenario.control.policy_period
+    )
+    diagram = builder.Build()
+    diagram.set_name("closed_loop")
+    return ClosedLoop(diagram, station, policy_system, reward_log)
+
+
+@dataclasses.dataclass(frozen=True)
+class EpisodeResult:
+    seed: int
+    stage: Stage
+    steps: int  # policy steps simulated
+    reward_sum: float  # Σ task.reward after each policy step
+    normalized_reward: float  # reward_sum / (steps · highest per-step reward)
+    final_time: float
+    final_state: np.ndarray  # the whole diagram's discrete state vector at the end
+
+
+def _discrete_state(context) -> np.ndarray:
+    discrete = context.get_discrete_state()
+    return np.concatenate([discrete.get_vector(i).CopyToVector() for i in range(discrete.num_groups())])
+
+
+def run_episode(loop: ClosedLoop, seed: int, duration: float, stop_on_completion: bool = True) -> EpisodeResult:
+    """Simulates one episode from ``seed``; stops early once the insertion is complete."""
+    scenario = loop.station.scenario
+    simulator = Simulator(loop.diagram)
+    ApplySimulatorConfig(scenario.simulator_config, simulator)
+    context = simulator.get_mutable_context()
+    loop.reset(context, seed)
+    stage_port = loop.diagram.GetSubsystemByName("station").GetOutputPort("task.stage")
+    station_context = loop.diagram.GetSubsystemByName("station").GetMyContextFromRoot(context)
+    if stop_on_completion:
+
+        def monitor(root_context):
+            if stage_port.Eval(station_context)[0] >= Stage.COMPLETED:
+                return EventStatus.ReachedTermination(loop.diagram, "insertion completed")
+            return EventStatus.DidNothing()
+
+        simulator.set_monitor(monitor)
+    simulator.Initialize()
+    simulator.AdvanceTo(duration)
+    log = loop.reward_log.FindLog(context)
+    times, rewards = log.sample_times(), log.data()[0]
+    rewards = rewards[times > 0]
+    steps = len(rewards)
+    reward_sum = float(rewards.sum())
+    best = scenario.reward.completion
+    return EpisodeResult(
+        seed=seed,
+        stage=Stage(int(stage_port.Eval(station_context)[0])),
+        steps=steps,
+        reward_sum=reward_sum,
+        normalized_reward=reward_sum / (best * steps) if steps else 0.0,
+        final_time=context.get_time(),
+        final_state=_discrete_state(context),
+    )

@@ -1,0 +1,201 @@
+"""The typed scenario: one dataclass tree, loaded from YAML, never mutated.
+
+Loading uses ``pydrake.common.yaml.yaml_load_typed``: an unknown key is an
+error that names it; keys left out keep the defaults below. Variants of a
+scenario are made with ``dataclasses.replace``, never by assignment. Units are
+SI throughout (m, s, rad, kg, N, Pa); positions are in the world frame W,
+whose origin is the robot base on the table top, z up.
+"""
+
+import dataclasses
+from importlib import resources
+from pathlib import Path
+
+from pydrake.common.schema import Transform, UniformVector
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.multibody.plant import MultibodyPlantConfig
+from pydrake.systems.analysis import SimulatorConfig
+from pydrake.systems.sensors import CameraConfig
+
+from vt_drake.geometry import SHAPES
+
+_field = dataclasses.field
+
+
+@dataclasses.dataclass
+class RobotConfig:
+    """The arm and where each episode starts it."""
+
+    # Our offline iiwa 14; Drake's own (same link names) also works:
+    # package://drake_models/iiwa_description/sdf/iiwa14_no_collision.sdf
+    model_url: str = "package://vt_drake_models/iiwa14/iiwa14.sdf"
+    # Joint posture (rad) used as the IK seed and the nullspace target.
+    q_nominal: list[float] = _field(default_factory=lambda: [0.0, 0.6, 0.0, -1.6, 0.0, 1.0, 0.0])
+    # Peg-tip start position p_WE (m), uniform per episode; the start posture is
+    # solved by IK with the peg pointing down.
+    initial_ee_position: UniformVector[3] = _field(
+        default_factory=lambda: UniformVector[3](min=[0.52, -0.12, 0.14], max=[0.68, 0.12, 0.2])
+    )
+
+
+@dataclasses.dataclass
+class PegConfig:
+    """The peg (and through ``clearance`` its hole)."""
+
+    shape: str = "square"
+    size: float = 0.025  # m: diameter, side, or across flats (geometry.cross_section)
+    length: float = 0.08  # m, from the F/T tool face to the tip
+    clearance: float = 0.002  # m, hole size minus peg size
+    density: float = 1200.0  # kg/m^3 (printed PLA)
+    hydroelastic_modulus: float = 5.0e6  # Pa, compliant hydroelastic
+    hunt_crossley_dissipation: float = 5.0  # s/m
+    friction: float = 0.3  # static = dynamic Coulomb coefficient
+
+
+@dataclasses.dataclass
+class BoxConfig:
+    """The box with the hole, resting on the table (its pose is locked per episode)."""
+
+    size: float = 0.12  # m, side of the square box
+    hole_depth: float = 0.03  # m, h_d
+    bottom_thickness: float = 0.01  # m
+    # Hole centre (x, y) on the table in W (m), uniform per episode.
+    position: UniformVector[2] = _field(default_factory=lambda: UniformVector[2](min=[0.55, -0.08], max=[0.65, 0.08]))
+    yaw: float = 0.0  # rad; the controller holds the peg at this yaw
+    friction: float = 0.3
+
+
+@dataclasses.dataclass
+class ControlConfig:
+    """Rates, action bound and gains of the 20 Hz -> 200 Hz Cartesian stack."""
+
+    policy_period: float = 0.05  # s (20 Hz)
+    control_period: float = 0.005  # s (200 Hz)
+    max_action: float = 0.01  # m; each component of the action is clipped to +-this
+    kp: float = 400.0  # 1/s^2, translational impedance stiffness (per unit mass)
+    kv: float = 40.0  # 1/s, translational damping
+    kp_rotation: float = 400.0  # 1/s^2, orientation PD
+    kv_rotation: float = 40.0  # 1/s
+    kp_nullspace: float = 10.0  # N m / rad, posture term
+    kv_nullspace: float = 2.0  # N m s / rad
+
+
+@dataclasses.dataclass
+class ForceTorqueConfig:
+    period: float = 0.001  # s (1 kHz)
+    window: int = 32  # samples kept in ft.window
+
+
+@dataclasses.dataclass
+class RewardConfig:
+    """Constants of the staged reward (spec.md section 3); see systems/task_reward.py."""
+
+    c_r: float = 1.0  # reaching scale: reaching reward lies in (0, c_r]
+    c_a: float = 50.0  # 1/m, alignment slope
+    lam: float = 10.0  # 1/m, tanh scale of the reaching term
+    eps_align: float = 0.01  # m, epsilon_1: |s_xy| within which the peg is aligned
+    eps_bottom: float = 0.003  # m, epsilon_2: distance to the bottom that counts as completed
+    insert_depth: float = 0.005  # m below the rim that counts as "inserted" (stage)
+    completion: float = 10.0  # reward of the completed stage (the highest attainable)
+
+
+def _default_camera() -> CameraConfig:
+    X_WB = RigidTransform(RollPitchYaw([-2.0962, 0.0, 2.3036]), [1.1, 0.45, 0.45])
+    return CameraConfig(
+        name="camera",
+        width=128,
+        height=128,
+        fps=20.0,
+        renderer_name="vtk",
+        renderer_class="RenderEngineVtk",
+        X_PB=Transform(X_WB),
+        z_near=0.1,
+        z_far=3.0,
+        clipping_far=5.0,
+        rgb=True,
+        depth=True,
+        label=True,
+    )
+
+
+@dataclasses.dataclass
+class Scenario:
+    """Everything one simulation needs; saved, resolved, with every log."""
+
+    random_seed: int = 0
+    duration: float = 25.0  # s; 500 policy steps at 20 Hz
+    plant_config: MultibodyPlantConfig = _field(
+        default_factory=lambda: MultibodyPlantConfig(
+            time_step=0.001,
+            contact_model="hydroelastic_with_fallback",
+            discrete_contact_approximation="lagged",
+        )
+    )
+    simulator_config: SimulatorConfig = _field(default_factory=SimulatorConfig)
+    robot: RobotConfig = _field(default_factory=RobotConfig)
+    peg: PegConfig = _field(default_factory=PegConfig)
+    box: BoxConfig = _field(default_factory=BoxConfig)
+    camera: CameraConfig = _field(default_factory=_default_camera)
+    control: ControlConfig = _field(default_factory=ControlConfig)
+    ft: ForceTorqueConfig = _field(default_factory=ForceTorqueConfig)
+    reward: RewardConfig = _field(default_factory=RewardConfig)
+
+
+SCENARIO_DIR = resources.files("vt_drake") / "scenarios"
+
+
+def shipped_scenarios() -> dict[str, Path]:
+    """The scenarios shipped with the package, by name (one per peg shape)."""
+    return {p.stem: Path(p) for p in sorted(SCENARIO_DIR.iterdir()) if p.suffix == ".yaml"}
+
+
+def load_scenario(path_or_name: str | Path) -> Scenario:
+    """Loads a scenario file, or a shipped scenario by name (``square``, ...)."""
+    shipped = shipped_scenarios()
+    path = shipped.get(str(path_or_name), Path(path_or_name))
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"scenario {str(path_or_name)!r}: no such file, and not one of the shipped scenarios {sorted(shipped)}"
+        )
+    try:
+        scenario = yaml_load_typed(schema=Scenario, filename=str(path))
+    except RuntimeError as e:
+        raise ValueError(f"scenario file {path}: {e}") from None
+    return validate(scenario, source=str(path))
+
+
+def load_scenario_string(text: str) -> Scenario:
+    """Loads a scenario from YAML text (tests, notebooks)."""
+    try:
+        scenario = yaml_load_typed(schema=Scenario, data=text)
+    except RuntimeError as e:
+        raise ValueError(f"scenario: {e}") from None
+    return validate(scenario, source="<string>")
+
+
+def validate(scenario: Scenario, source: str = "<scenario>") -> Scenario:
+    """Checks the values no type can express; errors name the key."""
+    problems = []
+    if scenario.peg.shape not in SHAPES:
+        problems.append(f"peg.shape: {scenario.peg.shape!r} is not one of {SHAPES}")
+    if len(scenario.robot.q_nominal) != 7:
+        problems.append("robot.q_nominal: needs 7 joint angles")
+    c = scenario.control
+    ratio = c.policy_period / c.control_period
+    if c.control_period <= 0 or abs(ratio - round(ratio)) > 1e-9:
+        problems.append("control.policy_period must be a whole multiple of control.control_period")
+    if c.max_action <= 0:
+        problems.append("control.max_action must be positive")
+    if scenario.ft.window < 1 or scenario.ft.period <= 0:
+        problems.append("ft.window must be >= 1 and ft.period > 0")
+    if scenario.peg.length <= scenario.box.hole_depth:
+        problems.append("peg.length must exceed box.hole_depth")
+    if problems:
+        raise ValueError(f"scenario {source}: " + "; ".join(problems))
+    return scenario
+
+
+def dump_scenario(scenario: Scenario) -> str:
+    """The resolved scenario as YAML (what every log stores)."""
+    return yaml_dump_typed(scenario)

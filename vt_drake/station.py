@@ -1,0 +1,324 @@
+"""The peg-in-hole station: one builder for the world, its sensors and controllers.
+
+``build_station(scenario)`` returns a ``Station`` whose ``diagram`` exports
+ports named ``{instance}.{signal}`` (see ``STATION_PORTS``); the only input is
+``policy.action``. The world: the iiwa welded at W's origin on the table top,
+a wrist F/T sensor body on its flange, the peg welded to the sensor, and the
+box with the hole on a locked planar joint (its pose is sampled per episode).
+"""
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+from pydrake.geometry import (
+    AddCompliantHydroelasticProperties,
+    AddContactMaterial,
+    AddRigidHydroelasticProperties,
+    Box,
+    CollisionFilterDeclaration,
+    GeometrySet,
+    MakeRenderEngineVtk,
+    ProximityProperties,
+    RenderEngineVtkParams,
+)
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.inverse_kinematics import InverseKinematics
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, MultibodyPlant
+from pydrake.multibody.tree import CalcSpatialInertia, FixedOffsetFrame, PlanarJoint, SpatialInertia
+from pydrake.solvers import Solve
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.sensors import RgbdSensor
+
+from vt_drake.geometry import PegHoleGeometry, convex_prism, make_peg_hole
+from vt_drake.scenario import Scenario
+from vt_drake.systems.cartesian_impedance import CartesianImpedance
+from vt_drake.systems.force_torque_sensor import ForceTorqueSensor
+from vt_drake.systems.operational_space_controller import OperationalSpaceController
+from vt_drake.systems.proprioception import Proprioception
+from vt_drake.systems.rgb_image import RgbImage
+from vt_drake.systems.task_reward import TaskReward
+from vt_drake.systems.trajectory_interpolator import TrajectoryInterpolator
+
+MODELS_DIR = Path(__file__).resolve().parents[1] / "models"
+MODELS_PACKAGE = "vt_drake_models"
+
+# Orientation of the peg tip frame E in the hole frame H when the peg points
+# down into the hole. E's z runs along the peg to its tip.
+R_HE_INSERTED = RotationMatrix.MakeYRotation(np.pi)
+
+PEG_COLOR = (0.15, 0.35, 0.8, 1.0)
+BOX_COLOR = (0.3, 0.65, 0.35, 1.0)
+
+STATION_PORTS = {
+    "inputs": ["policy.action"],
+    "outputs": [
+        "camera.rgb",
+        "camera.depth",
+        "camera.label",
+        "ft.wrench",
+        "ft.window",
+        "robot.ee_pose",
+        "robot.ee_velocity",
+        "robot.joint_state",
+        "task.reward",
+        "task.stage",
+        "task.peg_in_hole",
+        "control.desired_state",
+        "control.acceleration",
+        "control.torque",
+        "plant.body_poses",
+        "plant.contact_results",
+    ],
+}
+
+
+def make_parser(plant: MultibodyPlant) -> Parser:
+    """A Parser that resolves ``package://vt_drake_models/...`` offline."""
+    parser = Parser(plant)
+    parser.package_map().Add(MODELS_PACKAGE, str(MODELS_DIR))
+    return parser
+
+
+@dataclasses.dataclass(frozen=True)
+class Arm:
+    """Handles into one plant's copy of the arm + F/T sensor + peg."""
+
+    instance: object  # ModelInstanceIndex of the iiwa
+    frame_E: object  # peg tip frame
+    weld: object  # WeldJoint sensor tool face -> peg
+    peg_body: object
+
+
+def add_arm(plant: MultibodyPlant, scenario: Scenario, geometry: PegHoleGeometry) -> Arm:
+    """Adds the iiwa, the F/T sensor and the peg to ``plant`` (geometry only if it has a SceneGraph)."""
+    parser = make_parser(plant)
+    (iiwa,) = parser.AddModels(url=scenario.robot.model_url)
+    (sensor,) = parser.AddModels(url=f"package://{MODELS_PACKAGE}/ft_sensor/ft_sensor.sdf")
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("iiwa_link_0", iiwa))
+    flange = plant.GetFrameByName("iiwa_link_7", iiwa)
+    X_7F = RigidTransform([0.0, 0.0, 0.045])  # iiwa14.md: the flange is 45 mm along link 7's z
+    plant.WeldFrames(flange, plant.GetFrameByName("ft_sensor", sensor), X_7F)
+
+    peg_config = scenario.peg
+    # The peg's cross-section expressed in E (= P's axes): H's polygon seen through R_EH.
+    peg_xy = (R_HE_INSERTED.inverse().matrix()[:2, :2] @ geometry.peg.T).T[::-1]
+    shape = convex_prism(peg_xy, 0.0, peg_config.length, "peg.obj")
+    peg = plant.AddRigidBody("peg", sensor, CalcSpatialInertia(shape, peg_config.density))
+    weld = plant.WeldFrames(plant.GetFrameByName("ft_tool_face", sensor), peg.body_frame())
+    frame_E = plant.AddFrame(FixedOffsetFrame("peg_tip", peg.body_frame(), RigidTransform([0, 0, peg_config.length])))
+    if plant.geometry_source_is_registered():
+        props = ProximityProperties()
+        AddCompliantHydroelasticProperties(peg_config.size / 4, peg_config.hydroelastic_modulus, props)
+        AddContactMaterial(
+            peg_config.hunt_crossley_dissipation, None, CoulombFriction(peg_config.friction, peg_config.friction), props
+        )
+        plant.RegisterCollisionGeometry(peg, RigidTransform(), shape, "peg_collision", props)
+        plant.RegisterVisualGeometry(peg, RigidTransform(), shape, "peg_visual", np.array(PEG_COLOR))
+    return Arm(iiwa, frame_E, weld, peg)
+
+
+@dataclasses.dataclass(frozen=True)
+class BoxModel:
+    """Handles into the box: its locked planar joint, the hole frame H, its collision geometries."""
+
+    joint: PlanarJoint
+    frame_H: object
+    geometries: tuple
+
+
+def add_box(plant: MultibodyPlant, scenario: Scenario, geometry: PegHoleGeometry) -> BoxModel:
+    """The box with the hole on a planar joint over the table (locked at reset)."""
+    config = scenario.box
+    instance = plant.AddModelInstance("box")
+    height = config.hole_depth + config.bottom_thickness
+    body = plant.AddRigidBody("box", instance, SpatialInertia.SolidBoxWithMass(2.0, config.size, config.size, height))
+    table = plant.GetFrameByName("table_top")
+    joint = plant.AddJoint(PlanarJoint("box_on_table", table, body.body_frame(), np.zeros(3)))
+    frame_H = plant.AddFrame(FixedOffsetFrame("hole", body.body_frame(), RigidTransform([0, 0, height])))
+    props = ProximityProperties()
+    AddRigidHydroelasticProperties(props)
+    AddContactMaterial(None, None, CoulombFriction(config.friction, config.friction), props)
+    pieces = [
+        (f"wall_{i}", convex_prism(p, config.bottom_thickness, height, f"wall_{i}.obj"), RigidTransform())
+        for i, p in enumerate(geometry.wall_pieces)
+    ]
+    pieces.append(
+        (
+            "bottom",
+            Box(config.size, config.size, config.bottom_thickness),
+            RigidTransform([0, 0, config.bottom_thickness / 2]),
+        )
+    )
+    ids = []
+    for name, shape, X_BG in pieces:
+        ids.append(plant.RegisterCollisionGeometry(body, X_BG, shape, f"box_{name}", props))
+        plant.RegisterVisualGeometry(body, X_BG, shape, f"box_{name}_visual", np.array(BOX_COLOR))
+    return BoxModel(joint, frame_H, tuple(ids))
+
+
+@dataclasses.dataclass(frozen=True)
+class Station:
+    """The station diagram and the handles needed to reset it."""
+
+    diagram: object
+    scenario: Scenario
+    plant: MultibodyPlant
+    controller_plant: MultibodyPlant
+    arm: Arm
+    controller_arm: Arm
+    box: BoxModel
+    geometry: PegHoleGeometry
+
+    def R_WE_desired(self) -> RotationMatrix:
+        return RotationMatrix.MakeZRotation(self.scenario.box.yaw) @ R_HE_INSERTED
+
+    def solve_initial_posture(self, p_WE) -> np.ndarray:
+        """IK: the arm posture with the peg tip at p_WE, pointing down (nearest q_nominal)."""
+        plant = self.controller_plant
+        ik = InverseKinematics(plant)
+        q = ik.q()
+        ik.AddPositionConstraint(self.controller_arm.frame_E, np.zeros(3), plant.world_frame(), p_WE, p_WE)
+        ik.AddOrientationConstraint(
+            self.controller_arm.frame_E, RotationMatrix(), plant.world_frame(), self.R_WE_desired(), 1e-4
+        )
+        q_nominal = np.asarray(self.scenario.robot.q_nominal)
+        ik.prog().AddQuadraticErrorCost(np.eye(len(q_nominal)), q_nominal, q)
+        ik.prog().SetInitialGuess(q, q_nominal)
+        result = Solve(ik.prog())
+        if not result.is_success():
+            raise RuntimeError(
+                f"robot.initial_ee_position: no arm posture puts the peg tip at {np.round(p_WE, 4).tolist()} m"
+            )
+        return result.GetSolution(q)
+
+    def sample_initial_state(self, root_context, generator) -> None:
+        """Draws the box pose and the arm's start from the scenario's distributions."""
+        plant_context = self.plant.GetMyMutableContextFromRoot(root_context)
+        p_box = self.scenario.box.position.Sample(generator)
+        p_WE = self.scenario.robot.initial_ee_position.Sample(generator)
+        self.box.joint.set_pose(plant_context, p_box, self.scenario.box.yaw)
+        self.box.joint.Lock(plant_context)
+        self.plant.SetPositions(plant_context, self.arm.instance, self.solve_initial_posture(p_WE))
+        self.plant.SetVelocities(plant_context, self.arm.instance, np.zeros(7))
+
+
+def _filter_collisions(plant, scene_graph, arm: Arm, box: BoxModel):
+    """No self-collision within arm + sensor + peg; the box rests on the table without contact."""
+    robot = GeometrySet()
+    for body_index in plant.GetBodyIndices(arm.instance) + [arm.peg_body.index()]:
+        robot.Add(plant.GetCollisionGeometriesForBody(plant.get_body(body_index)))
+    table = GeometrySet(plant.GetCollisionGeometriesForBody(plant.GetBodyByName("table_top")))
+    declaration = (
+        CollisionFilterDeclaration().ExcludeWithin(robot).ExcludeBetween(GeometrySet(list(box.geometries)), table)
+    )
+    scene_graph.collision_filter_manager().Apply(declaration)
+
+
+def build_station(scenario: Scenario):
+    """Builds the station Diagram for ``scenario`` (see the module docstring)."""
+    geometry = make_peg_hole(scenario.peg.shape, scenario.peg.size, scenario.peg.clearance, scenario.box.size)
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
+    camera_config = scenario.camera
+    scene_graph.AddRenderer(camera_config.renderer_name, MakeRenderEngineVtk(RenderEngineVtkParams()))
+    make_parser(plant).AddModels(url=f"package://{MODELS_PACKAGE}/table/table.sdf")
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("table_top"))
+    arm = add_arm(plant, scenario, geometry)
+    box = add_box(plant, scenario, geometry)
+    plant.Finalize()
+    _filter_collisions(plant, scene_graph, arm, box)
+
+    controller_plant = MultibodyPlant(0.0)
+    controller_arm = add_arm(controller_plant, scenario, geometry)
+    controller_plant.Finalize()
+
+    control = scenario.control
+    station = Station(None, scenario, plant, controller_plant, arm, controller_arm, box, geometry)
+    add = builder.AddNamedSystem
+
+    proprio = add("proprioception", Proprioception(plant, arm.frame_E))
+    builder.Connect(plant.get_body_poses_output_port(), proprio.GetInputPort("body_poses"))
+    builder.Connect(plant.get_body_spatial_velocities_output_port(), proprio.GetInputPort("body_spatial_velocities"))
+
+    interpolator = add(
+        "trajectory_interpolator",
+        TrajectoryInterpolator(control.policy_period, control.max_action, action_port_name="policy.action"),
+    )
+    impedance = add(
+        "cartesian_impedance",
+        CartesianImpedance(control.kp, control.kv, control.kp_rotation, control.kv_rotation, station.R_WE_desired()),
+    )
+    osc = add(
+        "operational_space_controller",
+        OperationalSpaceController(
+            controller_plant,
+            controller_arm.frame_E,
+            control.control_period,
+            scenario.robot.q_nominal,
+            control.kp_nullspace,
+            control.kv_nullspace,
+        ),
+    )
+    builder.Connect(proprio.GetOutputPort("ee_pose"), interpolator.GetInputPort("ee_pose"))
+    builder.Connect(interpolator.GetOutputPort("desired_state"), impedance.GetInputPort("desired_state"))
+    builder.Connect(proprio.GetOutputPort("ee_pose"), impedance.GetInputPort("ee_pose"))
+    builder.Connect(proprio.GetOutputPort("ee_velocity"), impedance.GetInputPort("ee_velocity"))
+    builder.Connect(impedance.GetOutputPort("acceleration"), osc.GetInputPort("acceleration"))
+    builder.Connect(plant.get_state_output_port(arm.instance), osc.GetInputPort("joint_state"))
+    builder.Connect(osc.GetOutputPort("torque"), plant.get_actuation_input_port(arm.instance))
+
+    ft = add("ft_sensor", ForceTorqueSensor(plant, arm.weld, scenario.ft.period, scenario.ft.window))
+    builder.Connect(plant.get_reaction_forces_output_port(), ft.GetInputPort("reaction_forces"))
+    builder.Connect(plant.get_body_poses_output_port(), ft.GetInputPort("body_poses"))
+
+    peg_geometries = plant.GetCollisionGeometriesForBody(arm.peg_body)
+    reward = add(
+        "task_reward",
+        TaskReward(
+            plant,
+            arm.frame_E,
+            box.frame_H,
+            peg_geometries,
+            box.geometries,
+            scenario.box.hole_depth,
+            scenario.reward,
+            control.control_period,
+        ),
+    )
+    builder.Connect(plant.get_body_poses_output_port(), reward.GetInputPort("body_poses"))
+    builder.Connect(plant.get_contact_results_output_port(), reward.GetInputPort("contact_results"))
+
+    color_camera, depth_camera = camera_config.MakeCameras()
+    X_WB = camera_config.X_PB.GetDeterministicValue()
+    camera = add("camera", RgbdSensor(scene_graph.world_frame_id(), X_WB, color_camera, depth_camera))
+    builder.Connect(scene_graph.get_query_output_port(), camera.query_object_input_port())
+    rgb = add("rgb", RgbImage(camera_config.width, camera_config.height))
+    builder.Connect(camera.color_image_output_port(), rgb.get_input_port())
+
+    builder.ExportInput(interpolator.GetInputPort("action"), "policy.action")
+    exports = {
+        "camera.rgb": rgb.get_output_port(),
+        "camera.depth": camera.depth_image_32F_output_port(),
+        "camera.label": camera.label_image_output_port(),
+        "ft.wrench": ft.GetOutputPort("wrench"),
+        "ft.window": ft.GetOutputPort("window"),
+        "robot.ee_pose": proprio.GetOutputPort("ee_pose"),
+        "robot.ee_velocity": proprio.GetOutputPort("ee_velocity"),
+        "robot.joint_state": plant.get_state_output_port(arm.instance),
+        "task.reward": reward.GetOutputPort("reward"),
+        "task.stage": reward.GetOutputPort("stage"),
+        "task.peg_in_hole": reward.GetOutputPort("peg_in_hole"),
+        "control.desired_state": interpolator.GetOutputPort("desired_state"),
+        "control.acceleration": impedance.GetOutputPort("acceleration"),
+        "control.torque": osc.GetOutputPort("torque"),
+        "plant.body_poses": plant.get_body_poses_output_port(),
+        "plant.contact_results": plant.get_contact_results_output_port(),
+    }
+    assert list(exports) == STATION_PORTS["outputs"]
+    for name, port in exports.items():
+        builder.ExportOutput(port, name)
+    diagram = builder.Build()
+    diagram.set_name("station")
+    return dataclasses.replace(station, diagram=diagram)

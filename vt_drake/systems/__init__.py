@@ -1,0 +1,1 @@
+"""The station's LeafSystems, one per module."""

@@ -1,0 +1,132 @@
+"""TaskReward: the staged peg-insertion reward and the episode's outcome stage."""
+
+import enum
+
+import numpy as np
+from pydrake.systems.framework import EventStatus, LeafSystem
+
+from vt_drake.scenario import RewardConfig
+
+
+class Stage(enum.IntEnum):
+    """Outcome categories of spec.md section 3, ordered."""
+
+    FAILED = 0  # never touched the box
+    TOUCHED = 1  # the peg touched the box
+    INSERTED = 2  # the tip went below the rim, inside the hole
+    COMPLETED = 3  # the tip reached the bottom
+
+
+def staged_reward(s, hole_depth: float, config: RewardConfig) -> float:
+    """Reward of the peg-tip position s = p_HE (m, hole frame H at the rim's centre, z up).
+
+    With d = |s_xy|, target (0, 0, −h_d):
+      completion  ``config.completion`` (10)       if d ≤ ε₁, s_z < 0, h_d − |s_z| ≤ ε₂
+      insertion   4 − 2 s_z / (h_d − ε₂)  ∈ [4, 6) if d ≤ ε₁, s_z < 0
+      alignment   2 − c_a d               ∈ [2 − c_a ε₁, 2]  if d ≤ ε₁ (above the rim)
+      reaching    c_r − (c_r/2)(tanh(λ|s|) + tanh(λ d))  ∈ (0, c_r]  otherwise
+    The paper's terms, with "inside the hole" (d ≤ ε₁) added to insertion and
+    completion so that a tip beside the box is never rewarded as inserted.
+    Defaults (c_r=1, c_a=50/m, ε₁=1 cm, λ=10/m, ε₂=3 mm) keep every stage's
+    range above the one before: (0,1] < [1.5,2] < [4,6) < 10.
+    """
+    s = np.asarray(s, dtype=float)
+    d = float(np.hypot(s[0], s[1]))
+    if d <= config.eps_align and s[2] < 0:
+        if hole_depth - abs(s[2]) <= config.eps_bottom:
+            return config.completion
+        return 4.0 - 2.0 * s[2] / (hole_depth - config.eps_bottom)
+    if d <= config.eps_align:
+        return 2.0 - config.c_a * d
+    lam, c_r = config.lam, config.c_r
+    return c_r - c_r / 2 * (np.tanh(lam * np.linalg.norm(s)) + np.tanh(lam * d))
+
+
+def stage_of(s, touching: bool, hole_depth: float, config: RewardConfig) -> Stage:
+    """The instantaneous stage of tip position s (hole frame) and contact flag."""
+    d = float(np.hypot(s[0], s[1]))
+    if d <= config.eps_align and hole_depth - abs(s[2]) <= config.eps_bottom and s[2] < 0:
+        return Stage.COMPLETED
+    if d <= config.eps_align and s[2] < -config.insert_depth:
+        return Stage.INSERTED
+    return Stage.TOUCHED if touching else Stage.FAILED
+
+
+class TaskReward(LeafSystem):
+    """Peg pose in the hole frame, the staged reward, and the furthest stage so far.
+
+    The hole frame H is fixed on the box body at the rim's centre, z up; E is
+    the peg tip. ``stage`` is discrete state updated every ``period`` (the
+    control rate): the maximum of its previous value and the instantaneous
+    stage, so it never goes backwards within an episode. "Touched" is any
+    contact (hydroelastic or point) between a peg geometry and a box geometry.
+
+    | port            | dir | size | units                            | frame |
+    |-----------------|-----|------|----------------------------------|-------|
+    | body_poses      | in  | abstract (plant's per-body RigidTransform) | m | W |
+    | contact_results | in  | abstract (plant's ContactResults)          | — | W |
+    | reward          | out | 1    | — (staged_reward)                | —     |
+    | stage           | out | 1    | Stage code 0..3                  | —     |
+    | peg_in_hole     | out | 7    | m, quaternion wxyz (p_HE, R_HE)  | H     |
+    """
+
+    def __init__(
+        self,
+        plant,
+        frame_E,
+        frame_H,
+        peg_geometries,
+        box_geometries,
+        hole_depth: float,
+        config: RewardConfig,
+        period: float,
+    ):
+        super().__init__()
+        self._peg_body = int(frame_E.body().index())
+        self._box_body = int(frame_H.body().index())
+        self._X_PE = frame_E.GetFixedPoseInBodyFrame()
+        self._X_BH = frame_H.GetFixedPoseInBodyFrame()
+        self._peg_geometries = frozenset(peg_geometries)
+        self._box_geometries = frozenset(box_geometries)
+        self._pair_bodies = {(self._peg_body, self._box_body), (self._box_body, self._peg_body)}
+        self._hole_depth = hole_depth
+        self._config = config
+        self._poses = self.DeclareAbstractInputPort("body_poses", plant.get_body_poses_output_port().Allocate())
+        self._contacts = self.DeclareAbstractInputPort(
+            "contact_results", plant.get_contact_results_output_port().Allocate()
+        )
+        self._stage = self.DeclareDiscreteState(1)
+        self.DeclareVectorOutputPort("reward", 1, self._calc_reward)
+        self.DeclareStateOutputPort("stage", self._stage)
+        self.DeclareVectorOutputPort("peg_in_hole", 7, self._calc_peg_in_hole)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update_stage)
+
+    def X_HE(self, context):
+        poses = self._poses.Eval(context)
+        return (poses[self._box_body] @ self._X_BH).inverse() @ poses[self._peg_body] @ self._X_PE
+
+    def touching(self, context) -> bool:
+        results = self._contacts.Eval(context)
+        for i in range(results.num_hydroelastic_contacts()):
+            surface = results.hydroelastic_contact_info(i).contact_surface()
+            ids = {surface.id_M(), surface.id_N()}
+            if ids & self._peg_geometries and ids & self._box_geometries:
+                return True
+        for i in range(results.num_point_pair_contacts()):
+            info = results.point_pair_contact_info(i)
+            if (int(info.bodyA_index()), int(info.bodyB_index())) in self._pair_bodies:
+                return True
+        return False
+
+    def _calc_reward(self, context, output):
+        output.SetAtIndex(0, staged_reward(self.X_HE(context).translation(), self._hole_depth, self._config))
+
+    def _calc_peg_in_hole(self, context, output):
+        X_HE = self.X_HE(context)
+        output.SetFromVector(np.concatenate([X_HE.translation(), X_HE.rotation().ToQuaternion().wxyz()]))
+
+    def _update_stage(self, context, discrete_state):
+        now = stage_of(self.X_HE(context).translation(), self.touching(context), self._hole_depth, self._config)
+        previous = context.get_discrete_state(self._stage).GetAtIndex(0)
+        discrete_state.set_value(self._stage, [max(previous, float(now))])
+        return EventStatus.Succeeded()
