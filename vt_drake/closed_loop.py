@@ -29,10 +29,14 @@ class ClosedLoop:
         self.station.sample_initial_state(context, generator)
 
 
-def build_closed_loop(scenario: Scenario, policy="heuristic") -> ClosedLoop:
-    """Station + policy: every policy input is wired from the station output of the same name."""
+def build_closed_loop(scenario: Scenario, policy="heuristic", meshcat=None) -> ClosedLoop:
+    """Station + policy: every policy input is wired from the station output of the same name.
+
+    ``policy`` is a name of ``vt_drake.policies.POLICIES`` or a System; ``meshcat``
+    (optional) visualises the station.
+    """
     builder = DiagramBuilder()
-    station = build_station(scenario)
+    station = build_station(scenario, meshcat=meshcat)
     builder.AddNamedSystem("station", station.diagram)
     policy_system = make_policy(policy, scenario) if isinstance(policy, str) else policy
     builder.AddNamedSystem("policy", policy_system)
@@ -60,6 +64,12 @@ class EpisodeResult:
     normalized_reward: float  # reward_sum / (steps · highest per-step reward)
     final_time: float
     final_state: np.ndarray  # the whole diagram's discrete state vector at the end
+    context: object = dataclasses.field(repr=False, compare=False, default=None)  # final root Context
+
+    def station_output(self, loop: "ClosedLoop", name: str):
+        """Value of a station output port in the final state."""
+        station = loop.diagram.GetSubsystemByName("station")
+        return station.GetOutputPort(name).Eval(station.GetMyContextFromRoot(self.context))
 
 
 def _discrete_state(context) -> np.ndarray:
@@ -100,4 +110,5 @@ def run_episode(loop: ClosedLoop, seed: int, duration: float, stop_on_completion
         normalized_reward=reward_sum / (best * steps) if steps else 0.0,
         final_time=context.get_time(),
         final_state=_discrete_state(context),
+        context=context,
     )

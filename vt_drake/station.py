@@ -19,6 +19,7 @@ from pydrake.geometry import (
     CollisionFilterDeclaration,
     GeometrySet,
     MakeRenderEngineVtk,
+    MeshcatVisualizer,
     ProximityProperties,
     RenderEngineVtkParams,
 )
@@ -216,19 +217,56 @@ def _filter_collisions(plant, scene_graph, arm: Arm, box: BoxModel):
     scene_graph.collision_filter_manager().Apply(declaration)
 
 
-def build_station(scenario: Scenario):
-    """Builds the station Diagram for ``scenario`` (see the module docstring)."""
+@dataclasses.dataclass(frozen=True)
+class World:
+    """The simulated world inside a builder: plant, scene graph, arm and box handles."""
+
+    plant: MultibodyPlant
+    scene_graph: object
+    arm: Arm
+    box: BoxModel
+    geometry: PegHoleGeometry
+
+
+def add_world(builder: DiagramBuilder, scenario: Scenario) -> World:
+    """Plant + SceneGraph (with the camera's renderer), table, arm, F/T sensor, peg and box; finalised."""
     geometry = make_peg_hole(scenario.peg.shape, scenario.peg.size, scenario.peg.clearance, scenario.box.size)
-    builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
-    camera_config = scenario.camera
-    scene_graph.AddRenderer(camera_config.renderer_name, MakeRenderEngineVtk(RenderEngineVtkParams()))
+    scene_graph.AddRenderer(scenario.camera.renderer_name, MakeRenderEngineVtk(RenderEngineVtkParams()))
     make_parser(plant).AddModels(url=f"package://{MODELS_PACKAGE}/table/table.sdf")
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("table_top"))
     arm = add_arm(plant, scenario, geometry)
     box = add_box(plant, scenario, geometry)
     plant.Finalize()
     _filter_collisions(plant, scene_graph, arm, box)
+    return World(plant, scene_graph, arm, box, geometry)
+
+
+def add_camera(builder: DiagramBuilder, scene_graph, config):
+    """RgbdSensor from a CameraConfig (fixed in W) plus the RGBA -> RGB conversion.
+
+    Images render lazily: an image type costs nothing unless a consumer
+    evaluates its port. Returns (rgbd_sensor, rgb_image).
+    """
+    color_camera, depth_camera = config.MakeCameras()
+    X_WB = config.X_PB.GetDeterministicValue()
+    camera = builder.AddNamedSystem(
+        config.name, RgbdSensor(scene_graph.world_frame_id(), X_WB, color_camera, depth_camera)
+    )
+    builder.Connect(scene_graph.get_query_output_port(), camera.query_object_input_port())
+    rgb = builder.AddNamedSystem(f"{config.name}_rgb", RgbImage(config.width, config.height))
+    builder.Connect(camera.color_image_output_port(), rgb.get_input_port())
+    return camera, rgb
+
+
+def build_station(scenario: Scenario, meshcat=None):
+    """Builds the station Diagram for ``scenario`` (see the module docstring).
+
+    With a ``Meshcat``, the scene is also drawn there (illustration geometry).
+    """
+    builder = DiagramBuilder()
+    world = add_world(builder, scenario)
+    plant, scene_graph, arm, box, geometry = world.plant, world.scene_graph, world.arm, world.box, world.geometry
 
     controller_plant = MultibodyPlant(0.0)
     controller_arm = add_arm(controller_plant, scenario, geometry)
@@ -290,12 +328,10 @@ def build_station(scenario: Scenario):
     builder.Connect(plant.get_body_poses_output_port(), reward.GetInputPort("body_poses"))
     builder.Connect(plant.get_contact_results_output_port(), reward.GetInputPort("contact_results"))
 
-    color_camera, depth_camera = camera_config.MakeCameras()
-    X_WB = camera_config.X_PB.GetDeterministicValue()
-    camera = add("camera", RgbdSensor(scene_graph.world_frame_id(), X_WB, color_camera, depth_camera))
-    builder.Connect(scene_graph.get_query_output_port(), camera.query_object_input_port())
-    rgb = add("rgb", RgbImage(camera_config.width, camera_config.height))
-    builder.Connect(camera.color_image_output_port(), rgb.get_input_port())
+    camera, rgb = add_camera(builder, scene_graph, scenario.camera)
+
+    if meshcat is not None:
+        MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
 
     builder.ExportInput(interpolator.GetInputPort("action"), "policy.action")
     exports = {

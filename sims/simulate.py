@@ -1,0 +1,52 @@
+"""Run one episode of the station: ``vt-sim --scenario square --policy heuristic --seed 3``."""
+
+import argparse
+import dataclasses
+import time
+
+import cv2
+
+from vt_drake.closed_loop import build_closed_loop, run_episode
+from vt_drake.policies import POLICIES
+from vt_drake.scenario import load_scenario
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--scenario", default="square", help="a shipped scenario name or a YAML file")
+    parser.add_argument("--policy", default="heuristic", choices=POLICIES)
+    parser.add_argument("--seed", type=int, help="episode seed (default: the scenario's random_seed)")
+    parser.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's duration)")
+    parser.add_argument("--full", action="store_true", help="keep simulating after the insertion completes")
+    parser.add_argument("--meshcat", action="store_true", help="show the scene in Meshcat (localhost only)")
+    parser.add_argument("--png", help="write the camera's final RGB view to this PNG file")
+    args = parser.parse_args(argv)
+
+    scenario = load_scenario(args.scenario)
+    if args.seed is not None:
+        scenario = dataclasses.replace(scenario, random_seed=args.seed)
+    meshcat = None
+    if args.meshcat:
+        from pydrake.geometry import Meshcat, MeshcatParams
+
+        meshcat = Meshcat(MeshcatParams(host="localhost"))
+        print(f"Meshcat: {meshcat.web_url()}")
+    loop = build_closed_loop(scenario, args.policy, meshcat=meshcat)
+    start = time.perf_counter()
+    result = run_episode(
+        loop, scenario.random_seed, args.duration or scenario.duration, stop_on_completion=not args.full
+    )
+    wall = time.perf_counter() - start
+    print(f"scenario {args.scenario}  policy {args.policy}  seed {result.seed}")
+    print(f"outcome: {result.stage.name.lower()}  after {result.steps} policy steps ({result.final_time:.2f} s)")
+    print(f"reward: sum {result.reward_sum:.2f}  normalised {result.normalized_reward:.3f}")
+    print(f"wall time {wall:.2f} s  (real-time factor {result.final_time / wall:.2f})")
+    if args.png:
+        image = result.station_output(loop, "camera.rgb").data
+        if not cv2.imwrite(args.png, cv2.cvtColor(image, cv2.COLOR_RGB2BGR)):
+            raise SystemExit(f"--png {args.png}: could not write the image")
+        print(f"camera view: {args.png}")
+
+
+if __name__ == "__main__":
+    main()
