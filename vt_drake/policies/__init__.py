@@ -18,3 +18,16 @@ def make_policy(name: str, scenario):
     if name == "random":
         return make_random_policy(scenario)
     raise ValueError(f"policy {name!r}: expected one of {POLICIES}")
+
+
+def make_constant_policy(action):
+    """A policy that always commands the same Δx (m, W): holding still, pressing, probing."""
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    builder = DiagramBuilder()
+    source = builder.AddNamedSystem("constant_action", ConstantVectorSource(list(action)))
+    builder.ExportOutput(source.get_output_port(), "action")
+    diagram = builder.Build()
+    diagram.set_name("constant_policy")
+    return diagram

@@ -1,0 +1,48 @@
+import dataclasses
+
+import pytest
+
+from vt_drake.geometry import SHAPES
+from vt_drake.scenario import Scenario, dump_scenario, load_scenario, load_scenario_string, shipped_scenarios
+
+
+def test_one_shipped_scenario_per_shape():
+    assert sorted(shipped_scenarios()) == sorted(SHAPES)
+    for name in SHAPES:
+        scenario = load_scenario(name)
+        assert scenario.peg.shape == name
+        assert scenario.peg.clearance == 0.002
+        assert scenario.plant_config.time_step == 0.001
+        assert (scenario.camera.width, scenario.camera.height) == (128, 128)
+        assert scenario.control.policy_period == 0.05 and scenario.control.control_period == 0.005
+        assert scenario.ft.period == 0.001 and scenario.ft.window == 32
+
+
+def test_yaml_round_trip_is_exact(tmp_path):
+    scenario = load_scenario("hexagonal")
+    path = tmp_path / "resolved.yaml"
+    path.write_text(dump_scenario(scenario))
+    again = load_scenario(path)
+    assert dump_scenario(again) == dump_scenario(scenario)
+    assert again.peg == scenario.peg and again.control == scenario.control
+
+
+def test_unknown_key_is_named():
+    with pytest.raises(ValueError, match=r"\['clearence'\]"):
+        load_scenario_string("peg:\n  clearence: 0.001\n")
+
+
+def test_bad_values_are_named():
+    with pytest.raises(ValueError, match="peg.shape"):
+        load_scenario_string("peg: {shape: oval}")
+    with pytest.raises(ValueError, match="control.policy_period"):
+        load_scenario_string("control: {policy_period: 0.052}")
+    with pytest.raises(FileNotFoundError, match="nonexistent.yaml"):
+        load_scenario("nonexistent.yaml")
+
+
+def test_defaults_fill_what_a_file_leaves_out():
+    scenario = load_scenario_string("peg: {clearance: 0.001}\n")
+    assert scenario.peg.clearance == 0.001
+    assert scenario.peg.shape == Scenario().peg.shape
+    assert dataclasses.replace(scenario, random_seed=3).peg.clearance == 0.001

@@ -1,0 +1,83 @@
+"""The diagram in short runs: every scenario, exported ports, determinism, bad input."""
+
+import numpy as np
+import pytest
+from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I, ImageRgb8U
+
+from vt_drake.closed_loop import build_closed_loop, run_episode
+from vt_drake.policies import make_constant_policy
+from vt_drake.scenario import load_scenario, shipped_scenarios
+from vt_drake.station import STATION_PORTS
+
+
+def port_names(diagram, kind):
+    count = diagram.num_input_ports() if kind == "inputs" else diagram.num_output_ports()
+    get = diagram.get_input_port if kind == "inputs" else diagram.get_output_port
+    return [get(i).get_name() for i in range(count)]
+
+
+def test_exported_ports(station):
+    assert port_names(station.diagram, "inputs") == ["policy.action"]
+    assert port_names(station.diagram, "outputs") == STATION_PORTS["outputs"]
+
+
+@pytest.mark.parametrize("name", sorted(shipped_scenarios()))
+def test_every_shipped_scenario_builds_and_runs(name):
+    loop = build_closed_loop(load_scenario(name), "random")
+    result = run_episode(loop, seed=1, duration=0.2)
+    assert result.final_time == pytest.approx(0.2)
+    assert result.steps == 4
+    assert np.all(np.isfinite(result.final_state))
+
+
+def test_camera_images(scenario):
+    loop = build_closed_loop(scenario, make_constant_policy([0.0, 0.0, 0.0]))
+    result = run_episode(loop, seed=0, duration=0.05)
+    rgb = result.station_output(loop, "camera.rgb")
+    depth = result.station_output(loop, "camera.depth")
+    label = result.station_output(loop, "camera.label")
+    assert isinstance(rgb, ImageRgb8U) and rgb.data.shape == (128, 128, 3) and rgb.data.dtype == np.uint8
+    assert isinstance(depth, ImageDepth32F) and isinstance(label, ImageLabel16I)
+    seen = np.isfinite(depth.data) & (depth.data > 0)
+    assert 0.3 < np.median(depth.data[seen]) < 2.0  # metres: the scene is in front of the camera
+    plant = loop.station.plant
+    bodies = {int(plant.GetBodyByName(n).index()) for n in ("peg", "box", "table_top", "iiwa_link_7")}
+    assert bodies <= set(np.unique(label.data).tolist())  # per-pixel body ids
+    assert rgb.data.std() > 10  # not a blank image
+
+
+def test_same_seed_same_final_state(scenario):
+    loop = build_closed_loop(scenario, "random")
+    a = run_episode(loop, seed=7, duration=0.3)
+    b = run_episode(loop, seed=7, duration=0.3)
+    c = run_episode(loop, seed=8, duration=0.3)
+    np.testing.assert_array_equal(a.final_state, b.final_state)
+    assert a.reward_sum == b.reward_sum
+    assert not np.array_equal(a.final_state, c.final_state)
+
+
+def test_nan_action_is_an_error_naming_the_port(scenario):
+    loop = build_closed_loop(scenario, make_constant_policy([0.0, np.nan, 0.0]))
+    with pytest.raises(ValueError, match=r"policy\.action: non-finite action \[0\.0, nan, 0\.0\]"):
+        run_episode(loop, seed=0, duration=0.2)
+
+
+def test_policy_input_without_a_station_output_is_named(scenario):
+    from vt_drake.policies.base import PolicySystem
+
+    class Wants(PolicySystem):
+        def __init__(self):
+            super().__init__(0.05)
+            self.DeclareVectorInputPort("robot.ee_acceleration", 6)
+
+    with pytest.raises(ValueError, match="robot.ee_acceleration"):
+        build_closed_loop(scenario, Wants())
+
+
+@pytest.mark.slow
+def test_heuristic_inserts_end_to_end(scenario):
+    loop = build_closed_loop(scenario, "heuristic")
+    result = run_episode(loop, seed=3, duration=scenario.duration)
+    assert result.stage.name == "COMPLETED"
+    assert result.steps <= 500
+    assert result.station_output(loop, "task.peg_in_hole")[2] < -(scenario.box.hole_depth - 0.003)

@@ -1,0 +1,85 @@
+"""Staged reward at and between stage boundaries; the stage never goes backwards."""
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import ContactResults
+
+from vt_drake.scenario import RewardConfig
+from vt_drake.systems.task_reward import Stage, TaskReward, stage_of, staged_reward
+
+C = RewardConfig()
+H_D = 0.03
+
+
+def test_completion_and_insertion():
+    assert staged_reward([0, 0, -H_D], H_D, C) == 10.0
+    assert staged_reward([0, 0, -(H_D - C.eps_bottom)], H_D, C) == 10.0  # at ε₂ from the bottom
+    just_above = staged_reward([0, 0, -(H_D - C.eps_bottom) + 1e-6], H_D, C)
+    assert just_above == pytest.approx(6.0, abs=1e-3)  # insertion's top value, below completion
+    assert staged_reward([0, 0, -1e-9], H_D, C) == pytest.approx(4.0)  # just inside the rim
+    mid = -(H_D - C.eps_bottom) / 2
+    assert staged_reward([0.001, 0, mid], H_D, C) == pytest.approx(5.0)
+
+
+def test_alignment_and_reaching():
+    assert staged_reward([0, 0, 0.05], H_D, C) == 2.0
+    assert staged_reward([C.eps_align, 0, 0.05], H_D, C) == pytest.approx(2 - C.c_a * C.eps_align)
+    outside = [C.eps_align + 1e-9, 0, 0.05]
+    expected = C.c_r - C.c_r / 2 * (np.tanh(C.lam * np.linalg.norm(outside)) + np.tanh(C.lam * C.eps_align))
+    assert staged_reward(outside, H_D, C) == pytest.approx(expected)
+    assert staged_reward([1.0, 1.0, 1.0], H_D, C) < 0.01  # far away: nearly nothing
+
+
+def test_stage_ranges_are_ordered():
+    rng = np.random.default_rng(0)
+    reach = [
+        staged_reward(p, H_D, C)
+        for p in rng.uniform([-0.3, -0.3, -0.1], [0.3, 0.3, 0.3], (2000, 3))
+        if np.hypot(p[0], p[1]) > C.eps_align
+    ]
+    align = [staged_reward([r, 0, z], H_D, C) for r, z in rng.uniform([0, 0], [C.eps_align, 0.2], (500, 2))]
+    insert = [staged_reward([0, 0, -z], H_D, C) for z in rng.uniform(1e-6, H_D - C.eps_bottom - 1e-6, 500)]
+    assert max(reach) <= C.c_r < min(align) <= max(align) < min(insert) <= max(insert) < C.completion
+
+
+def test_beside_the_box_is_not_inserted():
+    assert staged_reward([0.1, 0, -0.02], H_D, C) < C.c_r
+    assert stage_of([0.1, 0, -0.02], False, H_D, C) == Stage.FAILED
+
+
+def test_stage_boundaries():
+    assert stage_of([0, 0, 0.01], False, H_D, C) == Stage.FAILED
+    assert stage_of([0, 0, 0.0], True, H_D, C) == Stage.TOUCHED
+    assert stage_of([0, 0, -C.insert_depth + 1e-6], True, H_D, C) == Stage.TOUCHED
+    assert stage_of([0, 0, -C.insert_depth - 1e-6], False, H_D, C) == Stage.INSERTED
+    assert stage_of([0, 0, -(H_D - C.eps_bottom)], True, H_D, C) == Stage.COMPLETED
+
+
+def test_system_stage_never_goes_backwards(station):
+    plant = station.plant
+    system = TaskReward(
+        plant, station.arm.frame_E, station.box.frame_H, [], [], H_D, C, station.scenario.control.control_period
+    )
+    context = system.CreateDefaultContext()
+    plant_context = plant.CreateDefaultContext()
+    poses = list(plant.get_body_poses_output_port().Eval(plant_context))
+    X_WH = station.box.frame_H.CalcPoseInWorld(plant_context)
+    X_PE = station.arm.frame_E.GetFixedPoseInBodyFrame()
+    peg = int(station.arm.peg_body.index())
+    system.GetInputPort("contact_results").FixValue(context, ContactResults())
+
+    def step_at(s):
+        poses[peg] = X_WH @ RigidTransform(s) @ X_PE.inverse()
+        system.GetInputPort("body_poses").FixValue(context, poses)
+        np.testing.assert_allclose(system.GetOutputPort("peg_in_hole").Eval(context)[:3], s, atol=1e-12)
+        assert system.GetOutputPort("reward").Eval(context)[0] == pytest.approx(staged_reward(s, H_D, C))
+        update = system.EvalUniquePeriodicDiscreteUpdate(context)
+        context.SetDiscreteState(update)
+        return Stage(int(system.GetOutputPort("stage").Eval(context)[0]))
+
+    assert step_at([0.0, 0.0, 0.05]) == Stage.FAILED
+    assert step_at([0.0, 0.0, -0.015]) == Stage.INSERTED
+    assert step_at([0.0, 0.0, 0.05]) == Stage.INSERTED  # pulled out again: the stage stays
+    assert step_at([0.0, 0.0, -0.029]) == Stage.COMPLETED
+    assert step_at([0.2, 0.0, 0.2]) == Stage.COMPLETED
