@@ -21,16 +21,22 @@ class ClosedLoop:
     policy: object
     reward_log: object  # VectorLogSink of task.reward at the policy rate
 
-    def reset(self, context, seed: int) -> None:
-        """Time 0 and a fresh random state drawn from ``seed`` (same seed, same state)."""
-        context.SetTime(0.0)
+    def reset(self, root_context, seed: int) -> None:
+        """Time 0 and a fresh random state drawn from ``seed`` (same seed, same state).
+
+        ``root_context`` is the root Context of whatever diagram holds this loop.
+        """
+        root_context.SetTime(0.0)
         generator = RandomGenerator(seed)
-        self.diagram.SetRandomContext(context, generator)
-        self.station.sample_initial_state(context, generator)
+        self.diagram.SetRandomContext(self.diagram.GetMyMutableContextFromRoot(root_context), generator)
+        self.station.sample_initial_state(root_context, generator)
 
 
 def build_closed_loop(scenario: Scenario, policy="heuristic", meshcat=None) -> ClosedLoop:
     """Station + policy: every policy input is wired from the station output of the same name.
+
+    The loop diagram exports every station output and the policy's action
+    (``policy.action``) under their names, for loggers and benchmarks.
 
     ``policy`` is a name of ``vt_drake.policies.POLICIES`` or a System; ``meshcat``
     (optional) visualises the station.
@@ -47,6 +53,9 @@ def build_closed_loop(scenario: Scenario, policy="heuristic", meshcat=None) -> C
             raise ValueError(f"policy input {port.get_name()!r} names no station output ({sorted(station_outputs)})")
         builder.Connect(station.diagram.GetOutputPort(port.get_name()), port)
     builder.Connect(policy_system.GetOutputPort("action"), station.diagram.GetInputPort("policy.action"))
+    for name in sorted(station_outputs):  # the loop exports every station output under its own name
+        builder.ExportOutput(station.diagram.GetOutputPort(name), name)
+    builder.ExportOutput(policy_system.GetOutputPort("action"), "policy.action")
     reward_log = LogVectorOutput(
         station.diagram.GetOutputPort("task.reward"), builder, publish_period=scenario.control.policy_period
     )
@@ -67,9 +76,8 @@ class EpisodeResult:
     context: object = dataclasses.field(repr=False, compare=False, default=None)  # final root Context
 
     def station_output(self, loop: "ClosedLoop", name: str):
-        """Value of a station output port in the final state."""
-        station = loop.diagram.GetSubsystemByName("station")
-        return station.GetOutputPort(name).Eval(station.GetMyContextFromRoot(self.context))
+        """Value of a station output port (exported by the loop) in the final state."""
+        return loop.diagram.GetOutputPort(name).Eval(self.context)
 
 
 def _discrete_state(context) -> np.ndarray:
@@ -84,12 +92,11 @@ def run_episode(loop: ClosedLoop, seed: int, duration: float, stop_on_completion
     ApplySimulatorConfig(scenario.simulator_config, simulator)
     context = simulator.get_mutable_context()
     loop.reset(context, seed)
-    stage_port = loop.diagram.GetSubsystemByName("station").GetOutputPort("task.stage")
-    station_context = loop.diagram.GetSubsystemByName("station").GetMyContextFromRoot(context)
+    stage_port = loop.diagram.GetOutputPort("task.stage")
     if stop_on_completion:
 
         def monitor(root_context):
-            if stage_port.Eval(station_context)[0] >= Stage.COMPLETED:
+            if stage_port.Eval(root_context)[0] >= Stage.COMPLETED:
                 return EventStatus.ReachedTermination(loop.diagram, "insertion completed")
             return EventStatus.DidNothing()
 
@@ -104,7 +111,7 @@ def run_episode(loop: ClosedLoop, seed: int, duration: float, stop_on_completion
     best = scenario.reward.completion
     return EpisodeResult(
         seed=seed,
-        stage=Stage(int(stage_port.Eval(station_context)[0])),
+        stage=Stage(int(stage_port.Eval(context)[0])),
         steps=steps,
         reward_sum=reward_sum,
         normalized_reward=reward_sum / (best * steps) if steps else 0.0,

@@ -40,7 +40,9 @@ class ForceTorqueSensor(LeafSystem):
         self._weld = int(weld.index())  # the reaction port is indexed by JointIndex
         self._peg = int(peg.index())
         self._weight_W = inertia.get_mass() * plant.gravity_field().gravity_vector()
-        self._p_SPcm = inertia.get_com()
+        px, py, pz = inertia.get_com()  # p_SPcm
+        # W_g,S = [I; [p_SPcm]×] · R_SW · (m g_W): one 6×3 matrix, no per-sample cross product.
+        self._gravity_map = np.vstack([np.eye(3), [[0, -pz, py], [pz, 0, -px], [-py, px, 0]]])
         self._reaction = self.DeclareAbstractInputPort(
             "reaction_forces", plant.get_reaction_forces_output_port().Allocate()
         )
@@ -57,10 +59,9 @@ class ForceTorqueSensor(LeafSystem):
 
     def reading(self, F_PS_S, R_WS) -> np.ndarray:
         """The closed form of the class docstring, on plain arrays."""
-        weight_S = R_WS.inverse() @ self._weight_W
-        gravity_wrench = np.concatenate([weight_S, np.cross(self._p_SPcm, weight_S)])
-        transmitted = -np.concatenate([F_PS_S.translational(), F_PS_S.rotational()])
-        return transmitted - gravity_wrench
+        gravity_wrench = self._gravity_map @ (R_WS.matrix().T @ self._weight_W)
+        torque_force = F_PS_S.get_coeffs()  # Drake's order: [τ; f]
+        return -np.concatenate([torque_force[3:], torque_force[:3]]) - gravity_wrench
 
     def _sample(self, context, discrete_state):
         F_PS_S = self._reaction.Eval(context)[self._weld]

@@ -1,0 +1,127 @@
+"""Real-time factors of the station, measured in one run on one pinned core.
+
+  python benchmarks/bench_station.py [--scenario square] [--seconds 5]
+
+1. bare plant with contact: the world alone (plant + scene graph), the peg
+   pressed into the hole: the torques of a finished insertion plus Drake's
+   C++ PID holding that posture (so the contact persists; its cost is nil);
+2. the same + the RGB camera rendered at 20 Hz (a zero-order hold samples it);
+3. the full closed loop: station (interpolator, impedance, OSC at 200 Hz,
+   F/T at 1 kHz, reward) + heuristic policy at 20 Hz, with a 20 Hz hold on
+   camera.rgb so the camera renders as it does when recorded or read by a
+   learned policy (a heuristic episode: reach, insert, hold);
+4. (3) with depth and label images also consumed at 20 Hz: what they cost
+   when someone uses them (unconsumed, they are never rendered).
+Prints each RTF (simulated s / wall s) and the ratios the targets name.
+"""
+
+import argparse
+import os
+import time
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.controllers import PidController
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import Adder, ConstantVectorSource, ZeroOrderHold
+
+from vt_drake.closed_loop import build_closed_loop, run_episode
+from vt_drake.scenario import load_scenario
+from vt_drake.station import add_camera, add_world
+
+
+def hold(builder, port, period):
+    """A 20 Hz zero-order hold on an abstract (image) port: forces it to render every period."""
+    zoh = builder.AddSystem(ZeroOrderHold(period, AbstractValue.Make(port.Allocate().get_value())))
+    builder.Connect(port, zoh.get_input_port())
+
+
+def contact_snapshot(scenario, seed):
+    """Plant positions/velocities, box pose and OSC torque 4 s into a heuristic episode (peg at the bottom)."""
+    loop = build_closed_loop(scenario, "heuristic")
+    result = run_episode(loop, seed, 4.0, stop_on_completion=False)
+    plant = loop.station.plant
+    plant_context = plant.GetMyContextFromRoot(result.context)
+    torque = result.station_output(loop, "control.torque")
+    joint = loop.station.box.joint
+    box_pose = (joint.get_translation(plant_context), joint.get_rotation(plant_context))
+    return plant.GetPositionsAndVelocities(plant_context), box_pose, torque, result.stage
+
+
+def time_world(scenario, snapshot, seconds, camera: bool):
+    x, (p_box, yaw), torque, _ = snapshot
+    builder = DiagramBuilder()
+    world = add_world(builder, scenario)
+    plant, arm = world.plant, world.arm
+    q_arm = x[plant.GetJointByName("iiwa_joint_1", arm.instance).position_start() :][:7]
+    pid = builder.AddSystem(PidController(np.full(7, 2000.0), np.zeros(7), np.full(7, 50.0)))
+    adder = builder.AddSystem(Adder(2, 7))
+    desired = builder.AddSystem(ConstantVectorSource(np.concatenate([q_arm, np.zeros(7)])))
+    feedforward = builder.AddSystem(ConstantVectorSource(torque))
+    builder.Connect(plant.get_state_output_port(arm.instance), pid.get_input_port_estimated_state())
+    builder.Connect(desired.get_output_port(), pid.get_input_port_desired_state())
+    builder.Connect(pid.get_output_port(), adder.get_input_port(0))
+    builder.Connect(feedforward.get_output_port(), adder.get_input_port(1))
+    builder.Connect(adder.get_output_port(), plant.get_actuation_input_port(arm.instance))
+    if camera:
+        _, rgb = add_camera(builder, world.scene_graph, scenario.camera)
+        hold(builder, rgb.get_output_port(), scenario.control.policy_period)
+    simulator = Simulator(builder.Build())
+    plant_context = plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+    plant.SetPositionsAndVelocities(plant_context, x)
+    world.box.joint.set_pose(plant_context, p_box, yaw)
+    world.box.joint.Lock(plant_context)
+    simulator.Initialize()
+    start = time.perf_counter()
+    simulator.AdvanceTo(seconds)
+    rtf = seconds / (time.perf_counter() - start)
+    contacts = plant.get_contact_results_output_port().Eval(plant_context).num_hydroelastic_contacts()
+    return rtf, contacts
+
+
+def time_closed_loop(scenario, seed, seconds, consume=("camera.rgb",)):
+    loop = build_closed_loop(scenario, "heuristic")
+    builder = DiagramBuilder()
+    builder.AddNamedSystem("closed_loop", loop.diagram)
+    for name in consume:
+        hold(builder, loop.diagram.GetOutputPort(name), scenario.control.policy_period)
+    simulator = Simulator(builder.Build())
+    loop.reset(simulator.get_mutable_context(), seed)
+    simulator.Initialize()
+    start = time.perf_counter()
+    simulator.AdvanceTo(seconds)
+    return seconds / (time.perf_counter() - start)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--scenario", default="square")
+    parser.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per measurement")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--all-cores", action="store_true", help="do not pin the process to one core")
+    args = parser.parse_args()
+    if not args.all_cores:
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+    scenario = load_scenario(args.scenario)
+    print(f"scenario {args.scenario}, {args.seconds:g} s simulated per row, cores {sorted(os.sched_getaffinity(0))}")
+    snapshot = contact_snapshot(scenario, args.seed)
+    rows = {}
+    rows["bare plant with contact"], n = time_world(scenario, snapshot, args.seconds, camera=False)
+    rows["plant + camera (RGB, 20 Hz)"], _ = time_world(scenario, snapshot, args.seconds, camera=True)
+    rows["full closed loop (RGB)"] = time_closed_loop(scenario, args.seed, args.seconds)
+    rows["full closed loop + depth + label"] = time_closed_loop(
+        scenario, args.seed, args.seconds, consume=("camera.rgb", "camera.depth", "camera.label")
+    )
+    print(f"(snapshot: {snapshot[3].name.lower()} insertion, {n} hydroelastic contact surfaces)")
+    for name, rtf in rows.items():
+        print(f"{name:36s} RTF {rtf:6.2f}")
+    full, camera = rows["full closed loop (RGB)"], rows["plant + camera (RGB, 20 Hz)"]
+    print(f"full loop cost / plant+camera cost: {camera / full:.2f} (target <= 1.5)")
+    print(f"full loop real-time factor: {full:.2f} (target >= 2)")
+    extra = rows["full closed loop (RGB)"] / rows["full closed loop + depth + label"]
+    print(f"depth + label, when consumed: x{extra:.2f} the loop's cost (unconsumed: never rendered)")
+
+
+if __name__ == "__main__":
+    main()
