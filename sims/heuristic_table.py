@@ -70,8 +70,10 @@ def main(argv=None):
         ]
         rows = [row for future in futures for row in future.result()]
     text = table(rows, args.shapes)
-    print(f"policy {args.policy}, clearance {args.clearance * 1000:g} mm, {args.episodes} episodes per shape, "
-          f"at most 500 policy steps each ({time.perf_counter() - start:.0f} s wall)")
+    print(
+        f"policy {args.policy}, clearance {args.clearance * 1000:g} mm, {args.episodes} episodes per shape, "
+        f"at most 500 policy steps each ({time.perf_counter() - start:.0f} s wall)"
+    )
     print(text)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -66,6 +66,7 @@ class ForceTorqueSensor(LeafSystem):
     def _sample(self, context, discrete_state):
         F_PS_S = self._reaction.Eval(context)[self._weld]
         R_WS = self._poses.Eval(context)[self._peg].rotation()
-        window = context.get_discrete_state(self._samples).value()
-        discrete_state.set_value(self._samples, np.concatenate([window[6:], self.reading(F_PS_S, R_WS)]))
+        window = discrete_state.get_mutable_value(self._samples)  # starts as a copy of the current window
+        window[:-6] = window[6:].copy()
+        window[-6:] = self.reading(F_PS_S, R_WS)
         return EventStatus.Succeeded()
