@@ -3,7 +3,9 @@
 import dataclasses
 
 import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
 from pydrake.common.schema import UniformVector
+from pydrake.math import RotationMatrix
 from pydrake.multibody.math import SpatialForce
 from pydrake.systems.analysis import Simulator
 
@@ -75,9 +77,6 @@ def test_pressing_on_the_box_reads_the_commanded_force(scenario):
     commanded_W = (Lambda @ (a_u - Jdot_v))[3:]  # the task force the OSC applies at the tip, in W
     assert commanded_W[2] < -20.0  # it does press down (≈ Λ k_p · 1 cm)
     pose = station.GetOutputPort("robot.ee_pose").Eval(station_context)
-    from pydrake.common.eigen_geometry import Quaternion
-    from pydrake.math import RotationMatrix
-
     R_WS = RotationMatrix(Quaternion(pose[3:]))  # S and E share orientation
     expected_S = R_WS.inverse() @ (-commanded_W)  # the box pushes back with the opposite force
     measured_S = station.GetOutputPort("ft.wrench").Eval(station_context)[:3]

@@ -5,6 +5,9 @@ ports are named after the station outputs they read (``ft.wrench``, ...);
 ``closed_loop.build_closed_loop`` connects them by name.
 """
 
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
 from vt_drake.policies.heuristic import HeuristicPolicy
 from vt_drake.policies.random_policy import make_random_policy
 
@@ -22,9 +25,6 @@ def make_policy(name: str, scenario):
 
 def make_constant_policy(action):
     """A policy that always commands the same Δx (m, W): holding still, pressing, probing."""
-    from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import ConstantVectorSource
-
     builder = DiagramBuilder()
     source = builder.AddNamedSystem("constant_action", ConstantVectorSource(list(action)))
     builder.ExportOutput(source.get_output_port(), "action")
