@@ -54,7 +54,7 @@ def time_world(scenario, snapshot, seconds, camera: bool):
     builder = DiagramBuilder()
     world = add_world(builder, scenario)
     plant, arm = world.plant, world.arm
-    q_arm = x[plant.GetJointByName("iiwa_joint_1", arm.instance).position_start() :][:7]
+    q_arm = plant.GetPositionsFromArray(arm.instance, x[: plant.num_positions()])
     pid = builder.AddSystem(PidController(np.full(7, 2000.0), np.zeros(7), np.full(7, 50.0)))
     adder = builder.AddSystem(Adder(2, 7))
     desired = builder.AddSystem(ConstantVectorSource(np.concatenate([q_arm, np.zeros(7)])))

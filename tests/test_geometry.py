@@ -48,10 +48,11 @@ def test_every_hole_face_is_half_the_clearance_out(shape, clearance):
 def test_cross_sections_are_centred_and_sized():
     for shape in SHAPES:
         p = cross_section(shape, 0.025)
-        x, y = p[:, 0], p[:, 1]
-        cross = x * np.roll(y, -1) - np.roll(x, -1) * y
-        centroid = np.array([((x + np.roll(x, -1)) * cross).sum(), ((y + np.roll(y, -1)) * cross).sum()])
-        np.testing.assert_allclose(centroid / (3 * cross.sum()), 0, atol=1e-12)
+        # Independent of the shoelace formula the code uses: a triangle fan from vertex 0.
+        a, b = p[1:-1] - p[0], p[2:] - p[0]
+        areas = (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]) / 2
+        centroids = (p[0] + p[1:-1] + p[2:]) / 3
+        np.testing.assert_allclose(areas @ centroids / areas.sum(), 0, atol=1e-12)
     square = cross_section("square", 0.025)
     assert np.ptp(square[:, 0]) == pytest.approx(0.025)
 

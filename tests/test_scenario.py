@@ -1,5 +1,3 @@
-import dataclasses
-
 import pytest
 
 from vt_drake.geometry import SHAPES
@@ -45,4 +43,4 @@ def test_defaults_fill_what_a_file_leaves_out():
     scenario = load_scenario_string("peg: {clearance: 0.001}\n")
     assert scenario.peg.clearance == 0.001
     assert scenario.peg.shape == Scenario().peg.shape
-    assert dataclasses.replace(scenario, random_seed=3).peg.clearance == 0.001
+    assert scenario.control == Scenario().control

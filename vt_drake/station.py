@@ -159,6 +159,11 @@ def add_box(plant: MultibodyPlant, scenario: Scenario, geometry: PegHoleGeometry
     return BoxModel(joint, frame_H, tuple(ids))
 
 
+def R_WE_desired(scenario: Scenario) -> RotationMatrix:
+    """The peg tip's held orientation: pointing down into the hole at the box's yaw."""
+    return RotationMatrix.MakeZRotation(scenario.box.yaw) @ R_HE_INSERTED
+
+
 @dataclasses.dataclass(frozen=True)
 class Station:
     """The station diagram and the handles needed to reset it."""
@@ -172,9 +177,6 @@ class Station:
     box: BoxModel
     geometry: PegHoleGeometry
 
-    def R_WE_desired(self) -> RotationMatrix:
-        return RotationMatrix.MakeZRotation(self.scenario.box.yaw) @ R_HE_INSERTED
-
     def solve_initial_posture(self, p_WE) -> np.ndarray:
         """IK: the arm posture with the peg tip at p_WE, pointing down (nearest q_nominal)."""
         plant = self.controller_plant
@@ -182,7 +184,7 @@ class Station:
         q = ik.q()
         ik.AddPositionConstraint(self.controller_arm.frame_E, np.zeros(3), plant.world_frame(), p_WE, p_WE)
         ik.AddOrientationConstraint(
-            self.controller_arm.frame_E, RotationMatrix(), plant.world_frame(), self.R_WE_desired(), 1e-4
+            self.controller_arm.frame_E, RotationMatrix(), plant.world_frame(), R_WE_desired(self.scenario), 1e-4
         )
         q_nominal = np.asarray(self.scenario.robot.q_nominal)
         ik.prog().AddQuadraticErrorCost(np.eye(len(q_nominal)), q_nominal, q)
@@ -273,7 +275,6 @@ def build_station(scenario: Scenario, meshcat=None):
     controller_plant.Finalize()
 
     control = scenario.control
-    station = Station(None, scenario, plant, controller_plant, arm, controller_arm, box, geometry)
     add = builder.AddNamedSystem
 
     proprio = add("proprioception", Proprioception(plant, arm.frame_E))
@@ -286,7 +287,7 @@ def build_station(scenario: Scenario, meshcat=None):
     )
     impedance = add(
         "cartesian_impedance",
-        CartesianImpedance(control.kp, control.kv, control.kp_rotation, control.kv_rotation, station.R_WE_desired()),
+        CartesianImpedance(control.kp, control.kv, control.kp_rotation, control.kv_rotation, R_WE_desired(scenario)),
     )
     osc = add(
         "operational_space_controller",
@@ -357,4 +358,4 @@ def build_station(scenario: Scenario, meshcat=None):
         builder.ExportOutput(port, name)
     diagram = builder.Build()
     diagram.set_name("station")
-    return dataclasses.replace(station, diagram=diagram)
+    return Station(diagram, scenario, plant, controller_plant, arm, controller_arm, box, geometry)
