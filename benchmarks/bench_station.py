@@ -65,7 +65,7 @@ def time_world(scenario, snapshot, seconds, camera: bool):
     builder.Connect(feedforward.get_output_port(), adder.get_input_port(1))
     builder.Connect(adder.get_output_port(), plant.get_actuation_input_port(arm.instance))
     if camera:
-        _, rgb = add_camera(builder, world.scene_graph, scenario.camera)
+        _, rgb = add_camera(builder, world, scenario.camera)
         hold(builder, rgb.get_output_port(), scenario.control.policy_period)
     simulator = Simulator(builder.Build())
     plant_context = plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())

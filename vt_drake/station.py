@@ -17,11 +17,16 @@ from pydrake.geometry import (
     AddRigidHydroelasticProperties,
     Box,
     CollisionFilterDeclaration,
+    GeometryFrame,
+    GeometryInstance,
     GeometrySet,
     MakeRenderEngineVtk,
     MeshcatVisualizer,
+    PerceptionProperties,
     ProximityProperties,
     RenderEngineVtkParams,
+    Role,
+    SceneGraph,
 )
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
@@ -38,6 +43,7 @@ from vt_drake.systems.cartesian_impedance import CartesianImpedance
 from vt_drake.systems.force_torque_sensor import ForceTorqueSensor
 from vt_drake.systems.operational_space_controller import OperationalSpaceController
 from vt_drake.systems.proprioception import Proprioception
+from vt_drake.systems.render_poses import RenderPoses
 from vt_drake.systems.rgb_image import RgbImage
 from vt_drake.systems.task_reward import TaskReward
 from vt_drake.systems.trajectory_interpolator import TrajectoryInterpolator
@@ -231,10 +237,9 @@ class World:
 
 
 def add_world(builder: DiagramBuilder, scenario: Scenario) -> World:
-    """Plant + SceneGraph (with the camera's renderer), table, arm, F/T sensor, peg and box; finalised."""
+    """Plant + SceneGraph (proximity and illustration; no renderer), table, arm, F/T sensor, peg, box; finalised."""
     geometry = make_peg_hole(scenario.peg.shape, scenario.peg.size, scenario.peg.clearance, scenario.box.size)
     plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
-    scene_graph.AddRenderer(scenario.camera.renderer_name, MakeRenderEngineVtk(RenderEngineVtkParams()))
     make_parser(plant).AddModels(url=f"package://{MODELS_PACKAGE}/table/table.sdf")
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("table_top"))
     arm = add_arm(plant, scenario, geometry)
@@ -244,18 +249,38 @@ def add_world(builder: DiagramBuilder, scenario: Scenario) -> World:
     return World(plant, scene_graph, arm, box, geometry)
 
 
-def add_camera(builder: DiagramBuilder, scene_graph, config):
-    """RgbdSensor from a CameraConfig (fixed in W) plus the RGBA -> RGB conversion.
+def add_camera(builder: DiagramBuilder, world: World, config):
+    """RgbdSensor from a CameraConfig (fixed in W), rendering from its own SceneGraph.
 
-    Images render lazily: an image type costs nothing unless a consumer
-    evaluates its port. Returns (rgbd_sensor, rgb_image).
+    The render SceneGraph holds a copy of every perception geometry of the
+    plant (shape, pose, properties, hence the per-body render labels), one
+    frame per body, posed by ``RenderPoses`` from the plant's body poses only
+    when an image is evaluated. Images render lazily: an image type costs
+    nothing unless a consumer evaluates its port. Returns (rgbd_sensor, rgb_image).
     """
+    plant, inspector = world.plant, world.scene_graph.model_inspector()
+    render = builder.AddNamedSystem(f"{config.name}_scene_graph", SceneGraph())
+    render.AddRenderer(config.renderer_name, MakeRenderEngineVtk(RenderEngineVtkParams()))
+    source = render.RegisterSource("plant_mirror")
+    frames = {}
+    for geometry_id in inspector.GetGeometryIds(GeometrySet(inspector.GetAllGeometryIds()), Role.kPerception):
+        body = plant.GetBodyFromFrameId(inspector.GetFrameId(geometry_id))
+        index = int(body.index())
+        if index not in frames:
+            frames[index] = render.RegisterFrame(source, GeometryFrame(f"{body.scoped_name()}"))
+        instance = GeometryInstance(
+            inspector.GetPoseInFrame(geometry_id), inspector.GetShape(geometry_id), inspector.GetName(geometry_id)
+        )
+        instance.set_perception_properties(PerceptionProperties(inspector.GetPerceptionProperties(geometry_id)))
+        render.RegisterGeometry(source, frames[index], instance)
+    poses = builder.AddNamedSystem(f"{config.name}_render_poses", RenderPoses(plant, frames))
+    builder.Connect(plant.get_body_poses_output_port(), poses.get_input_port())
+    builder.Connect(poses.get_output_port(), render.get_source_pose_port(source))
+
     color_camera, depth_camera = config.MakeCameras()
     X_WB = config.X_PB.GetDeterministicValue()
-    camera = builder.AddNamedSystem(
-        config.name, RgbdSensor(scene_graph.world_frame_id(), X_WB, color_camera, depth_camera)
-    )
-    builder.Connect(scene_graph.get_query_output_port(), camera.query_object_input_port())
+    camera = builder.AddNamedSystem(config.name, RgbdSensor(render.world_frame_id(), X_WB, color_camera, depth_camera))
+    builder.Connect(render.get_query_output_port(), camera.query_object_input_port())
     rgb = builder.AddNamedSystem(f"{config.name}_rgb", RgbImage(config.width, config.height))
     builder.Connect(camera.color_image_output_port(), rgb.get_input_port())
     return camera, rgb
@@ -329,7 +354,7 @@ def build_station(scenario: Scenario, meshcat=None):
     builder.Connect(plant.get_body_poses_output_port(), reward.GetInputPort("body_poses"))
     builder.Connect(plant.get_contact_results_output_port(), reward.GetInputPort("contact_results"))
 
-    camera, rgb = add_camera(builder, scene_graph, scenario.camera)
+    camera, rgb = add_camera(builder, world, scenario.camera)
 
     if meshcat is not None:
         MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
