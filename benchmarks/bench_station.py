@@ -12,11 +12,13 @@
    learned policy (a heuristic episode: reach, insert, hold);
 4. (3) with depth and label images also consumed at 20 Hz: what they cost
    when someone uses them (unconsumed, they are never rendered).
-Prints each RTF (simulated s / wall s) and the ratios the targets name.
+Prints each RTF (simulated s / wall s), median and best of ``--repeats``
+rounds (this VM's timings vary by ±15 %), and the ratios the targets name.
 """
 
 import argparse
 import os
+import statistics
 import time
 
 import numpy as np
@@ -46,11 +48,12 @@ def contact_snapshot(scenario, seed):
     torque = result.station_output(loop, "control.torque")
     joint = loop.station.box.joint
     box_pose = (joint.get_translation(plant_context), joint.get_rotation(plant_context))
-    return plant.GetPositionsAndVelocities(plant_context), box_pose, torque, result.stage
+    contacts = result.station_output(loop, "plant.contact_results").num_hydroelastic_contacts()
+    return plant.GetPositionsAndVelocities(plant_context), box_pose, torque, result.stage, contacts
 
 
 def time_world(scenario, snapshot, seconds, camera: bool):
-    x, (p_box, yaw), torque, _ = snapshot
+    x, (p_box, yaw), torque, _, _ = snapshot
     builder = DiagramBuilder()
     world = add_world(builder, scenario)
     plant, arm = world.plant, world.arm
@@ -75,9 +78,7 @@ def time_world(scenario, snapshot, seconds, camera: bool):
     simulator.Initialize()
     start = time.perf_counter()
     simulator.AdvanceTo(seconds)
-    rtf = seconds / (time.perf_counter() - start)
-    contacts = plant.get_contact_results_output_port().Eval(plant_context).num_hydroelastic_contacts()
-    return rtf, contacts
+    return seconds / (time.perf_counter() - start)
 
 
 def time_closed_loop(scenario, seed, seconds, consume=("camera.rgb",)):
@@ -99,6 +100,7 @@ def main():
     parser.add_argument("--scenario", default="square")
     parser.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per measurement")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--repeats", type=int, default=3, help="runs per row; medians are reported")
     parser.add_argument("--all-cores", action="store_true", help="do not pin the process to one core")
     args = parser.parse_args()
     if not args.all_cores:
@@ -106,20 +108,28 @@ def main():
     scenario = load_scenario(args.scenario)
     print(f"scenario {args.scenario}, {args.seconds:g} s simulated per row, cores {sorted(os.sched_getaffinity(0))}")
     snapshot = contact_snapshot(scenario, args.seed)
-    rows = {}
-    rows["bare plant with contact"], n = time_world(scenario, snapshot, args.seconds, camera=False)
-    rows["plant + camera (RGB, 20 Hz)"], _ = time_world(scenario, snapshot, args.seconds, camera=True)
-    rows["full closed loop (RGB)"] = time_closed_loop(scenario, args.seed, args.seconds)
-    rows["full closed loop + depth + label"] = time_closed_loop(
-        scenario, args.seed, args.seconds, consume=("camera.rgb", "camera.depth", "camera.label")
-    )
-    print(f"(snapshot: {snapshot[3].name.lower()} insertion, {n} hydroelastic contact surfaces)")
-    for name, rtf in rows.items():
-        print(f"{name:36s} RTF {rtf:6.2f}")
-    full, camera = rows["full closed loop (RGB)"], rows["plant + camera (RGB, 20 Hz)"]
-    print(f"full loop cost / plant+camera cost: {camera / full:.2f} (target <= 1.5)")
-    print(f"full loop real-time factor: {full:.2f} (target >= 2)")
-    extra = rows["full closed loop (RGB)"] / rows["full closed loop + depth + label"]
+    measurements = {
+        "bare plant with contact": lambda: time_world(scenario, snapshot, args.seconds, camera=False),
+        "plant + camera (RGB, 20 Hz)": lambda: time_world(scenario, snapshot, args.seconds, camera=True),
+        "full closed loop (RGB)": lambda: time_closed_loop(scenario, args.seed, args.seconds),
+        "full closed loop + depth + label": lambda: time_closed_loop(
+            scenario, args.seed, args.seconds, consume=("camera.rgb", "camera.depth", "camera.label")
+        ),
+    }
+    # Rounds over all rows, so that drift in the machine's speed affects every row alike.
+    runs = {name: [] for name in measurements}
+    for _ in range(args.repeats):
+        for name, measure in measurements.items():
+            runs[name].append(measure())
+    print(f"(snapshot: {snapshot[3].name.lower()} insertion, {snapshot[4]} hydroelastic contact surfaces)")
+    print(f"{'':36s} {'median':>7s} {'best':>7s}   all {args.repeats} runs")
+    median = {name: statistics.median(r) for name, r in runs.items()}
+    for name, r in runs.items():
+        print(f"{name:36s} {median[name]:7.2f} {max(r):7.2f}   " + " ".join(f"{x:.2f}" for x in r))
+    full, camera = median["full closed loop (RGB)"], median["plant + camera (RGB, 20 Hz)"]
+    print(f"full loop cost / plant+camera cost (medians): {camera / full:.2f} (target <= 1.5)")
+    print(f"full loop real-time factor (median): {full:.2f} (target >= 2)")
+    extra = full / median["full closed loop + depth + label"]
     print(f"depth + label, when consumed: x{extra:.2f} the loop's cost (unconsumed: never rendered)")
 
 
