@@ -6,6 +6,7 @@ from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I, ImageRgb8U
 
 from vt_drake.closed_loop import build_closed_loop, run_episode
 from vt_drake.policies import make_constant_policy
+from vt_drake.policies.heuristic import HeuristicPolicy
 from vt_drake.scenario import load_scenario, shipped_scenarios
 from vt_drake.station import STATION_PORTS
 
@@ -81,3 +82,14 @@ def test_heuristic_inserts_end_to_end(scenario):
     assert result.stage.name == "COMPLETED"
     assert result.steps <= 500
     assert result.station_output(loop, "task.peg_in_hole")[2] < -(scenario.box.hole_depth - 0.003)
+
+
+@pytest.mark.slow
+def test_heuristic_searches_when_its_belief_is_off(scenario):
+    """4 mm off (twice the clearance): it lands on the rim, spirals, finds the hole, inserts."""
+    policy = HeuristicPolicy(scenario, belief_error=(0.004, 0.0))
+    loop = build_closed_loop(scenario, policy)
+    result = run_episode(loop, seed=0, duration=scenario.duration)
+    _, search_steps = policy.memory(policy.GetMyContextFromRoot(result.context))
+    assert search_steps > 50  # it did search...
+    assert result.stage.name == "COMPLETED"  # ...and found the hole

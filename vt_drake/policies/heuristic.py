@@ -27,6 +27,7 @@ class HeuristicPolicy(PolicySystem):
     still above ``−entry_depth``, the peg is on the surface: SEARCH presses
     down while the xy target walks a spiral around the centre (radius growing
     ``spiral_growth`` m per step, up to ``spiral_max``) until the tip drops in.
+    Below ``−entry_depth`` it only pushes down and lets the hole's walls guide it.
 
     | port             | dir | size | units                           | frame |
     |------------------|-----|------|---------------------------------|-------|
@@ -45,20 +46,28 @@ class HeuristicPolicy(PolicySystem):
     contact_force = 4.0  # N
     entry_depth = 0.003  # m below the rim: the tip is in the hole
     spiral_growth = 0.00005  # m per step
-    spiral_max = 0.003  # m
+    spiral_max = 0.008  # m
     spiral_turn = 0.6  # rad per step
 
-    def __init__(self, scenario):
+    def __init__(self, scenario, belief_error=(0.0, 0.0)):
+        """``belief_error``: offset (m, in H's xy) of the hole centre the policy believes in;
+        zero is the exact privileged pose, a few mm makes it land on the rim and search."""
         super().__init__(scenario.control.policy_period)
+        self._belief = np.asarray(belief_error, dtype=float)
         self._max = scenario.control.max_action
         self._s = self.DeclareVectorInputPort("task.peg_in_hole", 7)
         self._pose = self.DeclareVectorInputPort("robot.ee_pose", 7)
         self._wrench = self.DeclareVectorInputPort("ft.wrench", 6)
         self._memory = self.DeclareDiscreteState(2)
 
+    def memory(self, context) -> tuple[Phase, int]:
+        """(phase, search step count) in this policy's part of ``context``."""
+        phase, steps = context.get_discrete_state(self._memory).value()
+        return Phase(int(phase)), int(steps)
+
     def act(self, context, state):
         X = self._s.Eval(context)
-        s = X[:3]
+        s = X[:3] - [*self._belief, 0.0]  # relative to the believed centre
         R_WE = RotationMatrix(Quaternion(self._pose.Eval(context)[3:]))
         R_HE = RotationMatrix(Quaternion(X[3:]))
         R_WH = R_WE @ R_HE.inverse()
@@ -81,7 +90,10 @@ class HeuristicPolicy(PolicySystem):
                 steps += 1
                 radius = min(self.spiral_growth * steps, self.spiral_max)
                 center = radius * np.array([np.cos(self.spiral_turn * steps), np.sin(self.spiral_turn * steps)])
-            delta = np.array([*(self.gain * (center - s[:2])), -self.push])
+            lateral = self.gain * (center - s[:2])
+            if s[2] < -self.entry_depth:
+                lateral = np.zeros(2)  # in the hole: its walls guide the peg, the belief may be off
+            delta = np.array([*lateral, -self.push])
 
         state.get_mutable_discrete_state(self._memory).SetFromVector([float(phase), steps])
         return np.clip(R_WH @ delta, -self._max, self._max)
