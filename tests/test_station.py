@@ -93,3 +93,10 @@ def test_heuristic_searches_when_its_belief_is_off(scenario):
     _, search_steps = policy.memory(policy.GetMyContextFromRoot(result.context))
     assert search_steps > 50  # it did search...
     assert result.stage.name == "COMPLETED"  # ...and found the hole
+
+
+@pytest.mark.parametrize("duration, steps", [(0.3, 6), (0.7, 14), (1.0, 20)])
+def test_every_policy_step_counts_whatever_the_float_grid(scenario, duration, steps):
+    """6 · 0.05 is 0.30000000000000004 > 0.3: Drake has not dispatched the step at 0.3 when it stops."""
+    result = run_episode(build_closed_loop(scenario, "random"), seed=0, duration=duration)
+    assert result.steps == steps

@@ -4,11 +4,13 @@ import dataclasses
 
 import numpy as np
 from pydrake.common import RandomGenerator
+from pydrake.multibody.tree import BodyIndex
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import LogVectorOutput
 
 from vt_drake.policies import make_policy
+from vt_drake.recording.recorder import McapRecorder
 from vt_drake.scenario import Scenario
 from vt_drake.station import build_station
 from vt_drake.systems.task_reward import Stage
@@ -20,6 +22,7 @@ class ClosedLoop:
     station: object  # station.Station
     policy: object
     reward_log: object  # VectorLogSink of task.reward at the policy rate
+    recorder: object = None  # McapRecorder, when built with record=True
 
     def reset(self, root_context, seed: int) -> None:
         """Time 0 and a fresh random state drawn from ``seed`` (same seed, same state).
@@ -32,14 +35,16 @@ class ClosedLoop:
         self.station.sample_initial_state(root_context, generator)
 
 
-def build_closed_loop(scenario: Scenario, policy="heuristic", meshcat=None) -> ClosedLoop:
+def build_closed_loop(scenario: Scenario, policy="heuristic", meshcat=None, record: bool = False) -> ClosedLoop:
     """Station + policy: every policy input is wired from the station output of the same name.
 
     The loop diagram exports every station output and the policy's action
     (``policy.action``) under their names, for loggers and benchmarks.
 
     ``policy`` is a name of ``vt_drake.policies.POLICIES`` or a System; ``meshcat``
-    (optional) visualises the station.
+    (optional) visualises the station; ``record`` adds an ``McapRecorder``
+    (topics and rates from ``scenario.recording``) that writes to the sink
+    given to ``run_episode``.
     """
     builder = DiagramBuilder()
     station = build_station(scenario, meshcat=meshcat)
@@ -56,12 +61,22 @@ def build_closed_loop(scenario: Scenario, policy="heuristic", meshcat=None) -> C
     for name in sorted(station_outputs):  # the loop exports every station output under its own name
         builder.ExportOutput(station.diagram.GetOutputPort(name), name)
     builder.ExportOutput(policy_system.GetOutputPort("action"), "policy.action")
+    recorder = None
+    if record:
+        ports = {name: station.diagram.GetOutputPort(name) for name in station_outputs}
+        ports["policy.action"] = policy_system.GetOutputPort("action")
+        plant = station.plant
+        bodies = {i: plant.get_body(BodyIndex(i)).name() for i in range(1, plant.num_bodies())}
+        recorder = builder.AddNamedSystem("recorder", McapRecorder(ports, scenario, bodies))
+        for i in range(recorder.num_input_ports()):
+            port = recorder.get_input_port(i)
+            builder.Connect(ports[port.get_name()], port)
     reward_log = LogVectorOutput(
         station.diagram.GetOutputPort("task.reward"), builder, publish_period=scenario.control.policy_period
     )
     diagram = builder.Build()
     diagram.set_name("closed_loop")
-    return ClosedLoop(diagram, station, policy_system, reward_log)
+    return ClosedLoop(diagram, station, policy_system, reward_log, recorder)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -85,8 +100,16 @@ def _discrete_state(context) -> np.ndarray:
     return np.concatenate([discrete.get_vector(i).CopyToVector() for i in range(discrete.num_groups())])
 
 
-def run_episode(loop: ClosedLoop, seed: int, duration: float, stop_on_completion: bool = True) -> EpisodeResult:
-    """Simulates one episode from ``seed``; stops early once the insertion is complete."""
+def run_episode(
+    loop: ClosedLoop, seed: int, duration: float, stop_on_completion: bool = True, sink=None
+) -> EpisodeResult:
+    """Simulates one episode from ``seed``; stops early once the insertion is complete.
+
+    With a ``sink`` (an ``McapSink``; the loop built with ``record=True``) the
+    episode is recorded; whatever happens during the simulation (a solver
+    failure, Ctrl-C), the episode is closed in the file before the error
+    propagates, so nothing recorded is lost.
+    """
     scenario = loop.station.scenario
     simulator = Simulator(loop.diagram)
     ApplySimulatorConfig(scenario.simulator_config, simulator)
@@ -101,17 +124,38 @@ def run_episode(loop: ClosedLoop, seed: int, duration: float, stop_on_completion
             return EventStatus.DidNothing()
 
         simulator.set_monitor(monitor)
-    simulator.Initialize()
-    simulator.AdvanceTo(duration)
+    if sink is not None:
+        if loop.recorder is None:
+            raise ValueError("run_episode: a sink needs a loop built with record=True")
+        loop.recorder.sink = sink
+        sink.begin_episode(seed)
+    try:
+        simulator.Initialize()
+        simulator.AdvanceTo(duration)
+    except BaseException as error:
+        if sink is not None:
+            loop.recorder.flush(context)
+            loop.recorder.sink = None
+            sink.end_episode(outcome="error", error=f"{type(error).__name__}: {error}", end_time=context.get_time())
+        raise
     log = loop.reward_log.FindLog(context)
     times, rewards = log.sample_times(), log.data()[0]
     rewards = rewards[times > 0]
+    t, period = context.get_time(), scenario.control.policy_period
+    if abs(t / period - round(t / period)) < 1e-9 and round(t / period) * period > t:
+        # Stopped on a policy step that Drake had not dispatched yet (k·period rounds above t).
+        rewards = np.append(rewards, loop.diagram.GetOutputPort("task.reward").Eval(context)[0])
     steps = len(rewards)
     reward_sum = float(rewards.sum())
     best = scenario.reward.completion
+    stage = Stage(int(stage_port.Eval(context)[0]))
+    if sink is not None:
+        loop.recorder.flush(context)
+        loop.recorder.sink = None
+        sink.end_episode(outcome=stage.name.lower(), steps=steps, reward_sum=reward_sum, end_time=context.get_time())
     return EpisodeResult(
         seed=seed,
-        stage=Stage(int(stage_port.Eval(context)[0])),
+        stage=stage,
         steps=steps,
         reward_sum=reward_sum,
         normalized_reward=reward_sum / (best * steps) if steps else 0.0,

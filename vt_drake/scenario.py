@@ -100,6 +100,19 @@ class RewardConfig:
     completion: float = 10.0  # reward of the completed stage (the highest attainable)
 
 
+@dataclasses.dataclass
+class TopicConfig:
+    enabled: bool = True
+    rate: float = 0.0  # Hz; 0 keeps the topic's default (vt_drake/recording/topics.py)
+
+
+@dataclasses.dataclass
+class RecordingConfig:
+    """MCAP recording: per-topic overrides by topic name; unnamed topics keep their defaults."""
+
+    topics: dict[str, TopicConfig] = _field(default_factory=dict)
+
+
 def _default_camera() -> CameraConfig:
     X_WB = RigidTransform(RollPitchYaw([-2.0962, 0.0, 2.3036]), [1.1, 0.45, 0.45])
     return CameraConfig(
@@ -140,6 +153,7 @@ class Scenario:
     control: ControlConfig = _field(default_factory=ControlConfig)
     ft: ForceTorqueConfig = _field(default_factory=ForceTorqueConfig)
     reward: RewardConfig = _field(default_factory=RewardConfig)
+    recording: RecordingConfig = _field(default_factory=RecordingConfig)
 
 
 SCENARIO_DIR = resources.files("vt_drake") / "scenarios"
@@ -191,6 +205,13 @@ def validate(scenario: Scenario, source: str = "<scenario>") -> Scenario:
         problems.append("ft.window must be >= 1 and ft.period > 0")
     if scenario.peg.length <= scenario.box.hole_depth:
         problems.append("peg.length must exceed box.hole_depth")
+    from vt_drake.recording.topics import TOPIC_BY_NAME
+
+    for name, topic in scenario.recording.topics.items():
+        if name not in TOPIC_BY_NAME:
+            problems.append(f"recording.topics: unknown topic {name!r}; topics are {sorted(TOPIC_BY_NAME)}")
+        elif topic.rate < 0:
+            problems.append(f"recording.topics[{name!r}].rate must be >= 0")
     if problems:
         raise ValueError(f"scenario {source}: " + "; ".join(problems))
     return scenario

@@ -1,0 +1,176 @@
+"""MCAP recording: golden round trip, metadata, recovery, bad files, configuration."""
+
+import dataclasses
+import shutil
+
+import numpy as np
+import pytest
+from mcap.writer import Writer
+from pydrake.systems.analysis import Simulator
+
+from vt_drake.closed_loop import build_closed_loop, run_episode
+from vt_drake.policies import make_constant_policy
+from vt_drake.recording.reader import LogError, RecoveredLogWarning, open_log
+from vt_drake.recording.recorder import McapSink
+from vt_drake.recording.topics import TOPICS
+from vt_drake.scenario import dump_scenario, load_scenario_string
+
+SECONDS = 1.0
+
+
+@pytest.fixture(scope="module")
+def recorded(scenario, tmp_path_factory):
+    path = tmp_path_factory.mktemp("logs") / "golden.mcap"
+    loop = build_closed_loop(scenario, "heuristic", record=True)
+    with McapSink(path, scenario) as sink:
+        result = run_episode(loop, seed=4, duration=SECONDS, stop_on_completion=False, sink=sink)
+    return path, result
+
+
+def test_topics_schemas_and_counts(recorded):
+    log = open_log(recorded[0])
+    topics = log.topics()
+    assert set(topics) == {t.name for t in TOPICS}
+    assert {name: schema for name, (schema, _) in topics.items()} == {t.name: t.schema_name for t in TOPICS}
+    counts = {name: count for name, (_, count) in topics.items()}
+    for name in ["/camera/rgb", "/camera/depth", "/camera/label", "/task/reward", "/task/stage", "/tf"]:
+        assert counts[name] == 21  # t = 0, 0.05, ..., 1.0
+    for name in ["/robot/joint_states", "/robot/ee", "/control/desired", "/control/torque"]:
+        assert counts[name] == 201
+    assert counts["/ft/wrench"] == 1000  # every 1 kHz sample, t = 0 ... 0.999 s
+    assert counts["/policy/action"] == 20  # decided at t = 0 ... 0.95 s
+
+
+def test_metadata(recorded, scenario):
+    path, result = recorded
+    log = open_log(path)
+    assert log.metadata["vt_drake"]["scenario"] == dump_scenario(scenario)
+    assert log.metadata["vt_drake"]["version.drake"] == "1.51.1"
+    (episode,) = log.episodes()
+    assert episode.seed == 4 and episode.info["outcome"] == result.stage.name.lower()
+    assert int(episode.info["steps"]) == result.steps == 20
+
+
+def test_values_equal_what_the_diagram_produced(recorded, scenario):
+    """Re-simulate the same seed without recording and compare at policy steps."""
+    path, _ = recorded
+    episode = open_log(path).load_episode(0)
+    loop = build_closed_loop(scenario, "heuristic")
+    simulator = Simulator(loop.diagram)
+    context = simulator.get_mutable_context()
+    loop.reset(context, 4)
+    simulator.Initialize()
+    for k in [0, 7, 19]:
+        if k:  # AdvanceTo(t > 0) stops before the events of t, where the recorder publishes
+            simulator.AdvanceTo(k * 0.05)
+        out = {
+            name: loop.diagram.GetOutputPort(name).Eval(context)
+            for name in ["robot.ee_pose", "robot.ee_velocity", "robot.joint_state", "ft.window", "task.peg_in_hole"]
+        }
+        # Renders of the same state by two VTK render contexts differ slightly (a few levels
+        # of colour, < 0.5 mm of depth): images are compared with tolerances, the rest exactly.
+        rgb = loop.diagram.GetOutputPort("camera.rgb").Eval(context).data.astype(int)
+        assert np.abs(episode["image"][k].astype(int) - rgb).max() <= 8
+        assert np.abs(episode["image"][k].astype(int) - rgb).mean() < 0.5
+        depth = loop.diagram.GetOutputPort("camera.depth").Eval(context).data[:, :, 0]
+        np.testing.assert_allclose(episode["depth"][k], depth, atol=5e-4)  # depth-buffer precision
+        label = loop.diagram.GetOutputPort("camera.label").Eval(context).data[:, :, 0]
+        np.testing.assert_array_equal(episode["label"][k], label)
+        np.testing.assert_array_equal(
+            episode["proprio"][k], np.concatenate([out["robot.ee_pose"], out["robot.ee_velocity"]])
+        )
+        np.testing.assert_array_equal(episode["joints"][k], out["robot.joint_state"])
+        np.testing.assert_array_equal(episode["ft"][k], out["ft.window"].reshape(-1, 6))
+        simulator.AdvanceTo(k * 0.05 + 0.001)  # the decision of t_k is now in the state
+        np.testing.assert_array_equal(episode["action"][k], loop.diagram.GetOutputPort("policy.action").Eval(context))
+        simulator.AdvanceTo((k + 1) * 0.05)
+        assert episode["reward"][k] == loop.diagram.GetOutputPort("task.reward").Eval(context)[0]
+        assert episode["stage"][k] == loop.diagram.GetOutputPort("task.stage").Eval(context)[0]
+
+
+def test_truncated_file_recovers_complete_chunks(recorded, tmp_path):
+    path = tmp_path / "cut.mcap"
+    data = recorded[0].read_bytes()
+    path.write_bytes(data[: int(len(data) * 0.6)])
+    with pytest.warns(RecoveredLogWarning, match=r"recovered \d+ messages"):
+        log = open_log(path)
+    recovered, _, size = log.recovered
+    total = sum(count for _, count in open_log(recorded[0]).topics().values())
+    assert 0 < recovered < total and size == len(path.read_bytes())
+    assert all(value is not None for _, _, value in log.messages())  # every recovered message decodes
+    assert log.episodes()[0].info["outcome"] == "unknown"  # the episode record was in the lost tail
+
+
+def test_bad_files_are_named(tmp_path, recorded):
+    text = tmp_path / "notes.mcap"
+    text.write_text("not a log")
+    with pytest.raises(LogError, match=r"notes\.mcap: not an MCAP file"):
+        open_log(text)
+    foreign = tmp_path / "foreign.mcap"
+    with open(foreign, "wb") as f:
+        writer = Writer(f)
+        writer.start()
+        writer.finish()
+    with pytest.raises(LogError, match=r"foreign\.mcap: an MCAP file, but not a vt_drake log"):
+        open_log(foreign)
+    with pytest.raises(LogError, match="no such file"):
+        open_log(tmp_path / "missing.mcap")
+    corrupt = tmp_path / "corrupt.mcap"
+    data = bytearray(recorded[0].read_bytes())
+    middle = len(data) // 2
+    data[middle : middle + 64] = bytes(64)  # zero a stretch inside a compressed chunk
+    corrupt.write_bytes(bytes(data))
+    with pytest.raises(LogError, match=r"corrupt\.mcap"):
+        list(open_log(corrupt).messages())
+
+
+def test_never_overwrites_unless_asked(recorded, scenario, tmp_path):
+    path = tmp_path / "kept.mcap"
+    shutil.copy(recorded[0], path)
+    with pytest.raises(FileExistsError, match=r"kept\.mcap: exists"):
+        McapSink(path, scenario)
+    McapSink(path, scenario, overwrite=True).close()
+
+
+def test_error_in_the_simulation_still_finalises_the_file(scenario, tmp_path):
+    path = tmp_path / "nan.mcap"
+    loop = build_closed_loop(scenario, make_constant_policy([np.nan, 0.0, 0.0]), record=True)
+    with pytest.raises(ValueError, match="policy.action"), McapSink(path, scenario) as sink:
+        run_episode(loop, seed=0, duration=1.0, sink=sink)
+    log = open_log(path)  # a finished file: no recovery needed
+    assert log.recovered is None
+    (episode,) = log.episodes()
+    assert episode.info["outcome"] == "error" and "non-finite" in episode.info["error"]
+    assert log.topics()["/robot/ee"][1] > 0
+
+
+def test_topics_switch_off_and_change_rate(scenario, tmp_path):
+    tuned = dataclasses.replace(
+        scenario,
+        recording=load_scenario_string(
+            "recording:\n  topics:\n    /camera/depth: {enabled: false}\n    /robot/ee: {rate: 100}\n"
+        ).recording,
+    )
+    path = tmp_path / "tuned.mcap"
+    loop = build_closed_loop(tuned, "heuristic", record=True)
+    with McapSink(path, tuned) as sink:
+        run_episode(loop, seed=0, duration=0.5, stop_on_completion=False, sink=sink)
+    topics = open_log(path).topics()
+    assert "/camera/depth" not in topics
+    assert topics["/robot/ee"][1] == 51 and topics["/robot/joint_states"][1] == 101
+    with pytest.raises(ValueError, match="recording.topics: unknown topic '/camera/rgbd'"):
+        load_scenario_string("recording:\n  topics:\n    /camera/rgbd: {enabled: false}\n")
+
+
+def test_several_episodes_in_one_file(scenario, tmp_path):
+    path = tmp_path / "two.mcap"
+    loop = build_closed_loop(scenario, "random", record=True)
+    with McapSink(path, scenario) as sink:
+        run_episode(loop, seed=1, duration=0.3, sink=sink)
+        run_episode(loop, seed=2, duration=0.2, sink=sink)
+    log = open_log(path)
+    first, second = log.episodes()
+    assert (first.seed, second.seed) == (1, 2) and second.start_ns > first.end_ns
+    assert len(log.load_episode(0)["action"]) == 6 and len(log.load_episode(1)["action"]) == 4
+    with pytest.raises(LogError, match="no episode 2"):
+        log.load_episode(2)

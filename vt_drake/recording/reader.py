@@ -1,0 +1,288 @@
+"""Reading vt_drake MCAP logs: episodes, time ranges, and arrays aligned on policy steps.
+
+``open_log(path)`` validates the file and returns an ``McapLog``. A file cut
+off mid-write (a killed process) is read through the recovery path: every
+complete chunk is kept and a ``RecoveredLogWarning`` says how much. A file
+that is not MCAP, not a vt_drake log, or corrupt raises ``LogError`` naming
+the file and what is wrong.
+"""
+
+import dataclasses
+import json
+import warnings
+from pathlib import Path
+
+import numpy as np
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
+from mcap.exceptions import McapError
+from mcap.reader import make_reader
+from mcap.records import Channel, Chunk, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
+
+from vt_drake.scenario import Scenario, load_scenario_string
+
+MAGIC = b"\x89MCAP0\r\n"
+NS = 1_000_000_000
+
+
+class LogError(RuntimeError):
+    """A log that cannot be read; the message names the file and the problem."""
+
+
+class RecoveredLogWarning(UserWarning):
+    """A truncated log was read up to its last complete chunk."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Episode:
+    index: int
+    seed: int
+    start_ns: int
+    end_ns: int
+    info: dict  # the episode's metadata record (outcome, steps, ...)
+
+
+_IMAGE_DTYPES = {"rgb8": (np.uint8, 3), "32FC1": (np.float32, None), "16UC1": (np.int16, None)}
+
+
+def decode(schema_name: str, data: bytes):
+    """A message as Python values: images as numpy arrays, transforms as dicts, JSON as dicts."""
+    if schema_name == "foxglove.RawImage":
+        image = RawImage.FromString(data)
+        dtype, channels = _IMAGE_DTYPES[image.encoding]
+        shape = (image.height, image.width) + ((channels,) if channels else ())
+        return np.frombuffer(image.data, dtype=dtype).reshape(shape)
+    if schema_name == "foxglove.FrameTransforms":
+        message = FrameTransforms.FromString(data)
+        return {
+            t.child_frame_id: [t.translation.x, t.translation.y, t.translation.z]
+            + [t.rotation.w, t.rotation.x, t.rotation.y, t.rotation.z]
+            for t in message.transforms
+        }
+    return json.loads(data)
+
+
+class McapLog:
+    """One log file. Use ``open_log``."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+        self.recovered = None  # (messages, bytes read, file size) when read through recovery
+        self._messages = None  # in-memory (topic, schema, log_time, data) after recovery
+        try:
+            with open(self.path, "rb") as f:
+                if f.read(len(MAGIC)) != MAGIC:
+                    raise LogError(f"{self.path}: not an MCAP file (the first bytes are not the MCAP magic)")
+        except FileNotFoundError:
+            raise LogError(f"{self.path}: no such file") from None
+        try:
+            with open(self.path, "rb") as f:
+                reader = make_reader(f)
+                self._summary = reader.get_summary()
+                self.metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+            if self._summary is None:
+                raise McapError("no summary section")
+        except (McapError, EOFError, OSError, ValueError, KeyError) as e:
+            self._recover(e)
+        if "vt_drake" not in self.metadata:
+            raise LogError(f"{self.path}: an MCAP file, but not a vt_drake log (no 'vt_drake' metadata record)")
+
+    def _recover(self, cause: Exception) -> None:
+        size = self.path.stat().st_size
+        schemas, channels, messages, metadata = {}, {}, [], {}
+        offset = 0
+        with open(self.path, "rb") as f:
+            stream = StreamReader(f, emit_chunks=True)
+            try:
+                for record in stream.records:
+                    offset = f.tell()
+                    inner = breakup_chunk(record, validate_crc=True) if isinstance(record, Chunk) else [record]
+                    for r in inner:
+                        if isinstance(r, Schema):
+                            schemas[r.id] = r.name
+                        elif isinstance(r, Channel):
+                            channels[r.id] = (r.topic, r.schema_id)
+                        elif isinstance(r, Message):
+                            topic, schema_id = channels[r.channel_id]
+                            messages.append((topic, schemas.get(schema_id, ""), r.log_time, r.data))
+                        elif isinstance(r, Metadata):
+                            metadata[r.name] = dict(r.metadata)
+            except Exception as e:  # the truncated or damaged tail ends the recovery
+                stop = e
+            else:
+                stop = None
+        if not messages and not metadata:
+            raise LogError(f"{self.path}: unreadable MCAP ({cause}); nothing could be recovered") from None
+        messages.sort(key=lambda m: m[2])
+        self._messages, self.metadata, self._summary = messages, metadata, None
+        self.recovered = (len(messages), offset, size)
+        warnings.warn(
+            f"{self.path}: incomplete MCAP ({cause}; stopped at byte {offset} of {size}"
+            f"{': ' + str(stop) if stop else ''}); recovered {len(messages)} messages "
+            f"from the complete chunks, up to t={messages[-1][2] / NS:.3f} s"
+            if messages
+            else "",
+            RecoveredLogWarning,
+            stacklevel=3,
+        )
+
+    # --- what the file holds -------------------------------------------------------------
+    @property
+    def scenario(self) -> Scenario:
+        return load_scenario_string(self.metadata["vt_drake"]["scenario"])
+
+    def topics(self) -> dict[str, tuple[str, int]]:
+        """Topic -> (schema name, message count)."""
+        if self._summary is None:
+            counts = {}
+            for topic, schema, _, _ in self._messages:
+                counts[topic] = (schema, counts.get(topic, (schema, 0))[1] + 1)
+            return counts
+        s = self._summary
+        return {
+            ch.topic: (
+                s.schemas[ch.schema_id].name if ch.schema_id in s.schemas else "",
+                s.statistics.channel_message_counts.get(cid, 0),
+            )
+            for cid, ch in s.channels.items()
+        }
+
+    def time_range(self) -> tuple[int, int]:
+        if self._summary is None:
+            return self._messages[0][2], self._messages[-1][2]
+        return self._summary.statistics.message_start_time, self._summary.statistics.message_end_time
+
+    def episodes(self) -> list[Episode]:
+        found = []
+        for name, record in self.metadata.items():
+            if name.startswith("episode."):
+                found.append(
+                    Episode(
+                        int(record["index"]),
+                        int(record["seed"]),
+                        int(record["start_ns"]),
+                        int(record["end_ns"]),
+                        record,
+                    )
+                )
+        if not found:  # recovered before any episode was closed: one episode over everything
+            start, end = self.time_range()
+            found.append(Episode(0, int(self.metadata["vt_drake"].get("seed", 0)), start, end, {"outcome": "unknown"}))
+        return sorted(found, key=lambda e: e.index)
+
+    # --- messages ----------------------------------------------------------------------------
+    def raw_messages(self, topics=None, start_ns=None, end_ns=None):
+        """(topic, schema name, log_time ns, bytes) in time order, reading only the chunks in range."""
+        topics = [topics] if isinstance(topics, str) else topics
+        if self._summary is None:
+            for message in self._messages:
+                if (
+                    (topics is None or message[0] in topics)
+                    and (start_ns is None or message[2] >= start_ns)
+                    and (end_ns is None or message[2] <= end_ns)
+                ):
+                    yield message
+            return
+        try:
+            with open(self.path, "rb") as f:
+                messages = make_reader(f).iter_messages(topics, starting_at=start_ns, ending_at=end_ns)
+                for schema, channel, message in messages:
+                    yield channel.topic, schema.name if schema else "", message.log_time, message.data
+        except Exception as e:  # mcap, zstd and protobuf errors alike: name the file
+            raise LogError(f"{self.path}: corrupt MCAP data ({type(e).__name__}: {e})") from None
+
+    def messages(self, topics=None, start_ns=None, end_ns=None):
+        """(topic, log_time ns, decoded value) in time order."""
+        for topic, schema, time_ns, data in self.raw_messages(topics, start_ns, end_ns):
+            try:
+                yield topic, time_ns, decode(schema, data)
+            except Exception as e:
+                raise LogError(
+                    f"{self.path}: message on {topic} at t={time_ns / NS:.6f} s does not decode ({e})"
+                ) from None
+
+    # --- training view -----------------------------------------------------------------------
+    def load_episode(self, index: int = 0) -> dict[str, np.ndarray]:
+        """One episode as arrays aligned on its policy steps k = 0..N-1 (t_k = k · policy period).
+
+        image (N,H,W,3) uint8, depth (N,H,W) float32 m, label (N,H,W) int16 body ids:
+        the camera at t_k. ft (N,W,6): the F/T window the policy saw at t_k (samples
+        t_k − W·period ... t_k − period). proprio (N,13): p_WE, quaternion R_WE, v_WE, ω_WE at
+        t_k. joints (N,14). action (N,3): decided at t_k. reward (N,), stage (N,): after the
+        action, at t_k+1. body_poses (N,B,7) with body_names (B,): /tf at t_k. time (N,) s.
+        """
+        episodes = {e.index: e for e in self.episodes()}
+        if index not in episodes:
+            raise LogError(f"{self.path}: no episode {index}; episodes are {sorted(episodes)}")
+        episode = episodes[index]
+        scenario = self.scenario
+        period_ns = round(scenario.control.policy_period * NS)
+        ft_period_ns = round(scenario.ft.period * NS)
+        window = scenario.ft.window
+        by_topic = {}
+        wanted_200hz = {"/robot/ee", "/robot/joint_states"}
+        for topic, schema, time_ns, data in self.raw_messages(start_ns=episode.start_ns, end_ns=episode.end_ns):
+            rel = time_ns - episode.start_ns
+            if topic in wanted_200hz and rel % period_ns:
+                continue  # only the policy steps are needed
+            if topic in {"/control/desired", "/control/torque"}:
+                continue
+            by_topic.setdefault(topic, {})[rel] = (schema, data)
+        actions = by_topic.get("/policy/action", {})
+        rewards = by_topic.get("/task/reward", {})
+        steps = [t for t in sorted(actions) if t + period_ns in rewards]
+        if not steps:
+            raise LogError(f"{self.path}: episode {index} has no complete policy step")
+
+        def at(topic, t):
+            try:
+                schema, data = by_topic[topic][t]
+            except KeyError:
+                raise LogError(f"{self.path}: episode {index}: no {topic} message at t={t / NS:.3f} s") from None
+            return decode(schema, data)
+
+        ft_samples = by_topic.get("/ft/wrench", {})
+        zero = {"force": [0.0] * 3, "torque": [0.0] * 3}
+
+        def ft_window(t):
+            rows = []
+            for j in range(window, 0, -1):
+                s = t - j * ft_period_ns
+                sample = decode("", ft_samples[s][1]) if s in ft_samples else zero  # before t=0: zeros
+                rows.append(sample["force"] + sample["torque"])
+            return rows
+
+        out = {"time": np.array(steps, dtype=float) / NS}
+        if "/camera/rgb" in by_topic:
+            out["image"] = np.stack([at("/camera/rgb", t) for t in steps])
+        if "/camera/depth" in by_topic:
+            out["depth"] = np.stack([at("/camera/depth", t) for t in steps])
+        if "/camera/label" in by_topic:
+            out["label"] = np.stack([at("/camera/label", t) for t in steps])
+        if ft_samples:
+            out["ft"] = np.array([ft_window(t) for t in steps])
+        if "/robot/ee" in by_topic:
+            ee = [at("/robot/ee", t) for t in steps]
+            out["proprio"] = np.array(
+                [e["position"] + e["orientation"] + e["linear_velocity"] + e["angular_velocity"] for e in ee]
+            )
+        if "/robot/joint_states" in by_topic:
+            out["joints"] = np.array(
+                [(lambda j: j["position"] + j["velocity"])(at("/robot/joint_states", t)) for t in steps]
+            )
+        out["action"] = np.array([at("/policy/action", t)["delta"] for t in steps])
+        out["reward"] = np.array([at("/task/reward", t + period_ns)["reward"] for t in steps])
+        if "/task/stage" in by_topic:
+            out["stage"] = np.array([at("/task/stage", t + period_ns)["stage"] for t in steps], dtype=np.int64)
+        if "/tf" in by_topic:
+            frames = [at("/tf", t) for t in steps]
+            names = sorted(frames[0])
+            out["body_names"] = np.array(names)
+            out["body_poses"] = np.array([[f[n] for n in names] for f in frames])
+        return out
+
+
+def open_log(path) -> McapLog:
+    """Opens and validates a vt_drake log (see the module docstring)."""
+    return McapLog(Path(path))

@@ -1,0 +1,263 @@
+"""McapRecorder: publishes the station's streams to an MCAP file (see topics.py)."""
+
+import contextlib
+import importlib.metadata
+import platform
+import subprocess
+from pathlib import Path
+
+import numpy as np
+from mcap.writer import CompressionType, Writer
+from pydrake.systems.framework import LeafSystem, PortDataType
+
+from vt_drake.recording.topics import (
+    IMAGE_ENCODINGS,
+    PROTOBUF_CLASSES,
+    TOPIC_BY_NAME,
+    TOPICS,
+    encode_image,
+    encode_json,
+    encode_transforms,
+    file_descriptor_set,
+    json_payload,
+)
+from vt_drake.scenario import Scenario, dump_scenario
+
+NS = 1_000_000_000
+EPISODE_GAP_NS = NS  # between episodes sharing one file
+
+
+def topic_rates(scenario: Scenario) -> dict[str, float]:
+    """Enabled topics and their rates (Hz) after the scenario's ``recording.topics`` overrides."""
+    rates = {}
+    for topic in TOPICS:
+        override = scenario.recording.topics.get(topic.name)
+        if override is not None and not override.enabled:
+            continue
+        rates[topic.name] = override.rate if override is not None and override.rate > 0 else topic.rate
+    if "/ft/wrench" in rates and (scenario.ft.period * rates["/ft/wrench"] > 1 + 1e-9):
+        raise ValueError("recording.topics['/ft/wrench'].rate: above the F/T rate 1/ft.period")
+    if "/policy/action" in rates and abs(rates["/policy/action"] * scenario.control.policy_period - 1) > 1e-9:
+        raise ValueError("recording.topics['/policy/action'].rate: actions are recorded once per policy step")
+    return rates
+
+
+class McapSink:
+    """The open file a McapRecorder writes into, episode by episode.
+
+    Not state of the simulation: it is where publish events send their
+    messages. ``begin_episode`` shifts the log time of the next episode so
+    that several episodes can share a file in time order.
+    """
+
+    def __init__(self, path: Path, scenario: Scenario, overwrite: bool = False, chunk_size: int = 1 << 20):
+        path = Path(path)
+        if path.exists() and not overwrite:
+            raise FileExistsError(f"{path}: exists; pass overwrite=True (--overwrite) to replace it")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.path = path
+        self._file = open(path, "wb")  # noqa: SIM115 (closed by close())
+        self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._writer.start(profile="", library="vt_drake")
+        self._channels = {}
+        self.time_offset_ns = 0
+        self._episodes = 0
+        self._episode_start = None
+        self._last_time_ns = 0
+        self._writer.add_metadata("vt_drake", run_metadata(scenario))
+        enabled = topic_rates(scenario)
+        for topic in (t for t in TOPICS if t.name in enabled):
+            if topic.json_schema is None:
+                schema = self._writer.register_schema(
+                    topic.schema_name, "protobuf", file_descriptor_set(PROTOBUF_CLASSES[topic.schema_name])
+                )
+                encoding = "protobuf"
+            else:
+                schema = self._writer.register_schema(topic.schema_name, "jsonschema", encode_json(topic.json_schema))
+                encoding = "json"
+            self._channels[topic.name] = self._writer.register_channel(topic.name, encoding, schema)
+
+    def write(self, topic: str, time_ns: int, data: bytes) -> None:
+        log_time = self.time_offset_ns + time_ns
+        self._last_time_ns = max(self._last_time_ns, log_time)
+        self._writer.add_message(self._channels[topic], log_time=log_time, data=data, publish_time=log_time)
+
+    def begin_episode(self, seed: int) -> None:
+        if self._episode_start is not None:
+            raise RuntimeError("begin_episode: the previous episode was not ended")
+        self.time_offset_ns = self._last_time_ns + EPISODE_GAP_NS if self._episodes else 0
+        self._episode_start = (self.time_offset_ns, seed)
+
+    def end_episode(self, **outcome) -> None:
+        start, seed = self._episode_start
+        record = {"index": str(self._episodes), "seed": str(seed), "start_ns": str(start)}
+        record["end_ns"] = str(self._last_time_ns)
+        record.update({k: str(v) for k, v in outcome.items()})
+        self._writer.add_metadata(f"episode.{self._episodes}", record)
+        self._episodes += 1
+        self._episode_start = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self) -> None:
+        """Finalises the file (summary, indexes); safe to call twice."""
+        if self._file.closed:
+            return
+        if self._episode_start is not None:
+            self.end_episode(outcome="interrupted")
+        self._writer.finish()
+        self._file.close()
+
+
+def run_metadata(scenario: Scenario) -> dict[str, str]:
+    """Resolved scenario, seed, package versions and git commit, as MCAP metadata."""
+    versions = {}
+    for package in ("drake", "torch", "numpy", "mcap", "opencv-python-headless", "vt_drake"):
+        with contextlib.suppress(importlib.metadata.PackageNotFoundError):
+            versions[f"version.{package}"] = importlib.metadata.version(package)
+    commit = subprocess.run(
+        ["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=Path(__file__).parent, check=False
+    ).stdout.strip()
+    return {
+        "scenario": dump_scenario(scenario),
+        "seed": str(scenario.random_seed),
+        "python": platform.python_version(),
+        "git_commit": commit or "unknown",
+        **versions,
+    }
+
+
+class McapRecorder(LeafSystem):
+    """Publish-only system: each enabled topic is a periodic publish event.
+
+    Input ports are named after the closed-loop outputs they record (see
+    ``topics.TOPICS``); ``build_closed_loop(..., record=True)`` wires them.
+    Messages go to ``sink`` (an ``McapSink``) when one is attached; the
+    system has no state. Image ports are only evaluated (rendered) on their
+    own topic's events. ``/ft/wrench`` is written from the F/T window every
+    ``batch`` samples (fewer than the window holds), each sample stamped
+    with its own time, so no sample is missed or duplicated.
+
+    | port                 | dir | size / type          | units          | frame |
+    |----------------------|-----|----------------------|----------------|-------|
+    | camera.rgb/.depth/.label | in | images            | 0-255, m, ids  | camera |
+    | ft.window            | in  | 6·W                  | N, N·m         | S     |
+    | robot.joint_state    | in  | 14                   | rad, rad/s     | joints |
+    | robot.ee_pose / ee_velocity | in | 7 / 6          | m, quat / m/s, rad/s | W |
+    | control.desired_state / control.torque | in | 9 / 7 | m, m/s, m/s² / N·m | W / joints |
+    | policy.action        | in  | 3                    | m              | W     |
+    | task.reward / stage / peg_in_hole | in | 1 / 1 / 7 | —, code, m+quat | H |
+    | plant.body_poses     | in  | abstract             | m              | W     |
+    """
+
+    def __init__(self, ports: dict, scenario: Scenario, body_names: dict[int, str]):
+        """``ports``: output port by name, for every port the enabled topics read."""
+        super().__init__()
+        self.sink = None
+        self._rates = topic_rates(scenario)
+        self._body_names = dict(body_names)
+        self._policy_period = scenario.control.policy_period
+        self._ft_period = scenario.ft.period
+        self._ft_window = scenario.ft.window
+        self._inputs = {}
+        self._events = {}  # topic -> (period, handler)
+        for topic in TOPICS:
+            if topic.name not in self._rates:
+                continue
+            for port_name in topic.ports:
+                if port_name in self._inputs:
+                    continue
+                source = ports[port_name]
+                if source.get_data_type() == PortDataType.kVectorValued:
+                    self._inputs[port_name] = self.DeclareVectorInputPort(port_name, source.size())
+                else:
+                    self._inputs[port_name] = self.DeclareAbstractInputPort(port_name, source.Allocate())
+            period, offset, handler = self._schedule(topic.name, 1.0 / self._rates[topic.name])
+            self._events[topic.name] = (period, handler)
+            self.DeclarePeriodicPublishEvent(period, offset, handler)
+
+    def _schedule(self, topic: str, period: float):
+        if topic == "/ft/wrench":
+            # Batches of samples, read before the window has rolled over.
+            decimation = max(1, round(period / self._ft_period))
+            self._ft_decimation = decimation
+            self._ft_batch = decimation * max(1, (self._ft_window - 1) // decimation)
+            # Offsets stay 0: Drake can skip a periodic event whose offset makes its
+            # times land a rounding error away from the 1 ms plant steps.
+            return self._ft_batch * self._ft_period, 0.0, self._publish_wrench
+        if topic == "/policy/action":
+            return period, 0.0, self._publish_action
+        return period, 0.0, lambda context: self._publish(topic, context)
+
+    def _value(self, port_name, context):
+        return self._inputs[port_name].Eval(context)
+
+    def _publish(self, topic, context, stamp_shift=0.0):
+        if self.sink is None:
+            return
+        time_ns = round((context.get_time() + stamp_shift) * NS)
+        ports = TOPIC_BY_NAME[topic].ports
+        if ports[0] in IMAGE_ENCODINGS:
+            data = encode_image(ports[0], self._value(ports[0], context), time_ns)
+        elif topic == "/tf":
+            data = encode_transforms(self._value(ports[0], context), self._body_names, time_ns)
+        else:
+            values = [self._value(p, context) for p in ports]
+            data = encode_json(json_payload(topic, values))
+        self.sink.write(topic, time_ns, data)
+
+    def _publish_action(self, context, final: bool = False):
+        """At t, the action decided at the previous policy step (the decision at t is not yet made).
+
+        ``final``: the action decided at the last policy step before t, when t lies between steps.
+        """
+        period = self._policy_period
+        steps = context.get_time() / period
+        if final:
+            if abs(steps - round(steps)) < 1e-9:
+                return  # on a step: the periodic event just wrote the previous decision
+            decided = int(np.floor(steps)) * period
+        else:
+            decided = (round(steps) - 1) * period
+        if decided >= 0:
+            self._publish("/policy/action", context, stamp_shift=decided - context.get_time())
+
+    def _publish_wrench(self, context, final: bool = False):
+        """Samples taken in [t − batch·period, t) (all since the last batch when ``final``)."""
+        if self.sink is None:
+            return
+        t = context.get_time()
+        window = self._value("ft.window", context).reshape(-1, 6)
+        period = self._ft_period
+        step_now = round(t / period)  # the window's newest row is the sample of step_now - 1
+        batch_steps = self._ft_batch
+        first = (step_now // batch_steps) * batch_steps if final else step_now - batch_steps
+        for step in range(max(first, 0), step_now):
+            if step % self._ft_decimation:
+                continue
+            row = window[len(window) - (step_now - step)]
+            payload = {"force": row[:3].tolist(), "torque": row[3:].tolist()}
+            self.sink.write("/ft/wrench", round(step * period * NS), encode_json(payload))
+
+    def flush(self, root_context) -> None:
+        """Writes what the periodic events have not yet written; call once when an episode stops.
+
+        That is: the events due exactly at the stop time that Drake had not yet
+        dispatched (k·period, in floating point, can land just after a stop
+        time t = k·period such as 0.3 s); the F/T samples since the last batch;
+        and the last policy action when the episode stopped between steps.
+        """
+        context = self.GetMyContextFromRoot(root_context)
+        t = context.get_time()
+        for period, handler in self._events.values():
+            k = round(t / period)
+            if abs(t / period - k) < 1e-9 and k * period > t:
+                handler(context)
+        if "/ft/wrench" in self._rates:
+            self._publish_wrench(context, final=True)
+        if "/policy/action" in self._rates:
+            self._publish_action(context, final=True)
