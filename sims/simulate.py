@@ -1,13 +1,16 @@
 """Run one episode of the station: ``vt-sim --scenario square --policy heuristic --seed 3``."""
 
 import argparse
+import contextlib
 import dataclasses
+import sys
 import time
 
 import cv2
 
 from vt_drake.closed_loop import build_closed_loop, run_episode
 from vt_drake.policies import POLICIES
+from vt_drake.recording.recorder import McapSink
 from vt_drake.scenario import load_scenario
 
 
@@ -20,6 +23,8 @@ def main(argv=None):
     parser.add_argument("--full", action="store_true", help="keep simulating after the insertion completes")
     parser.add_argument("--meshcat", action="store_true", help="show the scene in Meshcat (localhost only)")
     parser.add_argument("--png", help="write the camera's final RGB view to this PNG file")
+    parser.add_argument("--record", metavar="LOG.mcap", help="record every topic to this MCAP file")
+    parser.add_argument("--overwrite", action="store_true", help="let --record replace an existing file")
     args = parser.parse_args(argv)
 
     scenario = load_scenario(args.scenario)
@@ -31,16 +36,27 @@ def main(argv=None):
 
         meshcat = Meshcat(MeshcatParams(host="localhost"))
         print(f"Meshcat: {meshcat.web_url()}")
-    loop = build_closed_loop(scenario, args.policy, meshcat=meshcat)
+    loop = build_closed_loop(scenario, args.policy, meshcat=meshcat, record=bool(args.record))
+    duration = args.duration or scenario.duration
     start = time.perf_counter()
-    result = run_episode(
-        loop, scenario.random_seed, args.duration or scenario.duration, stop_on_completion=not args.full
-    )
+    with contextlib.ExitStack() as stack:
+        try:
+            sink = stack.enter_context(McapSink(args.record, scenario, args.overwrite)) if args.record else None
+        except FileExistsError as e:
+            raise SystemExit(f"vt-sim: --record {e}") from None
+        try:
+            result = run_episode(loop, scenario.random_seed, duration, stop_on_completion=not args.full, sink=sink)
+        except KeyboardInterrupt:
+            note = f"; {args.record} is finalised up to the interruption" if args.record else ""
+            print(f"vt-sim: interrupted{note}", file=sys.stderr)
+            raise SystemExit(130) from None
     wall = time.perf_counter() - start
     print(f"scenario {args.scenario}  policy {args.policy}  seed {result.seed}")
     print(f"outcome: {result.stage.name.lower()}  after {result.steps} policy steps ({result.final_time:.2f} s)")
     print(f"reward: sum {result.reward_sum:.2f}  normalised {result.normalized_reward:.3f}")
     print(f"wall time {wall:.2f} s  (real-time factor {result.final_time / wall:.2f})")
+    if args.record:
+        print(f"log: {args.record}  (inspect with: vt-mcap info {args.record})")
     if args.png:
         image = result.station_output(loop, "camera.rgb").data
         if not cv2.imwrite(args.png, cv2.cvtColor(image, cv2.COLOR_RGB2BGR)):

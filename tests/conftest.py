@@ -1,5 +1,7 @@
 import pytest
 
+from vt_drake.closed_loop import build_closed_loop, run_episode
+from vt_drake.recording.recorder import McapSink
 from vt_drake.scenario import load_scenario
 from vt_drake.station import build_station
 
@@ -12,3 +14,13 @@ def scenario():
 @pytest.fixture(scope="session")
 def station(scenario):
     return build_station(scenario)
+
+
+@pytest.fixture(scope="session")
+def recorded(scenario, tmp_path_factory):
+    """(path, EpisodeResult): 1 s of the default scenario, heuristic, seed 4, every topic recorded."""
+    path = tmp_path_factory.mktemp("logs") / "golden.mcap"
+    loop = build_closed_loop(scenario, "heuristic", record=True)
+    with McapSink(path, scenario) as sink:
+        result = run_episode(loop, seed=4, duration=1.0, stop_on_completion=False, sink=sink)
+    return path, result

@@ -15,17 +15,6 @@ from vt_drake.recording.recorder import McapSink
 from vt_drake.recording.topics import TOPICS
 from vt_drake.scenario import dump_scenario, load_scenario_string
 
-SECONDS = 1.0
-
-
-@pytest.fixture(scope="module")
-def recorded(scenario, tmp_path_factory):
-    path = tmp_path_factory.mktemp("logs") / "golden.mcap"
-    loop = build_closed_loop(scenario, "heuristic", record=True)
-    with McapSink(path, scenario) as sink:
-        result = run_episode(loop, seed=4, duration=SECONDS, stop_on_completion=False, sink=sink)
-    return path, result
-
 
 def test_topics_schemas_and_counts(recorded):
     log = open_log(recorded[0])
@@ -174,3 +163,22 @@ def test_several_episodes_in_one_file(scenario, tmp_path):
     assert len(log.load_episode(0)["action"]) == 6 and len(log.load_episode(1)["action"]) == 4
     with pytest.raises(LogError, match="no episode 2"):
         log.load_episode(2)
+
+
+def test_ctrl_c_still_finalises_the_file(scenario, tmp_path):
+    """KeyboardInterrupt raised inside the simulation (as Ctrl-C is) closes the episode and the file."""
+    from vt_drake.policies.base import PolicySystem
+
+    class Interrupted(PolicySystem):
+        def act(self, context, state):
+            if context.get_time() >= 0.2:
+                raise KeyboardInterrupt
+            return np.zeros(3)
+
+    path = tmp_path / "interrupted.mcap"
+    loop = build_closed_loop(scenario, Interrupted(0.05), record=True)
+    with pytest.raises(KeyboardInterrupt), McapSink(path, scenario) as sink:
+        run_episode(loop, seed=0, duration=1.0, sink=sink)
+    log = open_log(path)
+    assert log.recovered is None and log.episodes()[0].info["error"].startswith("KeyboardInterrupt")
+    assert log.topics()["/ft/wrench"][1] == 200  # every sample up to the interruption at 0.2 s
