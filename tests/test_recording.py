@@ -138,6 +138,7 @@ def test_topics_switch_off_and_change_rate(scenario, tmp_path):
         scenario,
         recording=load_scenario_string(
             "recording:\n  topics:\n    /camera/depth: {enabled: false}\n    /robot/ee: {rate: 100}\n"
+            "    /ft/wrench: {rate: 100}\n"
         ).recording,
     )
     path = tmp_path / "tuned.mcap"
@@ -147,6 +148,9 @@ def test_topics_switch_off_and_change_rate(scenario, tmp_path):
     topics = open_log(path).topics()
     assert "/camera/depth" not in topics
     assert topics["/robot/ee"][1] == 51 and topics["/robot/joint_states"][1] == 101
+    assert topics["/ft/wrench"][1] == 50  # every 10th sample, t = 0, 0.01, ..., 0.49
+    times = [t for _, t, _ in open_log(path).messages("/ft/wrench")]
+    assert times == [10_000_000 * i for i in range(50)]
     with pytest.raises(ValueError, match="recording.topics: unknown topic '/camera/rgbd'"):
         load_scenario_string("recording:\n  topics:\n    /camera/rgbd: {enabled: false}\n")
 

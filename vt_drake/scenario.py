@@ -19,6 +19,7 @@ from pydrake.systems.analysis import SimulatorConfig
 from pydrake.systems.sensors import CameraConfig
 
 from vt_drake.geometry import SHAPES
+from vt_drake.recording.topics import TOPIC_BY_NAME
 
 _field = dataclasses.field
 
@@ -205,8 +206,6 @@ def validate(scenario: Scenario, source: str = "<scenario>") -> Scenario:
         problems.append("ft.window must be >= 1 and ft.period > 0")
     if scenario.peg.length <= scenario.box.hole_depth:
         problems.append("peg.length must exceed box.hole_depth")
-    from vt_drake.recording.topics import TOPIC_BY_NAME
-
     for name, topic in scenario.recording.topics.items():
         if name not in TOPIC_BY_NAME:
             problems.append(f"recording.topics: unknown topic {name!r}; topics are {sorted(TOPIC_BY_NAME)}")

@@ -7,6 +7,7 @@ that is not MCAP, not a vt_drake log, or corrupt raises ``LogError`` naming
 the file and what is wrong.
 """
 
+import collections
 import dataclasses
 import json
 import warnings
@@ -83,7 +84,7 @@ class McapLog:
                 self.metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
             if self._summary is None:
                 raise McapError("no summary section")
-        except (McapError, EOFError, OSError, ValueError, KeyError) as e:
+        except Exception as e:  # a missing or damaged summary: read what the chunks hold
             self._recover(e)
         if "vt_drake" not in self.metadata:
             raise LogError(f"{self.path}: an MCAP file, but not a vt_drake log (no 'vt_drake' metadata record)")
@@ -117,12 +118,11 @@ class McapLog:
         messages.sort(key=lambda m: m[2])
         self._messages, self.metadata, self._summary = messages, metadata, None
         self.recovered = (len(messages), offset, size)
+        reached = f", up to t={messages[-1][2] / NS:.3f} s" if messages else ""
+        reason = f" ({type(stop).__name__}: {stop})" if stop else ""
         warnings.warn(
-            f"{self.path}: incomplete MCAP ({cause}; stopped at byte {offset} of {size}"
-            f"{': ' + str(stop) if stop else ''}); recovered {len(messages)} messages "
-            f"from the complete chunks, up to t={messages[-1][2] / NS:.3f} s"
-            if messages
-            else "",
+            f"{self.path}: incomplete MCAP ({cause}); read {offset} of {size} bytes{reason}; "
+            f"recovered {len(messages)} messages from the complete chunks{reached}",
             RecoveredLogWarning,
             stacklevel=3,
         )
@@ -135,10 +135,8 @@ class McapLog:
     def topics(self) -> dict[str, tuple[str, int]]:
         """Topic -> (schema name, message count)."""
         if self._summary is None:
-            counts = {}
-            for topic, schema, _, _ in self._messages:
-                counts[topic] = (schema, counts.get(topic, (schema, 0))[1] + 1)
-            return counts
+            counts = collections.Counter((topic, schema) for topic, schema, _, _ in self._messages)
+            return {topic: (schema, n) for (topic, schema), n in counts.items()}
         s = self._summary
         return {
             ch.topic: (
@@ -268,9 +266,8 @@ class McapLog:
                 [e["position"] + e["orientation"] + e["linear_velocity"] + e["angular_velocity"] for e in ee]
             )
         if "/robot/joint_states" in by_topic:
-            out["joints"] = np.array(
-                [(lambda j: j["position"] + j["velocity"])(at("/robot/joint_states", t)) for t in steps]
-            )
+            joints = [at("/robot/joint_states", t) for t in steps]
+            out["joints"] = np.array([j["position"] + j["velocity"] for j in joints])
         out["action"] = np.array([at("/policy/action", t)["delta"] for t in steps])
         out["reward"] = np.array([at("/task/reward", t + period_ns)["reward"] for t in steps])
         if "/task/stage" in by_topic:

@@ -163,6 +163,10 @@ class McapRecorder(LeafSystem):
         self._policy_period = scenario.control.policy_period
         self._ft_period = scenario.ft.period
         self._ft_window = scenario.ft.window
+        # /ft/wrench: every `decimation`-th sample, written in batches of `batch` samples,
+        # read before the window (of `ft.window` samples) has rolled over.
+        self._ft_decimation = max(1, round(1.0 / (self._rates.get("/ft/wrench", 1.0) * self._ft_period)))
+        self._ft_batch = self._ft_decimation * max(1, (self._ft_window - 1) // self._ft_decimation)
         self._inputs = {}
         self._events = {}  # topic -> (period, handler)
         for topic in TOPICS:
@@ -182,10 +186,6 @@ class McapRecorder(LeafSystem):
 
     def _schedule(self, topic: str, period: float):
         if topic == "/ft/wrench":
-            # Batches of samples, read before the window has rolled over.
-            decimation = max(1, round(period / self._ft_period))
-            self._ft_decimation = decimation
-            self._ft_batch = decimation * max(1, (self._ft_window - 1) // decimation)
             # Offsets stay 0: Drake can skip a periodic event whose offset makes its
             # times land a rounding error away from the 1 ms plant steps.
             return self._ft_batch * self._ft_period, 0.0, self._publish_wrench
