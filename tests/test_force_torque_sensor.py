@@ -62,6 +62,7 @@ def test_free_space_reads_zero(scenario):
     assert np.linalg.norm(wrench[:3]) < 0.05  # N
     assert np.linalg.norm(wrench[3:]) < 0.005  # N·m
     assert result.station_output(loop, "task.stage")[0] == 0  # never touched
+    assert result.station_output(loop, "task.contact")[0] == 0
 
 
 def test_pressing_on_the_box_reads_the_commanded_force(scenario):
@@ -83,3 +84,4 @@ def test_pressing_on_the_box_reads_the_commanded_force(scenario):
     np.testing.assert_allclose(measured_S, expected_S, atol=0.02 * np.linalg.norm(expected_S))
     assert measured_S[2] < -20.0  # the tip is pushed back along -z of S
     assert station.GetOutputPort("task.stage").Eval(station_context)[0] == 1  # touched
+    assert station.GetOutputPort("task.contact").Eval(station_context)[0] == 1

@@ -24,7 +24,7 @@ def test_topics_schemas_and_counts(recorded):
     counts = {name: count for name, (_, count) in topics.items()}
     for name in ["/camera/rgb", "/camera/depth", "/camera/label", "/task/reward", "/task/stage", "/tf"]:
         assert counts[name] == 21  # t = 0, 0.05, ..., 1.0
-    for name in ["/robot/joint_states", "/robot/ee", "/control/desired", "/control/torque"]:
+    for name in ["/robot/joint_states", "/robot/ee", "/control/desired", "/control/torque", "/task/contact"]:
         assert counts[name] == 201
     assert counts["/ft/wrench"] == 1000  # every 1 kHz sample, t = 0 ... 0.999 s
     assert counts["/policy/action"] == 20  # decided at t = 0 ... 0.95 s

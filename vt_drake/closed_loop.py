@@ -128,6 +128,7 @@ def run_episode(
         if loop.recorder is None:
             raise ValueError("run_episode: a sink needs a loop built with record=True")
         loop.recorder.sink = sink
+        sink.describe_bodies(loop.recorder.body_names)
         sink.begin_episode(seed)
     try:
         simulator.Initialize()

@@ -208,7 +208,10 @@ class McapLog:
         the camera at t_k. ft (N,W,6): the F/T window the policy saw at t_k (samples
         t_k − W·period ... t_k − period). proprio (N,13): p_WE, quaternion R_WE, v_WE, ω_WE at
         t_k. joints (N,14). action (N,3): decided at t_k. reward (N,), stage (N,): after the
-        action, at t_k+1. body_poses (N,B,7) with body_names (B,): /tf at t_k. time (N,) s.
+        action, at t_k+1. ft_next (N,S,6): the F/T samples during the step, [t_k, t_k+1).
+        contact_next (N,) bool: the peg touched anything in (t_k, t_k+1] (ground truth, 200 Hz).
+        body_poses (N,B,7) with body_names (B,) and body_ids (B,) (their render label ids):
+        /tf at t_k. time (N,) s.
         """
         episodes = {e.index: e for e in self.episodes()}
         if index not in episodes:
@@ -220,8 +223,12 @@ class McapLog:
         window = scenario.ft.window
         by_topic = {}
         wanted_200hz = {"/robot/ee", "/robot/joint_states"}
+        contact = []  # (relative time, contact) of every /task/contact sample
         for topic, schema, time_ns, data in self.raw_messages(start_ns=episode.start_ns, end_ns=episode.end_ns):
             rel = time_ns - episode.start_ns
+            if topic == "/task/contact":
+                contact.append((rel, decode(schema, data)["contact"]))
+                continue
             if topic in wanted_200hz and rel % period_ns:
                 continue  # only the policy steps are needed
             if topic in {"/control/desired", "/control/torque"}:
@@ -243,13 +250,17 @@ class McapLog:
         ft_samples = by_topic.get("/ft/wrench", {})
         zero = {"force": [0.0] * 3, "torque": [0.0] * 3}
 
-        def ft_window(t):
+        def ft_rows(times):
             rows = []
-            for j in range(window, 0, -1):
-                s = t - j * ft_period_ns
+            for s in times:
                 sample = decode("", ft_samples[s][1]) if s in ft_samples else zero  # before t=0: zeros
                 rows.append(sample["force"] + sample["torque"])
             return rows
+
+        def ft_window(t):
+            return ft_rows(t - j * ft_period_ns for j in range(window, 0, -1))
+
+        per_step = period_ns // ft_period_ns
 
         out = {"time": np.array(steps, dtype=float) / NS}
         if "/camera/rgb" in by_topic:
@@ -260,6 +271,10 @@ class McapLog:
             out["label"] = np.stack([at("/camera/label", t) for t in steps])
         if ft_samples:
             out["ft"] = np.array([ft_window(t) for t in steps])
+            out["ft_next"] = np.array([ft_rows(t + j * ft_period_ns for j in range(per_step)) for t in steps])
+        if contact:
+            times, values = np.array([c[0] for c in contact]), np.array([c[1] for c in contact])
+            out["contact_next"] = np.array([values[(times > t) & (times <= t + period_ns)].any() for t in steps])
         if "/robot/ee" in by_topic:
             ee = [at("/robot/ee", t) for t in steps]
             out["proprio"] = np.array(
@@ -276,6 +291,8 @@ class McapLog:
             frames = [at("/tf", t) for t in steps]
             names = sorted(frames[0])
             out["body_names"] = np.array(names)
+            ids = self.metadata.get("bodies", {})
+            out["body_ids"] = np.array([int(ids.get(n, -1)) for n in names])
             out["body_poses"] = np.array([[f[n] for n in names] for f in frames])
         return out
 

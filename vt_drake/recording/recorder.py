@@ -63,6 +63,7 @@ class McapSink:
         self.time_offset_ns = 0
         self._episodes = 0
         self._episode_start = None
+        self._bodies_described = False
         self._last_time_ns = 0
         self._writer.add_metadata("vt_drake", run_metadata(scenario))
         enabled = topic_rates(scenario)
@@ -81,6 +82,12 @@ class McapSink:
         log_time = self.time_offset_ns + time_ns
         self._last_time_ns = max(self._last_time_ns, log_time)
         self._writer.add_message(self._channels[topic], log_time=log_time, data=data, publish_time=log_time)
+
+    def describe_bodies(self, body_names: dict[int, str]) -> None:
+        """Writes, once, which body index (= render label id) each /tf frame name is."""
+        if not self._bodies_described:
+            self._writer.add_metadata("bodies", {name: str(index) for index, name in body_names.items()})
+            self._bodies_described = True
 
     def begin_episode(self, seed: int) -> None:
         if self._episode_start is not None:
@@ -159,7 +166,7 @@ class McapRecorder(LeafSystem):
         super().__init__()
         self.sink = None
         self._rates = topic_rates(scenario)
-        self._body_names = dict(body_names)
+        self.body_names = dict(body_names)
         self._policy_period = scenario.control.policy_period
         self._ft_period = scenario.ft.period
         self._ft_window = scenario.ft.window
@@ -204,7 +211,7 @@ class McapRecorder(LeafSystem):
         if ports[0] in IMAGE_ENCODINGS:
             data = encode_image(ports[0], self._value(ports[0], context), time_ns)
         elif topic == "/tf":
-            data = encode_transforms(self._value(ports[0], context), self._body_names, time_ns)
+            data = encode_transforms(self._value(ports[0], context), self.body_names, time_ns)
         else:
             values = [self._value(p, context) for p in ports]
             data = encode_json(json_payload(topic, values))

@@ -132,6 +132,13 @@ TOPICS = (
             orientation=_vector(4, "quaternion w x y z, R_HE"),
         ),
     ),
+    Topic(
+        "/task/contact",
+        ("task.contact",),
+        200.0,
+        "vt_drake.Contact",
+        _object("Ground truth: the peg touches anything (plant contact results)", contact={"type": "boolean"}),
+    ),
     Topic("/tf", ("plant.body_poses",), 20.0, "foxglove.FrameTransforms"),
 )
 TOPIC_BY_NAME = {t.name: t for t in TOPICS}
@@ -215,6 +222,8 @@ def json_payload(topic: str, values) -> dict:
     if topic == "/task/stage":
         stage = int(values[0][0])
         return {"stage": stage, "name": STAGE_NAMES[stage]}
+    if topic == "/task/contact":
+        return {"contact": bool(values[0][0])}
     if topic == "/task/peg_in_hole":
         x = values[0]
         return {"position": x[:3].tolist(), "orientation": x[3:].tolist()}

@@ -68,6 +68,7 @@ class TaskReward(LeafSystem):
     | reward          | out | 1    | — (staged_reward)                | —     |
     | stage           | out | 1    | Stage code 0..3                  | —     |
     | peg_in_hole     | out | 7    | m, quaternion wxyz (p_HE, R_HE)  | H     |
+    | contact         | out | 1    | 1 if the peg touches anything (ground truth) | — |
     """
 
     def __init__(
@@ -99,24 +100,35 @@ class TaskReward(LeafSystem):
         self.DeclareVectorOutputPort("reward", 1, self._calc_reward)
         self.DeclareStateOutputPort("stage", self._stage)
         self.DeclareVectorOutputPort("peg_in_hole", 7, self._calc_peg_in_hole)
+        self.DeclareVectorOutputPort(
+            "contact", 1, lambda context, output: output.SetAtIndex(0, float(self.peg_contacts(context)[1]))
+        )
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update_stage)
 
     def X_HE(self, context):
         poses = self._poses.Eval(context)
         return (poses[self._box_body] @ self._X_BH).inverse() @ poses[self._peg_body] @ self._X_PE
 
-    def touching(self, context) -> bool:
+    def peg_contacts(self, context) -> tuple[bool, bool]:
+        """(the peg touches the box, the peg touches anything), from the contact results."""
         results = self._contacts.Eval(context)
+        with_box = with_any = False
         for i in range(results.num_hydroelastic_contacts()):
             surface = results.hydroelastic_contact_info(i).contact_surface()
             ids = {surface.id_M(), surface.id_N()}
-            if ids & self._peg_geometries and ids & self._box_geometries:
-                return True
+            if ids & self._peg_geometries:
+                with_any = True
+                with_box |= bool(ids & self._box_geometries)
         for i in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(i)
-            if (int(info.bodyA_index()), int(info.bodyB_index())) in self._pair_bodies:
-                return True
-        return False
+            bodies = (int(info.bodyA_index()), int(info.bodyB_index()))
+            if self._peg_body in bodies:
+                with_any = True
+                with_box |= bodies in self._pair_bodies
+        return with_box, with_any
+
+    def touching(self, context) -> bool:
+        return self.peg_contacts(context)[0]
 
     def _calc_reward(self, context, output):
         output.SetAtIndex(0, staged_reward(self.X_HE(context).translation(), self._hole_depth, self._config))
