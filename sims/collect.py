@@ -1,0 +1,43 @@
+"""Collect the self-supervised dataset: ``vt-collect --out logs/dataset --states 100000``.
+
+Episodes mix a random policy and the contact-making heuristic over the five
+peg shapes (see vt_drake/dataset/collect.py); one MCAP file per episode and a
+manifest. Rerun the same command to resume an interrupted collection.
+"""
+
+import argparse
+
+from vt_drake.dataset.collect import collect
+from vt_drake.geometry import SHAPES
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", default="logs/dataset")
+    target = parser.add_mutually_exclusive_group(required=True)
+    target.add_argument("--episodes", type=int)
+    target.add_argument("--states", type=int, help="policy steps (the paper: 100000)")
+    parser.add_argument("--workers", type=int, help="processes (default: one per core)")
+    parser.add_argument("--seed", type=int, default=0, help="collection seed")
+    parser.add_argument("--shapes", nargs="+", default=list(SHAPES), choices=SHAPES)
+    parser.add_argument("--random-share", type=float, default=0.5, help="share of random-policy episodes")
+    parser.add_argument("--max-steps", type=int, default=500)
+    args = parser.parse_args(argv)
+    rows = collect(
+        args.out,
+        args.episodes,
+        args.states,
+        args.workers,
+        args.seed,
+        args.shapes,
+        args.random_share,
+        max_steps=args.max_steps,
+    )
+    outcomes = {}
+    for row in rows:
+        outcomes[row["outcome"]] = outcomes.get(row["outcome"], 0) + 1
+    print(f"{len(rows)} episodes, {sum(r['steps'] for r in rows)} states in {args.out}: {outcomes}")
+
+
+if __name__ == "__main__":
+    main()
