@@ -24,3 +24,13 @@ def recorded(scenario, tmp_path_factory):
     with McapSink(path, scenario) as sink:
         result = run_episode(loop, seed=4, duration=1.0, stop_on_completion=False, sink=sink)
     return path, result
+
+
+@pytest.fixture(scope="session")
+def collection(tmp_path_factory):
+    """A small vt-collect folder: 4 episodes (random and heuristic) of at most 16 steps."""
+    from vt_drake.dataset.collect import collect
+
+    folder = tmp_path_factory.mktemp("collection")
+    collect(folder, episodes=4, workers=2, shapes=["square", "triangular"], max_steps=16, progress=False)
+    return folder

@@ -1,0 +1,216 @@
+"""The training view: a one-time cache of a collection, split by episode, and a torch Dataset.
+
+``build_cache(collection)`` turns the MCAP logs listed in the manifest into
+numpy memory maps (one file per field, ``cache/``), with the labels already
+computed, and stamps the cache with a version (format, label constants, and
+the size and time of every source log); a stale cache is rebuilt. The split
+is by episode, seeded, disjoint (train / val / test), and saved with it.
+
+``MultimodalDataset(collection, split)`` returns, per sample (policy step t
+of an episode, t+1 inside it): image (3,128,128) float in [0,1], ft (32,6)
+normalised with the training split's per-channel mean and std, proprio (13,)
+[p_WE, quaternion, v_WE, ω_WE], action (3,) the next action, flow (2,128,128)
+in pixels and flow_mask (128,128), contact (the F/T heuristic for the next
+step, float 0/1), and aligned (1 for time-aligned streams, 0 for a negative:
+F/T and proprio taken from another episode, or from the same episode at least
+``NEGATIVE_SHIFT`` steps away where the tip moved over ``NEGATIVE_MOTION``).
+Half the samples are negatives by default, chosen from (seed, epoch, index).
+"""
+
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+
+from vt_drake.dataset.collect import read_manifest
+from vt_drake.dataset.labels import CONTACT_FORCE, CameraModel, contact_label, optical_flow
+from vt_drake.recording.reader import open_log
+
+FORMAT = 1
+SPLITS = {"train": 0.8, "val": 0.1, "test": 0.1}
+NEGATIVE_SHIFT = 10  # policy steps
+NEGATIVE_MOTION = 0.01  # m
+FIELDS = {  # name: (dtype, per-sample shape)
+    "image": (np.uint8, (128, 128, 3)),
+    "ft": (np.float32, (32, 6)),
+    "proprio": (np.float32, (13,)),
+    "action": (np.float32, (3,)),
+    "flow": (np.float16, (128, 128, 2)),
+    "flow_mask": (np.bool_, (128, 128)),
+    "contact": (np.bool_, ()),
+    "contact_truth": (np.bool_, ()),
+    "episode": (np.int32, ()),
+    "step": (np.int32, ()),
+}
+
+
+def _stamp(folder: Path, rows) -> dict:
+    sources = []
+    for row in sorted(rows, key=lambda r: r["episode"]):
+        stat = (folder / row["file"]).stat()
+        sources.append([row["file"], stat.st_size, stat.st_mtime_ns])
+    digest = hashlib.sha256(json.dumps(sources).encode()).hexdigest()[:16]
+    return {"format": FORMAT, "contact_force": CONTACT_FORCE, "sources": digest, "episodes": len(sources)}
+
+
+def split_episodes(episodes, seed: int) -> dict[str, list[int]]:
+    """Seeded, disjoint split by episode (no episode in two splits)."""
+    order = np.random.default_rng(seed).permutation(sorted(episodes)).tolist()
+    n = len(order)
+    n_val, n_test = (
+        max(1, round(SPLITS["val"] * n)) if n >= 3 else 0,
+        max(1, round(SPLITS["test"] * n)) if n >= 3 else 0,
+    )
+    return {
+        "train": sorted(order[: n - n_val - n_test]),
+        "val": sorted(order[n - n_val - n_test : n - n_test]),
+        "test": sorted(order[n - n_test :]),
+    }
+
+
+def labelled_episode(path) -> dict | None:
+    """Every sample of one logged episode with its labels: steps t = 0..N-2 (t+1 inside it).
+
+    The fields of ``FIELDS`` (but ``episode``), plus what the HDF5 export needs:
+    depth (m), ft_next (S,6) the F/T samples of the step, joints (14).
+    None when the episode has fewer than two steps.
+    """
+    log = open_log(path)
+    data = log.load_episode(0)
+    camera = CameraModel.from_config(log.scenario.camera)
+    n = len(data["action"]) - 1  # the flow of step t needs t+1
+    if n < 1:
+        return None
+    flows = [
+        optical_flow(
+            data["depth"][k],
+            data["label"][k],
+            data["body_poses"][k],
+            data["body_poses"][k + 1],
+            data["body_ids"],
+            camera,
+        )
+        for k in range(n)
+    ]
+    return {
+        "image": data["image"][:n],
+        "depth": data["depth"][:n],
+        "ft": data["ft"][:n],
+        "ft_next": data["ft_next"][:n],
+        "proprio": data["proprio"][:n],
+        "joints": data["joints"][:n],
+        "action": data["action"][:n],
+        "flow": np.stack([f for f, _ in flows]),
+        "flow_mask": np.stack([m for _, m in flows]),
+        "contact": contact_label(data["ft_next"][:n]),
+        "contact_truth": data["contact_next"][:n],
+        "step": np.arange(n),
+    }
+
+
+def build_cache(collection, split_seed: int = 0, force: bool = False) -> Path:
+    """The cache of ``collection`` (a vt-collect folder), built if missing or stale."""
+    folder = Path(collection)
+    rows = read_manifest(folder)
+    if not rows:
+        raise ValueError(f"{folder}: no manifest rows; collect episodes first (vt-collect)")
+    cache = folder / "cache"
+    stamp = {**_stamp(folder, rows), "split_seed": split_seed}
+    stamp_file = cache / "stamp.json"
+    if not force and stamp_file.exists() and json.loads(stamp_file.read_text()).get("stamp") == stamp:
+        return cache
+    cache.mkdir(exist_ok=True)
+    per_episode = []
+    for row in sorted(rows, key=lambda r: r["episode"]):
+        labelled = labelled_episode(folder / row["file"])
+        if labelled is not None:
+            labelled["episode"] = np.full(len(labelled["step"]), row["episode"])
+            per_episode.append(labelled)
+    total = sum(len(e["step"]) for e in per_episode)
+    for name, (dtype, shape) in FIELDS.items():
+        array = np.lib.format.open_memmap(cache / f"{name}.npy", mode="w+", dtype=dtype, shape=(total, *shape))
+        offset = 0
+        for e in per_episode:
+            array[offset : offset + len(e["step"])] = e[name].astype(dtype)
+            offset += len(e["step"])
+        array.flush()
+        del array
+    episodes = sorted({int(e["episode"][0]) for e in per_episode})
+    split = split_episodes(episodes, split_seed)
+    episode_of = np.load(cache / "episode.npy")
+    train = np.isin(episode_of, split["train"])
+    ft = np.load(cache / "ft.npy", mmap_mode="r")[train].reshape(-1, 6)
+    normalisation = {"ft_mean": ft.mean(axis=0).tolist(), "ft_std": (ft.std(axis=0) + 1e-6).tolist()}
+    stamp_file.write_text(
+        json.dumps({"stamp": stamp, "split": split, "normalisation": normalisation, "samples": total}, indent=1)
+    )
+    return cache
+
+
+class MultimodalDataset:
+    """torch-style Dataset over one split of a collection's cache (see the module docstring)."""
+
+    def __init__(
+        self, collection, split: str = "train", seed: int = 0, negative_share: float = 0.5, split_seed: int = 0
+    ):
+        if split not in SPLITS:
+            raise ValueError(f"split {split!r}: expected one of {sorted(SPLITS)}")
+        cache = build_cache(collection, split_seed)
+        info = json.loads((cache / "stamp.json").read_text())
+        self.split_episodes = info["split"]
+        self._arrays = {name: np.load(cache / f"{name}.npy", mmap_mode="r") for name in FIELDS}
+        self.indices = np.flatnonzero(np.isin(self._arrays["episode"], info["split"][split]))
+        self._ft_mean = np.array(info["normalisation"]["ft_mean"], dtype=np.float32)
+        self._ft_std = np.array(info["normalisation"]["ft_std"], dtype=np.float32)
+        self.seed, self.negative_share, self.epoch = seed, negative_share, 0
+
+    def __len__(self):
+        return len(self.indices)
+
+    def set_epoch(self, epoch: int):
+        """Negatives are re-drawn per epoch (deterministically)."""
+        self.epoch = epoch
+
+    def _negative(self, i: int, rng) -> int:
+        episode, proprio = self._arrays["episode"], self._arrays["proprio"]
+        others = self.indices[episode[self.indices] != episode[i]]
+        if len(others):
+            return int(rng.choice(others))
+        same = self.indices[
+            (np.abs(self._arrays["step"][self.indices] - self._arrays["step"][i]) >= NEGATIVE_SHIFT)
+            & (np.linalg.norm(proprio[self.indices, :3] - proprio[i, :3], axis=1) > NEGATIVE_MOTION)
+        ]
+        if not len(same):
+            raise ValueError("no negative for the alignment label: the split has one short, still episode")
+        return int(rng.choice(same))
+
+    def __getitem__(self, n: int) -> dict:
+        import torch
+
+        i = int(self.indices[n])
+        a = self._arrays
+        rng = np.random.default_rng([self.seed, self.epoch, i])
+        aligned = rng.random() >= self.negative_share
+        j = i if aligned else self._negative(i, rng)
+        return {
+            "image": torch.from_numpy(np.ascontiguousarray(a["image"][i].transpose(2, 0, 1))).float() / 255.0,
+            "ft": torch.from_numpy((a["ft"][j] - self._ft_mean) / self._ft_std),
+            "proprio": torch.from_numpy(np.array(a["proprio"][j])),
+            "action": torch.from_numpy(np.array(a["action"][i])),
+            "flow": torch.from_numpy(a["flow"][i].astype(np.float32).transpose(2, 0, 1)),
+            "flow_mask": torch.from_numpy(np.array(a["flow_mask"][i])),
+            "contact": torch.tensor(float(a["contact"][i])),
+            "aligned": torch.tensor(float(aligned)),
+        }
+
+
+def make_loader(collection, split: str = "train", batch_size: int = 64, workers: int = 0, seed: int = 0, **kwargs):
+    """A DataLoader over a split: shuffled (seeded) for train, in order otherwise."""
+    import torch
+
+    dataset = MultimodalDataset(collection, split, seed=seed, **kwargs)
+    generator = torch.Generator().manual_seed(seed)
+    return torch.utils.data.DataLoader(
+        dataset, batch_size=batch_size, shuffle=split == "train", num_workers=workers, generator=generator
+    )
