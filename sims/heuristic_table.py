@@ -8,6 +8,7 @@ mean steps) and writes it with the per-episode rows to ``--out``.
 import argparse
 import dataclasses
 import json
+import multiprocessing
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -62,7 +63,7 @@ def main(argv=None):
 
     seeds = list(range(args.episodes))
     start = time.perf_counter()
-    with ProcessPoolExecutor(args.workers) as pool:
+    with ProcessPoolExecutor(args.workers, mp_context=multiprocessing.get_context("spawn")) as pool:
         futures = [
             pool.submit(_run_shape, shape, seeds[i :: args.workers], args.clearance, args.policy)
             for shape in args.shapes

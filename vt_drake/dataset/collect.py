@@ -12,6 +12,7 @@ never appears in the manifest.
 
 import dataclasses
 import json
+import multiprocessing
 import os
 import sys
 import time
@@ -126,7 +127,9 @@ def collect(
         return rows_count >= episodes if episodes is not None else state_count >= states
 
     start, new_states = time.perf_counter(), 0
-    with ProcessPoolExecutor(workers) as pool, open(folder / MANIFEST, "a") as manifest:
+    # "spawn": forking a process that already runs Drake's and VTK's threads can deadlock.
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(workers, mp_context=context) as pool, open(folder / MANIFEST, "a") as manifest:
         pending = set()
         while True:
             while (
@@ -146,11 +149,15 @@ def collect(
                 total += row["steps"]
                 new_states += row["steps"]
             if progress:
-                rate = new_states / (time.perf_counter() - start)
+                elapsed = time.perf_counter() - start
+                rate = new_states / elapsed
                 goal = f"/{episodes}" if episodes is not None else ""
-                remaining = (states - total) if states is not None else None
-                eta = f"{remaining / rate / 60:.1f} min" if remaining and rate else "-"
-                _progress(len(rows), goal, total, rate, eta)
+                if states is not None:
+                    left = max(states - total, 0) / rate if rate else 0.0
+                else:  # episodes still to finish at the mean pace of this run
+                    finished_here = len(rows) - len(done)
+                    left = (episodes - len(rows)) * elapsed / finished_here if finished_here else 0.0
+                _progress(len(rows), goal, total, rate, f"{left:.0f} s" if left < 120 else f"{left / 60:.1f} min")
     if progress:
         sys.stderr.write("\n")
     return rows
