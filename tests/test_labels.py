@@ -5,6 +5,7 @@ import pytest
 from pydrake.math import RigidTransform
 
 from vt_drake.dataset.labels import CameraModel, contact_accuracy, contact_label, optical_flow, warp_back
+from vt_drake.dataset.training import labelled_episode
 from vt_drake.recording.reader import open_log
 
 F = 150.0
@@ -80,18 +81,11 @@ def test_camera_model_matches_drake(episode, scenario):
     np.testing.assert_allclose(camera.project(p_C), expected[:2] / expected[2])
 
 
-def test_warping_back_reproduces_the_image_on_moving_pixels(episode):
-    data, camera = episode
+def test_warping_back_reproduces_the_image_on_moving_pixels(recorded, episode):
+    data, _ = episode
+    labelled = labelled_episode(recorded[0])  # the flow labels as the dataset computes them
     errors = []
-    for k in range(len(data["action"]) - 1):
-        flow, mask = optical_flow(
-            data["depth"][k],
-            data["label"][k],
-            data["body_poses"][k],
-            data["body_poses"][k + 1],
-            data["body_ids"],
-            camera,
-        )
+    for k, (flow, mask) in enumerate(zip(labelled["flow"], labelled["flow_mask"], strict=True)):
         visible = mask & (warp_back(data["label"][k + 1].astype(np.float32), flow) == data["label"][k])
         image_t, image_t1 = data["image"][k].astype(float), data["image"][k + 1].astype(float)
         warped = np.abs(warp_back(data["image"][k + 1], flow) - image_t)[visible].mean()
