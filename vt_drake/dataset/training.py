@@ -12,8 +12,9 @@ normalised with the training split's per-channel mean and std, proprio (13,)
 [p_WE, quaternion, v_WE, ω_WE], action (3,) the next action, flow (2,128,128)
 in pixels and flow_mask (128,128), contact (the F/T heuristic for the next
 step, float 0/1), and aligned (1 for time-aligned streams, 0 for a negative:
-F/T and proprio taken from another episode, or from the same episode at least
-``NEGATIVE_SHIFT`` steps away where the tip moved over ``NEGATIVE_MOTION``).
+F/T and proprio taken from another episode of the split, or, in a split of one
+episode, from a step at least ``NEGATIVE_SHIFT`` away where the tip moved over
+``NEGATIVE_MOTION`` (failing that, the step where it is farthest away)).
 Half the samples are negatives by default, chosen from (seed, epoch, index).
 """
 
@@ -181,9 +182,13 @@ class MultimodalDataset:
             (np.abs(self._arrays["step"][self.indices] - self._arrays["step"][i]) >= NEGATIVE_SHIFT)
             & (np.linalg.norm(proprio[self.indices, :3] - proprio[i, :3], axis=1) > NEGATIVE_MOTION)
         ]
-        if not len(same):
-            raise ValueError("no negative for the alignment label: the split has one short, still episode")
-        return int(rng.choice(same))
+        if len(same):
+            return int(rng.choice(same))
+        # A split of one short episode: the step whose tip is farthest away.
+        candidates = self.indices[self.indices != i]
+        if not len(candidates):
+            raise ValueError("no negative for the alignment label: the split holds a single sample")
+        return int(candidates[np.argmax(np.linalg.norm(proprio[candidates, :3] - proprio[i, :3], axis=1))])
 
     def __getitem__(self, n: int) -> dict:
         import torch

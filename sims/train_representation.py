@@ -1,0 +1,42 @@
+"""Train the multimodal representation: ``vt-train-repr --collection logs/dataset --preset quick``.
+
+Presets (vt_drake/learning/train.py): ``quick`` (minutes on this CPU) and
+``paper`` (100k states, 20 epochs; for a GPU). ``--modalities`` picks the
+ablation (full, no_vision, no_haptics, no_vision_no_haptics). Rerunning with
+the same ``--out`` resumes from the last epoch.
+"""
+
+import argparse
+import dataclasses
+import json
+
+from vt_drake.learning.model import PRESETS
+from vt_drake.learning.train import TRAIN_PRESETS, train
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--collection", default="logs/dataset")
+    parser.add_argument("--preset", default="quick", choices=sorted(TRAIN_PRESETS))
+    parser.add_argument("--modalities", default="full", choices=sorted(PRESETS))
+    parser.add_argument("--out", help="default: logs/representation/<modalities>-<preset>")
+    parser.add_argument("--epochs", type=int)
+    parser.add_argument("--device", default="auto")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    preset = TRAIN_PRESETS[args.preset]
+    config = dataclasses.replace(
+        preset,
+        collection=args.collection,
+        out=args.out or f"logs/representation/{args.modalities}-{args.preset}",
+        model=dataclasses.replace(preset.model, modalities=args.modalities),
+        epochs=args.epochs or preset.epochs,
+        device=args.device,
+        seed=args.seed,
+    )
+    result = train(config)
+    print(json.dumps(result, indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,119 @@
+"""The representation model on synthetic tensors."""
+
+import pytest
+import torch
+
+from vt_drake.learning.model import PRESETS, CausalConv1d, ForceEncoder, ModelConfig, MultimodalModel
+
+
+def batch(n=4, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    return (
+        torch.rand(n, 3, 128, 128, generator=g),
+        torch.randn(n, 32, 6, generator=g),
+        torch.randn(n, 13, generator=g),
+        torch.randn(n, 3, generator=g),
+    )
+
+
+def test_shapes_dtypes_and_parameter_counts():
+    torch.manual_seed(0)
+    model = MultimodalModel()
+    out = model(*batch())
+    assert {k: (tuple(v.shape), v.dtype) for k, v in out.items()} == {
+        "z": ((4, 128), torch.float32),
+        "flow": ((4, 2, 128, 128), torch.float32),
+        "contact": ((4,), torch.float32),
+        "aligned": ((4,), torch.float32),
+    }
+    image_code, skips = model.image_encoder(batch()[0])
+    assert image_code.shape == (4, 128) and [s.shape[-1] for s in skips] == [32, 16, 8, 4]
+    assert model.force_encoder(batch()[1]).shape == (4, 64)
+    assert model.proprio_encoder(batch()[2]).shape == (4, 32)
+    assert 400_000 < model.parameter_counts()["encoders"] < 650_000  # "nearly half a million"
+
+
+def test_causal_convolution_sees_the_newest_sample_and_no_future():
+    torch.manual_seed(0)
+    conv = CausalConv1d(1, 1, kernel_size=3, stride=2)
+    x = torch.randn(1, 1, 32)
+    y = conv(x)
+    assert y.shape[-1] == 16
+    for j in range(16):  # output j must not change when inputs after its window change
+        future = x.clone()
+        future[..., 2 * j + 2 :] += 10.0
+        assert torch.allclose(conv(future)[..., j], y[..., j]), j
+    newest = x.clone()
+    newest[..., -1] += 1.0
+    assert not torch.allclose(conv(newest)[..., -1], y[..., -1])
+
+
+def test_force_encoder_depends_on_the_newest_and_the_oldest_sample():
+    torch.manual_seed(0)
+    encoder = ForceEncoder()
+    ft = torch.randn(2, 32, 6)
+    base = encoder(ft)
+    for index in (0, 31):
+        moved = ft.clone()
+        moved[:, index] += 1.0
+        assert (encoder(moved) - base).abs().max() > 1e-4, index
+
+
+@pytest.mark.parametrize("preset", sorted(PRESETS))
+def test_masking_removes_the_modality(preset):
+    torch.manual_seed(0)
+    model = MultimodalModel(ModelConfig(modalities=preset))
+    image, ft, proprio, action = batch()
+    base = model(image, ft, proprio, action)
+    vision, haptics = PRESETS[preset]
+    other_image = model(torch.rand_like(image), ft, proprio, action)
+    other_ft = model(image, torch.randn_like(ft), proprio, action)
+    for name in ("z", "flow", "contact", "aligned"):
+        assert torch.equal(base[name], other_image[name]) == (not vision), (name, "vision")
+        assert torch.equal(base[name], other_ft[name]) == (not haptics), (name, "haptics")
+
+
+def test_encode_is_deterministic_and_batch_size_independent():
+    torch.manual_seed(0)
+    model = MultimodalModel()
+    image, ft, proprio, _ = batch(8)
+    z = model.encode(image, ft, proprio)
+    assert torch.equal(z, model.encode(image, ft, proprio))
+    torch.testing.assert_close(model.encode(image[:1], ft[:1], proprio[:1]), z[:1], rtol=1e-5, atol=1e-6)
+    assert model.training  # encode() leaves the mode as it was
+
+
+def test_overfitting_one_batch_lowers_the_loss():
+    from vt_drake.learning.train import LossWeights, losses
+
+    torch.manual_seed(0)
+    model = MultimodalModel()
+    image, ft, proprio, action = batch(4)
+    target = {
+        "flow": torch.randn(4, 2, 128, 128),
+        "flow_mask": torch.ones(4, 128, 128, dtype=torch.bool),
+        "contact": torch.tensor([0.0, 1.0, 1.0, 0.0]),
+        "aligned": torch.tensor([1.0, 1.0, 0.0, 1.0]),
+    }
+    optimizer = torch.optim.Adam(model.parameters(), lr=1e-3)
+    first = None
+    for _ in range(30):
+        total, _ = losses(model(image, ft, proprio, action), target, LossWeights())
+        first = first if first is not None else total.item()
+        optimizer.zero_grad()
+        total.backward()
+        optimizer.step()
+    assert total.item() < 0.7 * first
+
+
+def test_checkpoint_round_trip_gives_identical_features(tmp_path):
+    from vt_drake.learning.train import load_checkpoint, save_checkpoint
+
+    torch.manual_seed(0)
+    model = MultimodalModel(ModelConfig(modalities="no_haptics"))
+    path = tmp_path / "model.pt"
+    save_checkpoint(path, model, optimizer=None, epoch=3, extra={"dataset": "abc"})
+    loaded, state = load_checkpoint(path)
+    image, ft, proprio, _ = batch()
+    assert torch.equal(loaded.encode(image, ft, proprio), model.encode(image, ft, proprio))
+    assert loaded.config == model.config and state["epoch"] == 3 and state["extra"]["dataset"] == "abc"

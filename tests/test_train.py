@@ -1,0 +1,29 @@
+"""A short training run end to end, and resuming it."""
+
+import dataclasses
+import json
+
+from vt_drake.learning.train import TRAIN_PRESETS, load_checkpoint, train
+
+
+def test_quick_training_runs_writes_outputs_and_resumes(collection, tmp_path):
+    config = dataclasses.replace(
+        TRAIN_PRESETS["quick"],
+        collection=str(collection),
+        out=str(tmp_path / "run"),
+        epochs=2,
+        max_batches=2,
+        batch_size=8,
+    )
+    result = train(config, progress=False)
+    for split in ("val", "test"):
+        metrics = result[split]
+        assert 0 <= metrics["contact_accuracy"] <= 1 and metrics["flow_epe_zero_baseline"] > 0
+    out = tmp_path / "run"
+    assert (out / "curves.png").stat().st_size > 5000 and (out / "curves.csv").exists()
+    history = json.loads((out / "metrics.json").read_text())["history"]
+    assert [h["epoch"] for h in history] == [1, 2]
+    model, state = load_checkpoint(out / "last.pt")
+    assert state["epoch"] == 2 and state["extra"]["dataset"]["episodes"] == 4
+    train(dataclasses.replace(config, epochs=3), progress=False)  # resumes at epoch 3
+    assert [h["epoch"] for h in json.loads((out / "metrics.json").read_text())["history"]] == [1, 2, 3]

@@ -1,0 +1,1 @@
+"""The multimodal representation (spec.md section 4): model, training, evaluation."""

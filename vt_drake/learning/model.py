@@ -1,0 +1,190 @@
+"""The self-supervised multimodal representation of spec.md section 4.
+
+Inputs: image (B,3,128,128) in [0,1], F/T window (B,32,6) normalised, proprio
+(B,13). Encoders: image, 6 stride-2 convolutions (FlowNet-like) + FC -> 128;
+F/T, 5 causal stride-2 1-D convolutions -> 64; proprio, 2-layer MLP -> 32.
+Fusion: concat (224) -> 2-layer MLP -> the 128-d representation z. Heads:
+the action encoder (2-layer MLP on the next action) conditions the flow
+decoder (6 upsampling layers with 4 skips from the image encoder -> flow
+(B,2,128,128) in pixels) and the contact head (2-layer MLP on [z, action]);
+the alignment head is a 2-layer MLP on z alone.
+
+``encode()`` is deterministic (no sampling, eval-mode layers) and batch-size
+independent: it is what the policy reads. Modality masking for the ablations
+multiplies an encoder's output by 0, so a masked modality has no influence
+at all (not even through biases).
+"""
+
+import dataclasses
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+PRESETS = {
+    "full": (True, True),
+    "no_vision": (False, True),
+    "no_haptics": (True, False),
+    "no_vision_no_haptics": (False, False),
+}
+
+
+@dataclasses.dataclass
+class ModelConfig:
+    modalities: str = "full"  # one of PRESETS
+    z_dim: int = 128
+    action_dim: int = 32  # width of the encoded action
+    proprio_dim: int = 13
+    ft_window: int = 32
+
+
+class CausalConv1d(nn.Module):
+    """Stride-s 1-D convolution padded on the left only, aligned so the last output ends at the newest sample.
+
+    Output j sees inputs up to 2j + (k-1) - p (never later); with p = k - 1 - ((L - 1) mod s) the last
+    output's window ends exactly at input L - 1. (The authors' code pads both sides and trims, which at
+    stride 2 leaves the newest sample unseen.)
+    """
+
+    def __init__(self, in_channels, out_channels, kernel_size=3, stride=2):
+        super().__init__()
+        self.kernel_size, self.stride = kernel_size, stride
+        self.conv = nn.Conv1d(in_channels, out_channels, kernel_size, stride)
+
+    def forward(self, x):
+        pad = self.kernel_size - 1 - (x.shape[-1] - 1) % self.stride
+        return self.conv(F.pad(x, (pad, 0)))
+
+
+def _mlp(sizes, last_activation=False):
+    layers = []
+    for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:], strict=True)):
+        layers.append(nn.Linear(a, b))
+        if i < len(sizes) - 2 or last_activation:
+            layers.append(nn.LeakyReLU(0.1))
+    return nn.Sequential(*layers)
+
+
+def _conv(a, b, k):
+    return nn.Sequential(nn.Conv2d(a, b, k, stride=2, padding=k // 2), nn.LeakyReLU(0.1))
+
+
+class ImageEncoder(nn.Module):
+    """6 stride-2 convolutions 128 -> 2 px, then FC -> z; returns the skips at 32, 16, 8, 4 px."""
+
+    channels = (16, 32, 64, 64, 128, 128)
+
+    def __init__(self, z_dim):
+        super().__init__()
+        kernels = (7, 5, 5, 3, 3, 3)
+        sizes = (3, *self.channels)
+        self.convs = nn.ModuleList(_conv(a, b, k) for a, b, k in zip(sizes[:-1], sizes[1:], kernels, strict=True))
+        self.fc = nn.Linear(self.channels[-1] * 2 * 2, z_dim)
+
+    def forward(self, image):
+        features, x = [], image
+        for conv in self.convs:
+            x = conv(x)
+            features.append(x)
+        return self.fc(x.flatten(1)), features[1:5]  # 32, 16, 8, 4 px
+
+
+class ForceEncoder(nn.Module):
+    """5 causal stride-2 convolutions over time: (B, 32, 6) -> (B, 64)."""
+
+    def __init__(self, out_dim=64):
+        super().__init__()
+        sizes = (6, 16, 32, 64, 128, out_dim)
+        self.convs = nn.ModuleList(CausalConv1d(a, b) for a, b in zip(sizes[:-1], sizes[1:], strict=True))
+
+    def forward(self, ft):
+        x = ft.transpose(1, 2)  # (B, 6, T)
+        for i, conv in enumerate(self.convs):
+            x = conv(x)
+            if i < len(self.convs) - 1:
+                x = F.leaky_relu(x, 0.1)
+        return x[..., -1]  # the newest position: a summary of the whole causal window
+
+
+class FlowDecoder(nn.Module):
+    """[z, action] -> 2×2 map, then 6 ×2 upsampling layers to 128 px, with skips at 4, 8, 16 and 32 px."""
+
+    def __init__(self, in_dim):
+        super().__init__()
+        self.project = nn.Linear(in_dim, 128 * 2 * 2)
+        skip = {4: 128, 8: 64, 16: 64, 32: 32}  # image-encoder channels at those sizes
+        ins = (128, 64 + skip[4], 64 + skip[8], 32 + skip[16], 32 + skip[32], 16)
+        outs = (64, 64, 32, 32, 16, 16)
+        self.ups = nn.ModuleList(nn.Conv2d(a, b, 3, padding=1) for a, b in zip(ins, outs, strict=True))
+        self.out = nn.Conv2d(16, 2, 3, padding=1)
+
+    def forward(self, code, skips):
+        x = self.project(code).view(-1, 128, 2, 2)
+        by_size = {s.shape[-1]: s for s in skips}
+        for up in self.ups:
+            x = F.leaky_relu(up(F.interpolate(x, scale_factor=2, mode="nearest")), 0.1)
+            size = x.shape[-1]
+            if size in by_size and size < 64:
+                x = torch.cat([x, by_size[size]], dim=1)
+        return self.out(x)
+
+
+class MultimodalModel(nn.Module):
+    def __init__(self, config: ModelConfig | None = None):
+        super().__init__()
+        config = config or ModelConfig()
+        if config.modalities not in PRESETS:
+            raise ValueError(f"modalities {config.modalities!r}: expected one of {sorted(PRESETS)}")
+        self.config = config
+        self.use_vision, self.use_haptics = PRESETS[config.modalities]
+        self.image_encoder = ImageEncoder(config.z_dim)
+        self.force_encoder = ForceEncoder(64)
+        self.proprio_encoder = _mlp([config.proprio_dim, 64, 32])
+        self.fusion = _mlp([config.z_dim + 64 + 32, 256, config.z_dim])
+        self.action_encoder = _mlp([3, 32, config.action_dim])
+        self.flow_decoder = FlowDecoder(config.z_dim + config.action_dim)
+        self.contact_head = _mlp([config.z_dim + config.action_dim, 64, 1])
+        self.alignment_head = _mlp([config.z_dim, 64, 1])
+
+    def _represent(self, image, ft, proprio):
+        image_code, skips = self.image_encoder(image)
+        if not self.use_vision:
+            image_code, skips = image_code * 0, [s * 0 for s in skips]
+        ft_code = self.force_encoder(ft) * (1.0 if self.use_haptics else 0.0)
+        z = self.fusion(torch.cat([image_code, ft_code, self.proprio_encoder(proprio)], dim=1))
+        return z, skips
+
+    def forward(self, image, ft, proprio, action) -> dict:
+        """Flow (B,2,128,128) px, contact and alignment logits (B,), the representation z."""
+        z, skips = self._represent(image, ft, proprio)
+        conditioned = torch.cat([z, self.action_encoder(action)], dim=1)
+        return {
+            "z": z,
+            "flow": self.flow_decoder(conditioned, skips),
+            "contact": self.contact_head(conditioned).squeeze(1),
+            "aligned": self.alignment_head(z).squeeze(1),
+        }
+
+    @torch.no_grad()
+    def encode(self, image, ft, proprio) -> torch.Tensor:
+        """The deterministic 128-d representation the policy uses."""
+        was_training = self.training
+        self.eval()
+        z, _ = self._represent(image, ft, proprio)
+        self.train(was_training)
+        return z
+
+    def parameter_counts(self) -> dict[str, int]:
+        blocks = {
+            "image_encoder": self.image_encoder,
+            "force_encoder": self.force_encoder,
+            "proprio_encoder": self.proprio_encoder,
+            "fusion": self.fusion,
+            "action_encoder": self.action_encoder,
+            "flow_decoder": self.flow_decoder,
+            "contact_head": self.contact_head,
+            "alignment_head": self.alignment_head,
+        }
+        counts = {name: sum(p.numel() for p in block.parameters()) for name, block in blocks.items()}
+        counts["encoders"] = sum(counts[k] for k in ("image_encoder", "force_encoder", "proprio_encoder", "fusion"))
+        return counts

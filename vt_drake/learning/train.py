@@ -1,0 +1,234 @@
+"""Self-supervised training of the representation (spec.md section 4), CleanRL-style: one readable loop.
+
+Loss = w_flow · flow endpoint error (mean over all pixels) + w_contact · contact BCE
++ w_alignment · alignment BCE. Flow and contact are learned on the time-aligned
+samples only (a negative's F/T and proprio belong to another moment); alignment
+on all. Adam, seeded; a checkpoint (model, optimiser, config, dataset version)
+after every epoch, so a rerun resumes; curves to CSV and PNG.
+"""
+
+import csv
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+
+from vt_drake.learning.model import ModelConfig, MultimodalModel
+
+
+@dataclasses.dataclass
+class LossWeights:
+    flow: float = 1.0
+    contact: float = 1.0
+    alignment: float = 1.0
+
+
+@dataclasses.dataclass
+class TrainConfig:
+    collection: str = "logs/dataset"
+    out: str = "logs/representation"
+    model: ModelConfig = dataclasses.field(default_factory=ModelConfig)
+    weights: LossWeights = dataclasses.field(default_factory=LossWeights)
+    epochs: int = 20
+    batch_size: int = 64
+    lr: float = 1e-4
+    seed: int = 0
+    device: str = "auto"  # "auto": CUDA when present, else CPU
+    workers: int = 0
+    max_batches: int = 0  # per epoch; 0 = the whole training split
+
+
+TRAIN_PRESETS = {
+    # A few minutes on this 2-core CPU (the smoke test uses max_batches to be shorter still).
+    "quick": TrainConfig(epochs=4, batch_size=32, lr=5e-4),
+    # The paper's schedule: 100k states, 20 epochs (for a GPU).
+    "paper": TrainConfig(epochs=20, batch_size=64, lr=1e-4),
+}
+
+
+def losses(out: dict, batch: dict, weights: LossWeights):
+    """(total, parts) for one batch; see the module docstring."""
+    aligned = batch["aligned"] > 0.5
+    parts = {"alignment": F.binary_cross_entropy_with_logits(out["aligned"], batch["aligned"])}
+    if aligned.any():
+        epe = torch.linalg.vector_norm(out["flow"][aligned] - batch["flow"][aligned], dim=1)
+        parts["flow"] = epe.mean()
+        parts["contact"] = F.binary_cross_entropy_with_logits(out["contact"][aligned], batch["contact"][aligned])
+    else:
+        parts["flow"] = parts["contact"] = out["flow"].sum() * 0
+    total = weights.flow * parts["flow"] + weights.contact * parts["contact"] + weights.alignment * parts["alignment"]
+    return total, {k: float(v.detach()) for k, v in parts.items()}
+
+
+@torch.no_grad()
+def evaluate(model, loader, device) -> dict:
+    """Metrics against trivial baselines (zero flow; the majority contact class; chance alignment)."""
+    model.eval()
+    sums = dict.fromkeys(["epe", "epe_moving", "zero_epe", "zero_epe_moving", "pixels", "moving"], 0.0)
+    contact_pred, contact_true, aligned_pred, aligned_true = [], [], [], []
+    for batch in loader:
+        batch = {k: v.to(device) for k, v in batch.items()}
+        out = model(batch["image"], batch["ft"], batch["proprio"], batch["action"])
+        keep = batch["aligned"] > 0.5
+        if keep.any():
+            error = torch.linalg.vector_norm(out["flow"][keep] - batch["flow"][keep], dim=1)
+            zero = torch.linalg.vector_norm(batch["flow"][keep], dim=1)
+            moving = batch["flow_mask"][keep]
+            sums["epe"] += error.sum().item()
+            sums["zero_epe"] += zero.sum().item()
+            sums["epe_moving"] += error[moving].sum().item()
+            sums["zero_epe_moving"] += zero[moving].sum().item()
+            sums["pixels"] += error.numel()
+            sums["moving"] += moving.sum().item()
+            contact_pred.append((out["contact"][keep] > 0).cpu().numpy())
+            contact_true.append((batch["contact"][keep] > 0.5).cpu().numpy())
+        aligned_pred.append((out["aligned"] > 0).cpu().numpy())
+        aligned_true.append((batch["aligned"] > 0.5).cpu().numpy())
+    model.train()
+    cp, ct = np.concatenate(contact_pred), np.concatenate(contact_true)
+    ap, at = np.concatenate(aligned_pred), np.concatenate(aligned_true)
+    tp = np.sum(cp & ct)
+    f1 = 2 * tp / max(2 * tp + np.sum(cp & ~ct) + np.sum(~cp & ct), 1)
+    return {
+        "flow_epe": sums["epe"] / max(sums["pixels"], 1),
+        "flow_epe_zero_baseline": sums["zero_epe"] / max(sums["pixels"], 1),
+        "flow_epe_moving": sums["epe_moving"] / max(sums["moving"], 1),
+        "flow_epe_moving_zero_baseline": sums["zero_epe_moving"] / max(sums["moving"], 1),
+        "contact_accuracy": float(np.mean(cp == ct)),
+        "contact_f1": float(f1),
+        "contact_majority_baseline": float(max(ct.mean(), 1 - ct.mean())),
+        "alignment_accuracy": float(np.mean(ap == at)),
+        "alignment_chance_baseline": float(max(at.mean(), 1 - at.mean())),
+    }
+
+
+def save_checkpoint(path, model, optimizer, epoch: int, extra: dict | None = None) -> None:
+    torch.save(
+        {
+            "model": model.state_dict(),
+            "model_config": dataclasses.asdict(model.config),
+            "optimizer": optimizer.state_dict() if optimizer is not None else None,
+            "epoch": epoch,
+            "extra": extra or {},
+        },
+        path,
+    )
+
+
+def load_checkpoint(path, device="cpu"):
+    """(model, the checkpoint's dict); the model is rebuilt from the saved config."""
+    state = torch.load(path, map_location=device, weights_only=False)
+    model = MultimodalModel(ModelConfig(**state["model_config"])).to(device)
+    model.load_state_dict(state["model"])
+    return model, state
+
+
+def _device(name: str):
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(name)
+
+
+def train(config: TrainConfig, progress: bool = True) -> dict:
+    """Trains (or resumes) and returns the final validation and test metrics."""
+    from vt_drake.dataset.training import build_cache, make_loader
+
+    torch.manual_seed(config.seed)
+    device = _device(config.device)
+    out = Path(config.out)
+    out.mkdir(parents=True, exist_ok=True)
+    dataset_version = json.loads((build_cache(config.collection) / "stamp.json").read_text())["stamp"]
+    loaders = {
+        split: make_loader(config.collection, split, config.batch_size, config.workers, config.seed)
+        for split in ("train", "val", "test")
+    }
+    model = MultimodalModel(config.model).to(device)
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
+    start_epoch, history = 0, []
+    last = out / "last.pt"
+    if last.exists():
+        state = torch.load(last, map_location=device, weights_only=False)
+        if state["extra"].get("dataset") != dataset_version:
+            raise ValueError(f"{last}: trained on another dataset version; use another --out")
+        model.load_state_dict(state["model"])
+        optimizer.load_state_dict(state["optimizer"])
+        start_epoch, history = state["epoch"], state["extra"]["history"]
+    for epoch in range(start_epoch, config.epochs):
+        loaders["train"].dataset.set_epoch(epoch)
+        began, seen, running = time.perf_counter(), 0, []
+        for i, batch in enumerate(loaders["train"]):
+            if config.max_batches and i >= config.max_batches:
+                break
+            batch = {k: v.to(device) for k, v in batch.items()}
+            total, parts = losses(
+                model(batch["image"], batch["ft"], batch["proprio"], batch["action"]), batch, config.weights
+            )
+            optimizer.zero_grad()
+            total.backward()
+            optimizer.step()
+            seen += len(batch["image"])
+            running.append({"loss": total.item(), **parts})
+            if progress:
+                mean = {k: np.mean([r[k] for r in running]) for k in running[0]}
+                sys.stderr.write(
+                    f"\r  epoch {epoch + 1}/{config.epochs}  batch {i + 1}  loss {mean['loss']:.3f} "
+                    f"(flow {mean['flow']:.3f} contact {mean['contact']:.3f} align {mean['alignment']:.3f})  "
+                    f"{seen / (time.perf_counter() - began):.0f} samples/s   "
+                )
+        metrics = evaluate(model, loaders["val"], device)
+        train_means = {f"train_{k}": float(np.mean([r[k] for r in running])) for k in running[0]}
+        history.append(
+            {
+                "epoch": epoch + 1,
+                **train_means,
+                **{f"val_{k}": v for k, v in metrics.items()},
+                "samples_per_s": seen / (time.perf_counter() - began),
+            }
+        )
+        save_checkpoint(
+            last,
+            model,
+            optimizer,
+            epoch + 1,
+            {"dataset": dataset_version, "history": history, "config": json.dumps(dataclasses.asdict(config))},
+        )
+        if progress:
+            sys.stderr.write("\n")
+    result = {"val": evaluate(model, loaders["val"], device), "test": evaluate(model, loaders["test"], device)}
+    _write_curves(out, history)
+    (out / "metrics.json").write_text(json.dumps({**result, "history": history}, indent=1))
+    return result
+
+
+def _write_curves(out: Path, history: list[dict]) -> None:
+    if not history:
+        return
+    with open(out / "curves.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(history[0]))
+        writer.writeheader()
+        writer.writerows(history)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    epochs = [h["epoch"] for h in history]
+    figure, axes = plt.subplots(1, 3, figsize=(13, 3.5))
+    axes[0].plot(epochs, [h["train_loss"] for h in history], label="train loss")
+    axes[1].plot(epochs, [h["val_flow_epe_moving"] for h in history], label="val EPE, moving px")
+    axes[1].plot(epochs, [h["val_flow_epe_moving_zero_baseline"] for h in history], "--", label="zero flow")
+    axes[2].plot(epochs, [h["val_contact_accuracy"] for h in history], label="contact acc")
+    axes[2].plot(epochs, [h["val_alignment_accuracy"] for h in history], label="alignment acc")
+    axes[2].plot(epochs, [h["val_contact_majority_baseline"] for h in history], "--", label="contact majority")
+    for a in axes:
+        a.set_xlabel("epoch")
+        a.legend(fontsize=8)
+        a.grid(alpha=0.3)
+    figure.tight_layout()
+    figure.savefig(out / "curves.png", dpi=90)
+    plt.close(figure)
