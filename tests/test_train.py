@@ -21,6 +21,7 @@ def test_quick_training_runs_writes_outputs_and_resumes(collection, tmp_path):
         assert 0 <= metrics["contact_accuracy"] <= 1 and metrics["flow_epe_zero_baseline"] > 0
     out = tmp_path / "run"
     assert (out / "curves.png").stat().st_size > 5000 and (out / "curves.csv").exists()
+    assert (out / "flow_predictions.png").stat().st_size > 5000
     history = json.loads((out / "metrics.json").read_text())["history"]
     assert [h["epoch"] for h in history] == [1, 2]
     model, state = load_checkpoint(out / "last.pt")

@@ -201,6 +201,15 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
             sys.stderr.write("\n")
     result = {"val": evaluate(model, loaders["val"], device), "test": evaluate(model, loaders["test"], device)}
     _write_curves(out, history)
+    moving = [
+        (float(s["flow"].abs().sum()), n)
+        for n, s in ((n, loaders["test"].dataset[n]) for n in range(0, len(loaders["test"].dataset), 5))
+    ]
+    example = loaders["test"].dataset[max(moving)[1]] if moving else loaders["test"].dataset[0]
+    step = 0.01
+    flow_figure(
+        model, example, [[step, 0, 0], [-step, 0, 0], [0, step, 0], [0, 0, -step]], out / "flow_predictions.png", device
+    )
     (out / "metrics.json").write_text(json.dumps({**result, "history": history}, indent=1))
     return result
 
@@ -232,3 +241,38 @@ def _write_curves(out: Path, history: list[dict]) -> None:
     figure.tight_layout()
     figure.savefig(out / "curves.png", dpi=90)
     plt.close(figure)
+
+
+@torch.no_grad()
+def flow_figure(model, sample: dict, actions, path, device="cpu") -> None:
+    """Predicted flow for the same image under different next actions (colour wheel), to PNG.
+
+    ``sample``: one dataset sample (tensors, as ``MultimodalDataset`` returns them);
+    ``actions``: (K, 3) next actions, metres in W.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from vt_drake.dataset.visualize import flow_to_color
+
+    model.eval()
+    actions = torch.as_tensor(np.asarray(actions), dtype=torch.float32, device=device)
+    k = len(actions)
+    repeat = lambda t: t.to(device).unsqueeze(0).expand(k, *t.shape)  # noqa: E731
+    flow = model(repeat(sample["image"]), repeat(sample["ft"]), repeat(sample["proprio"]), actions)["flow"]
+    flow = flow.permute(0, 2, 3, 1).cpu().numpy()
+    scale = max(float(np.linalg.norm(flow, axis=-1).max()), 1e-6)
+    figure, axes = plt.subplots(1, k + 1, figsize=(3 * (k + 1), 3.2))
+    axes[0].imshow(sample["image"].permute(1, 2, 0).cpu().numpy())
+    axes[0].set_title("image")
+    for i in range(k):
+        axes[i + 1].imshow(flow_to_color(flow[i], scale))
+        axes[i + 1].set_title(f"Δx = {np.round(1000 * actions[i].cpu().numpy(), 1).tolist()} mm", fontsize=8)
+    for a in axes:
+        a.axis("off")
+    figure.tight_layout()
+    figure.savefig(path, dpi=90)
+    plt.close(figure)
+    model.train()
