@@ -21,6 +21,7 @@ def main(argv=None):
     parser.add_argument("--modalities", default="full", choices=sorted(PRESETS))
     parser.add_argument("--out", help="default: logs/representation/<modalities>-<preset>")
     parser.add_argument("--epochs", type=int)
+    parser.add_argument("--lr", type=float)
     parser.add_argument("--device", default="auto")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
@@ -31,6 +32,7 @@ def main(argv=None):
         out=args.out or f"logs/representation/{args.modalities}-{args.preset}",
         model=dataclasses.replace(preset.model, modalities=args.modalities),
         epochs=args.epochs or preset.epochs,
+        lr=args.lr or preset.lr,
         device=args.device,
         seed=args.seed,
     )
