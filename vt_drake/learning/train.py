@@ -214,6 +214,15 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
     return result
 
 
+FIGURE_ACTIONS = [[0.01, 0, 0], [-0.01, 0, 0], [0, 0.01, 0], [0, 0, -0.01]]  # m
+
+
+def _most_moving(dataset, stride: int = 5) -> dict:
+    """The sample (of every ``stride``-th) with the most labelled motion, for the figure."""
+    candidates = range(0, len(dataset), stride)
+    return dataset[max(candidates, key=lambda n: float(dataset[n]["flow"].abs().sum()))]
+
+
 def _write_curves(out: Path, history: list[dict]) -> None:
     if not history:
         return
@@ -260,8 +269,10 @@ def flow_figure(model, sample: dict, actions, path, device="cpu") -> None:
     model.eval()
     actions = torch.as_tensor(np.asarray(actions), dtype=torch.float32, device=device)
     k = len(actions)
-    repeat = lambda t: t.to(device).unsqueeze(0).expand(k, *t.shape)  # noqa: E731
-    flow = model(repeat(sample["image"]), repeat(sample["ft"]), repeat(sample["proprio"]), actions)["flow"]
+    image, ft, proprio = (
+        sample[name].to(device).unsqueeze(0).expand(k, *sample[name].shape) for name in ("image", "ft", "proprio")
+    )
+    flow = model(image, ft, proprio, actions)["flow"]
     flow = flow.permute(0, 2, 3, 1).cpu().numpy()
     scale = max(float(np.linalg.norm(flow, axis=-1).max()), 1e-6)
     figure, axes = plt.subplots(1, k + 1, figsize=(3 * (k + 1), 3.2))
