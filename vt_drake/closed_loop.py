@@ -9,6 +9,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import LogVectorOutput
 
+from vt_drake.events import due_but_not_dispatched
 from vt_drake.policies import make_policy
 from vt_drake.recording.recorder import McapRecorder
 from vt_drake.scenario import Scenario
@@ -142,9 +143,7 @@ def run_episode(
     log = loop.reward_log.FindLog(context)
     times, rewards = log.sample_times(), log.data()[0]
     rewards = rewards[times > 0]
-    t, period = context.get_time(), scenario.control.policy_period
-    if abs(t / period - round(t / period)) < 1e-9 and round(t / period) * period > t:
-        # Stopped on a policy step that Drake had not dispatched yet (k·period rounds above t).
+    if due_but_not_dispatched(context.get_time(), scenario.control.policy_period):
         rewards = np.append(rewards, loop.diagram.GetOutputPort("task.reward").Eval(context)[0])
     steps = len(rewards)
     reward_sum = float(rewards.sum())

@@ -10,6 +10,7 @@ import numpy as np
 from mcap.writer import CompressionType, Writer
 from pydrake.systems.framework import LeafSystem, PortDataType
 
+from vt_drake.events import due_but_not_dispatched
 from vt_drake.recording.topics import (
     IMAGE_ENCODINGS,
     PROTOBUF_CLASSES,
@@ -254,15 +255,13 @@ class McapRecorder(LeafSystem):
         """Writes what the periodic events have not yet written; call once when an episode stops.
 
         That is: the events due exactly at the stop time that Drake had not yet
-        dispatched (k·period, in floating point, can land just after a stop
-        time t = k·period such as 0.3 s); the F/T samples since the last batch;
+        dispatched (``events.due_but_not_dispatched``); the F/T samples since the last batch;
         and the last policy action when the episode stopped between steps.
         """
         context = self.GetMyContextFromRoot(root_context)
         t = context.get_time()
         for period, handler in self._events.values():
-            k = round(t / period)
-            if abs(t / period - k) < 1e-9 and k * period > t:
+            if due_but_not_dispatched(t, period):
                 handler(context)
         if "/ft/wrench" in self._rates:
             self._publish_wrench(context, final=True)
