@@ -142,7 +142,8 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
     device = _device(config.device)
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
-    dataset_version = json.loads((build_cache(config.collection) / "stamp.json").read_text())["stamp"]
+    cache_info = json.loads((build_cache(config.collection) / "stamp.json").read_text())
+    dataset_version = cache_info["stamp"]
     loaders = {
         split: make_loader(config.collection, split, config.batch_size, config.workers, config.seed)
         for split in ("train", "val", "test")
@@ -195,7 +196,12 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
             model,
             optimizer,
             epoch + 1,
-            {"dataset": dataset_version, "history": history, "config": json.dumps(dataclasses.asdict(config))},
+            {
+                "dataset": dataset_version,
+                "history": history,
+                "ft_normalisation": cache_info["normalisation"],
+                "config": json.dumps(dataclasses.asdict(config)),
+            },
         )
         if progress:
             sys.stderr.write("\n")
