@@ -1,0 +1,75 @@
+"""The Gymnasium environment: API checks, seeding, episode ends, and a short TRPO run."""
+
+import numpy as np
+import pytest
+import torch
+from gymnasium.utils.env_checker import check_env
+
+from vt_drake.learning.model import MultimodalModel
+from vt_drake.learning.train import save_checkpoint
+from vt_drake.rl.env import PegInsertionEnv
+
+
+@pytest.fixture(scope="module")
+def representation(tmp_path_factory):
+    torch.manual_seed(0)
+    path = tmp_path_factory.mktemp("repr") / "representation.pt"
+    save_checkpoint(path, MultimodalModel(), None, 0, {"ft_normalisation": {"ft_mean": [0.0] * 6, "ft_std": [1.0] * 6}})
+    return path
+
+
+def test_check_env_raw_and_representation(scenario, representation):
+    check_env(PegInsertionEnv(scenario, max_steps=10), skip_render_check=True)
+    env = PegInsertionEnv(scenario, checkpoint=representation, max_steps=10)
+    check_env(env, skip_render_check=True)
+    observation, _ = env.reset(seed=0)
+    assert observation.shape == (128,) and observation.dtype == np.float32
+
+
+def test_seeding_is_reproducible(scenario):
+    env = PegInsertionEnv(scenario, max_steps=10)
+    first, info = env.reset(seed=5)
+    again, info_again = env.reset(seed=5)
+    other, info_other = env.reset(seed=6)
+    assert info["episode_seed"] == info_again["episode_seed"] != info_other["episode_seed"]
+    np.testing.assert_array_equal(first["proprio"], again["proprio"])
+    assert not np.array_equal(first["proprio"], other["proprio"])
+
+
+def test_reward_truncation_and_stage(scenario):
+    env = PegInsertionEnv(scenario, max_steps=3)
+    env.reset(seed=1)
+    ends = []
+    for _ in range(3):
+        _, reward, terminated, truncated, info = env.step(np.zeros(3, dtype=np.float32))
+        assert 0 < reward <= scenario.reward.c_r and info["stage"] == "failed"  # still in the air
+        ends.append((terminated, truncated))
+    assert ends == [(False, False), (False, False), (False, True)]
+
+
+def test_terminates_when_the_insertion_completes(scenario):
+    env = PegInsertionEnv(scenario, max_steps=200)
+    env.reset(seed=2)
+    for _ in range(200):  # a crude scripted policy on the privileged hole pose
+        s = env._port("task.peg_in_hole")[:3]
+        aligned = np.hypot(*s[:2]) < 0.0005 or s[2] < 0.0
+        dz = -0.003 if aligned else 0.5 * (0.015 - s[2])  # the hole frame's axes are W's (box yaw 0)
+        action = np.clip([-0.5 * s[0], -0.5 * s[1], dz], -0.01, 0.01)
+        _, reward, terminated, truncated, info = env.step(action.astype(np.float32))
+        if terminated or truncated:
+            break
+    assert terminated and info["stage"] == "completed" and reward == scenario.reward.completion
+
+
+@pytest.mark.slow
+def test_short_trpo_run(scenario, representation, tmp_path):
+    from sb3_contrib import TRPO
+
+    env = PegInsertionEnv(scenario, checkpoint=representation, max_steps=32)
+    model = TRPO("MlpPolicy", env, n_steps=64, batch_size=32, seed=0, policy_kwargs={"net_arch": [64, 64]})
+    model.learn(total_timesteps=128)
+    path = tmp_path / "trpo.zip"
+    model.save(path)
+    assert path.stat().st_size > 0
+    action, _ = TRPO.load(path).predict(env.reset(seed=0)[0], deterministic=True)
+    assert action.shape == (3,)

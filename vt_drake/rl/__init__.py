@@ -1,0 +1,1 @@
+"""Reinforcement learning on the station: a Gymnasium environment (and, later, TRPO)."""
