@@ -62,14 +62,41 @@ def test_terminates_when_the_insertion_completes(scenario):
 
 
 @pytest.mark.slow
-def test_short_trpo_run(scenario, representation, tmp_path):
-    from sb3_contrib import TRPO
+def test_short_trpo_run_writes_its_outputs_and_evaluates(scenario, representation, tmp_path):
+    import json
 
-    env = PegInsertionEnv(scenario, checkpoint=representation, max_steps=32)
-    model = TRPO("MlpPolicy", env, n_steps=64, batch_size=32, seed=0, policy_kwargs={"net_arch": [64, 64]})
-    model.learn(total_timesteps=128)
-    path = tmp_path / "trpo.zip"
-    model.save(path)
-    assert path.stat().st_size > 0
-    action, _ = TRPO.load(path).predict(env.reset(seed=0)[0], deterministic=True)
-    assert action.shape == (3,)
+    from sims.evaluate import main as evaluate
+    from vt_drake.rl.trpo import TrpoConfig, train_policy
+
+    config = TrpoConfig(
+        representation=str(representation),
+        out=str(tmp_path),
+        episodes=4,
+        max_steps=16,
+        eval_every=2,
+        eval_trials=1,
+        n_steps=32,
+    )
+    curve = train_policy(config, progress=False)
+    assert [row["episodes"] for row in curve] == [2, 4]
+    assert all(
+        0 <= row["normalized_reward_mean"] <= 1
+        and abs(sum(row[s] for s in ("completed", "inserted", "touched", "failed")) - 1) < 1e-9
+        for row in curve
+    )
+    assert (tmp_path / "trpo.zip").exists() and (tmp_path / "curve.csv").exists()
+    assert (tmp_path / "curve.png").stat().st_size > 5000
+    evaluate(
+        [
+            "--policy",
+            str(tmp_path / "trpo.zip"),
+            "--representation",
+            str(representation),
+            "--episodes",
+            "2",
+            "--max-steps",
+            "8",
+        ]
+    )
+    result = json.loads((tmp_path / "trpo.evaluation.json").read_text())
+    assert result["failed"] + result["touched"] + result["inserted"] + result["completed"] == pytest.approx(1)
