@@ -10,6 +10,9 @@ frozen encoder's 128-d features. Seeding follows Gymnasium: ``reset(seed=s)``
 draws the episode's Drake seed from the env's generator.
 """
 
+import collections
+import time
+
 import gymnasium as gym
 import numpy as np
 import torch
@@ -53,12 +56,15 @@ class PegInsertionEnv(gym.Env):
         self._context = self._simulator.get_mutable_context()
         self._source_context = self._source.GetMyMutableContextFromRoot(self._context)
         self._steps = 0
+        self.timings = collections.Counter()  # seconds spent in physics, render, encoder (for benchmarks)
 
     def _port(self, name):
         return self._loop.diagram.GetOutputPort(name).Eval(self._context)
 
     def _observation(self):
+        start = time.perf_counter()
         image = np.array(self._port("camera.rgb").data)
+        self.timings["render"] += time.perf_counter() - start
         ft = self._port("ft.window").reshape(-1, 6).astype(np.float32)
         proprio = np.concatenate([self._port("robot.ee_pose"), self._port("robot.ee_velocity")]).astype(np.float32)
         if self.encoder is None:
@@ -68,7 +74,10 @@ class PegInsertionEnv(gym.Env):
             torch.from_numpy((ft - self._ft_mean) / self._ft_std)[None],
             torch.from_numpy(proprio)[None],
         )
-        return self.encoder.encode(*tensors)[0].numpy().astype(np.float32)
+        start = time.perf_counter()
+        features = self.encoder.encode(*tensors)[0].numpy().astype(np.float32)
+        self.timings["encoder"] += time.perf_counter() - start
+        return features
 
     def _stage(self) -> Stage:
         return Stage(int(self._port("task.stage")[0]))
@@ -86,7 +95,9 @@ class PegInsertionEnv(gym.Env):
         action = np.clip(np.asarray(action, dtype=float), self.action_space.low, self.action_space.high)
         self._source.get_mutable_source_value(self._source_context).set_value(action)
         self._steps += 1
+        start = time.perf_counter()
         self._simulator.AdvanceTo(self._steps * self.scenario.control.policy_period)
+        self.timings["physics and control"] += time.perf_counter() - start
         reward = float(self._port("task.reward")[0])
         stage = self._stage()
         terminated = stage == Stage.COMPLETED
@@ -97,3 +108,17 @@ class PegInsertionEnv(gym.Env):
         if self.render_mode == "rgb_array":
             return np.array(self._port("camera.rgb").data)
         return None
+
+
+def _single_threaded_env(**kwargs):
+    torch.set_num_threads(1)  # one core per worker: torch's own threads would fight over them
+    return PegInsertionEnv(**kwargs)
+
+
+def make_vector_env(count: int, **kwargs):
+    """``count`` environments in spawned worker processes (sb3's SubprocVecEnv), one core each."""
+    import functools
+
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    return SubprocVecEnv([functools.partial(_single_threaded_env, **kwargs)] * count, start_method="spawn")
