@@ -100,3 +100,18 @@ def test_short_trpo_run_writes_its_outputs_and_evaluates(scenario, representatio
     )
     result = json.loads((tmp_path / "trpo.evaluation.json").read_text())
     assert result["failed"] + result["touched"] + result["inserted"] + result["completed"] == pytest.approx(1)
+
+
+@pytest.mark.slow
+def test_vector_env_steps_in_worker_processes(scenario, representation):
+    from vt_drake.rl.env import make_vector_env
+
+    vector = make_vector_env(2, scenario="square", checkpoint=str(representation), max_steps=5)
+    try:
+        observations = vector.reset()
+        assert observations.shape == (2, 128)
+        observations, rewards, dones, infos = vector.step(np.zeros((2, 3), dtype=np.float32))
+        assert observations.shape == (2, 128) and rewards.shape == (2,) and all("stage" in i for i in infos)
+        assert not np.array_equal(observations[0], observations[1])  # differently seeded episodes
+    finally:
+        vector.close()
