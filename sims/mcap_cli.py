@@ -16,6 +16,7 @@ import numpy as np
 
 from vt_drake.recording.reader import NS, LogError, open_log
 from vt_drake.recording.topics import STAGE_NAMES
+from vt_drake.reporting import pyplot
 
 
 def _seconds_to_ns(value):
@@ -108,10 +109,7 @@ def frames(log, args):
 
 
 def plot(log, args):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     episodes = {e.index: e for e in log.episodes()}
     if args.episode not in episodes:

@@ -3,6 +3,8 @@
 import cv2
 import numpy as np
 
+from vt_drake.reporting import pyplot
+
 
 def flow_to_color(flow: np.ndarray, max_magnitude: float | None = None) -> np.ndarray:
     """Colour-wheel encoding (as FlowNet and Middlebury): hue = direction, saturation = magnitude.
@@ -21,10 +23,7 @@ def flow_to_color(flow: np.ndarray, max_magnitude: float | None = None) -> np.nd
 
 def sample_figure(sample: dict, path, title: str = "") -> None:
     """One row per sample dict (numpy arrays as in ``training.labelled_episode``)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     figure, axes = plt.subplots(1, 5, figsize=(17, 3.4))
     axes[0].imshow(sample["image"])

@@ -7,7 +7,6 @@ on all. Adam, seeded; a checkpoint (model, optimiser, config, dataset version)
 after every epoch, so a rerun resumes; curves to CSV and PNG.
 """
 
-import csv
 import dataclasses
 import json
 import sys
@@ -19,6 +18,7 @@ import torch
 from torch.nn import functional as F
 
 from vt_drake.learning.model import ModelConfig, MultimodalModel
+from vt_drake.reporting import pyplot, write_csv
 
 
 @dataclasses.dataclass
@@ -232,14 +232,8 @@ def _most_moving(dataset, stride: int = 5) -> dict:
 def _write_curves(out: Path, history: list[dict]) -> None:
     if not history:
         return
-    with open(out / "curves.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(history[0]))
-        writer.writeheader()
-        writer.writerows(history)
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    write_csv(out / "curves.csv", history)
+    plt = pyplot()
 
     epochs = [h["epoch"] for h in history]
     figure, axes = plt.subplots(1, 3, figsize=(13, 3.5))
@@ -265,10 +259,7 @@ def flow_figure(model, sample: dict, actions, path, device="cpu") -> None:
     ``sample``: one dataset sample (tensors, as ``MultimodalDataset`` returns them);
     ``actions``: (K, 3) next actions, metres in W.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     from vt_drake.dataset.visualize import flow_to_color
 

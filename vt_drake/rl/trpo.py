@@ -8,7 +8,6 @@ each outcome go to ``curve.csv`` (and ``curve.png`` at the end); the model
 is saved as ``trpo.zip`` then. The paper's protocol is the ``paper`` preset.
 """
 
-import csv
 import dataclasses
 import json
 import sys
@@ -16,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vt_drake.reporting import pyplot, write_csv
 from vt_drake.rl.env import PegInsertionEnv
 from vt_drake.systems.task_reward import Stage
 
@@ -117,14 +117,8 @@ def train_policy(config: TrpoConfig, progress: bool = True) -> list[dict]:
 def _write_curve(out: Path, curve: list[dict]) -> None:
     if not curve:
         return
-    with open(out / "curve.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(curve[0]))
-        writer.writeheader()
-        writer.writerows(curve)
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    write_csv(out / "curve.csv", curve)
+    plt = pyplot()
 
     x = [row["episodes"] for row in curve]
     mean = np.array([row["normalized_reward_mean"] for row in curve])
