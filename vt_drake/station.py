@@ -303,7 +303,7 @@ def build_station(scenario: Scenario, meshcat=None):
     control = scenario.control
     add = builder.AddNamedSystem
 
-    proprio = add("proprioception", Proprioception(plant, arm.frame_E))
+    proprio = add("proprioception", Proprioception(plant, arm.frame_E, R_WE_desired(scenario)))
     builder.Connect(plant.get_body_poses_output_port(), proprio.GetInputPort("body_poses"))
     builder.Connect(plant.get_body_spatial_velocities_output_port(), proprio.GetInputPort("body_spatial_velocities"))
 

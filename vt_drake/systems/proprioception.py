@@ -1,6 +1,7 @@
 """Proprioception: the peg tip's pose and velocity from the plant's kinematics."""
 
 import numpy as np
+from pydrake.math import RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
 
@@ -10,16 +11,22 @@ class Proprioception(LeafSystem):
     X_WE = X_WP · X_PE and V_WE is P's spatial velocity shifted to E:
     ω_WE = ω_WP, v_WE = v_WP + ω_WP × (R_WP p_PE).
 
+    The quaternion of R_WE is defined up to sign; the output takes the sign that
+    puts it in the hemisphere of ``R_WE_reference`` (q · q_ref ≥ 0), the held
+    orientation, so that it is continuous for every pose near it. (Drake's own
+    choice, w ≥ 0, flips at w = 0, and a peg pointing down sits there.)
+
     | port                    | dir | size | units                     | frame |
     |-------------------------|-----|------|---------------------------|-------|
     | body_poses              | in  | abstract (plant's per-body RigidTransform) | m | W |
     | body_spatial_velocities | in  | abstract (plant's per-body SpatialVelocity) | m/s, rad/s | W |
-    | ee_pose                 | out | 7    | m, quaternion wxyz (p_WE, R_WE) | W |
+    | ee_pose                 | out | 7    | m, quaternion wxyz (p_WE, R_WE; sign: q · q_ref ≥ 0) | W |
     | ee_velocity             | out | 6    | m/s, rad/s (v_WE, ω_WE)   | W     |
     """
 
-    def __init__(self, plant, frame_E):
+    def __init__(self, plant, frame_E, R_WE_reference: RotationMatrix):
         super().__init__()
+        self._q_reference = R_WE_reference.ToQuaternion().wxyz()
         self._body = int(frame_E.body().index())
         self._X_PE = frame_E.GetFixedPoseInBodyFrame()
         self._poses = self.DeclareAbstractInputPort("body_poses", plant.get_body_poses_output_port().Allocate())
@@ -31,7 +38,8 @@ class Proprioception(LeafSystem):
 
     def _calc_pose(self, context, output):
         X_WE = self._poses.Eval(context)[self._body] @ self._X_PE
-        output.SetFromVector(np.concatenate([X_WE.translation(), X_WE.rotation().ToQuaternion().wxyz()]))
+        q_WE = X_WE.rotation().ToQuaternion().wxyz()
+        output.SetFromVector(np.concatenate([X_WE.translation(), q_WE if q_WE @ self._q_reference >= 0 else -q_WE]))
 
     def _calc_velocity(self, context, output):
         R_WP = self._poses.Eval(context)[self._body].rotation()
