@@ -30,7 +30,10 @@ def main():
     torch.manual_seed(0)
     checkpoint = Path(tempfile.mkdtemp()) / "representation.pt"
     save_checkpoint(
-        checkpoint, MultimodalModel(), None, 0, {"ft_normalisation": {"ft_mean": [0.0] * 6, "ft_std": [1.0] * 6}}
+        checkpoint,
+        MultimodalModel(),
+        None,
+        0,
     )
 
     cores = os.sched_getaffinity(0)

@@ -14,7 +14,7 @@ from vt_drake.rl.env import PegInsertionEnv
 def representation(tmp_path_factory):
     torch.manual_seed(0)
     path = tmp_path_factory.mktemp("repr") / "representation.pt"
-    save_checkpoint(path, MultimodalModel(), None, 0, {"ft_normalisation": {"ft_mean": [0.0] * 6, "ft_std": [1.0] * 6}})
+    save_checkpoint(path, MultimodalModel(), None, 0)
     return path
 
 

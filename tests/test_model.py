@@ -111,9 +111,40 @@ def test_checkpoint_round_trip_gives_identical_features(tmp_path):
 
     torch.manual_seed(0)
     model = MultimodalModel(ModelConfig(modalities="no_haptics"))
+    model.set_normalisation(STATISTICS)
     path = tmp_path / "model.pt"
     save_checkpoint(path, model, optimizer=None, epoch=3, extra={"dataset": "abc"})
     loaded, state = load_checkpoint(path)
     image, ft, proprio, _ = batch()
     assert torch.equal(loaded.encode(image, ft, proprio), model.encode(image, ft, proprio))
+    assert torch.equal(loaded.proprio_std, model.proprio_std)  # the statistics travel with the weights
     assert loaded.config == model.config and state["epoch"] == 3 and state["extra"]["dataset"] == "abc"
+
+
+STATISTICS = {
+    "ft_mean": [1.0, -2.0, 3.0, 0.1, 0.2, -0.3],
+    "ft_std": [2.0, 3.0, 4.0, 0.5, 0.5, 0.5],
+    "proprio_mean": torch.linspace(-1, 1, 13).tolist(),
+    "proprio_std": torch.linspace(0.01, 0.5, 13).tolist(),
+}
+
+
+def test_inputs_are_standardised_by_the_saved_statistics():
+    """A model given statistics (m, s) on raw x is the same function as one given (0, 1) on (x - m) / s;
+    actions are divided by action_scale."""
+    torch.manual_seed(0)
+    model = MultimodalModel(ModelConfig(action_scale=0.01))
+    image, ft, proprio, action = batch()
+    standard = model(image, ft, proprio, action * 0.01)
+    unscaled = MultimodalModel(ModelConfig(action_scale=1.0))
+    unscaled.load_state_dict(model.state_dict())
+    torch.testing.assert_close(unscaled(image, ft, proprio, action)["flow"], standard["flow"])
+    model.set_normalisation(STATISTICS)
+    ft_mean, ft_std = torch.tensor(STATISTICS["ft_mean"]), torch.tensor(STATISTICS["ft_std"])
+    p_mean, p_std = torch.tensor(STATISTICS["proprio_mean"]), torch.tensor(STATISTICS["proprio_std"])
+    raw = model(image, ft * ft_std + ft_mean, proprio * p_std + p_mean, action * 0.01)
+    for key in standard:
+        torch.testing.assert_close(raw[key], standard[key], rtol=1e-4, atol=1e-5)
+    assert not torch.allclose(model(image, ft, proprio, action * 0.01)["z"], standard["z"])
+    with pytest.raises(ValueError, match="proprio_std"):
+        model.set_normalisation({**STATISTICS, "proprio_std": [1.0] * 6})

@@ -16,8 +16,7 @@ def checkpoint(tmp_path_factory):
     folder = tmp_path_factory.mktemp("policy")
     torch.manual_seed(0)
     representation = folder / "representation.pt"
-    normalisation = {"ft_mean": [0.0] * 6, "ft_std": [1.0] * 6}
-    save_checkpoint(representation, MultimodalModel(), None, 0, {"ft_normalisation": normalisation})
+    save_checkpoint(representation, MultimodalModel(), None, 0)
     network = PolicyNetwork()
     with torch.no_grad():
         network.mean[2].weight.mul_(20)  # a policy whose output visibly follows its inputs

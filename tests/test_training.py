@@ -8,7 +8,14 @@ import pytest
 
 from vt_drake.dataset.collect import read_manifest
 from vt_drake.dataset.hdf5 import export_hdf5
-from vt_drake.dataset.training import MultimodalDataset, build_cache, labelled_episode, make_loader, split_episodes
+from vt_drake.dataset.training import (
+    STD_FLOOR,
+    MultimodalDataset,
+    build_cache,
+    labelled_episode,
+    make_loader,
+    split_episodes,
+)
 from vt_drake.dataset.visualize import flow_to_color, sample_figure
 
 
@@ -59,11 +66,17 @@ def test_samples_are_deterministic_and_half_are_negatives(collection):
     assert not (positive["ft"] == a[negative]["ft"]).all()
 
 
-def test_ft_is_normalised_on_the_training_split(collection):
+def test_normalisation_comes_from_the_training_split(collection):
+    """Samples stay in SI units; the stamp holds the training split's per-channel mean and floored std."""
     dataset = MultimodalDataset(collection, "train", negative_share=0.0)
-    ft = np.stack([dataset[n]["ft"].numpy() for n in range(len(dataset))]).reshape(-1, 6)
-    np.testing.assert_allclose(ft.mean(axis=0), 0, atol=1e-3)
-    np.testing.assert_allclose(ft.std(axis=0), 1, atol=1e-2)
+    samples = [dataset[n] for n in range(len(dataset))]
+    for name, width in (("ft", 6), ("proprio", 13)):
+        values = np.stack([s[name].numpy() for s in samples]).reshape(-1, width).astype(np.float64)
+        np.testing.assert_allclose(dataset.normalisation[f"{name}_mean"], values.mean(axis=0), rtol=1e-5, atol=1e-7)
+        np.testing.assert_allclose(
+            dataset.normalisation[f"{name}_std"], np.maximum(values.std(axis=0), STD_FLOOR), rtol=1e-4
+        )
+    assert abs(np.stack([s["proprio"].numpy() for s in samples])[:, 2]).max() < 1.0  # metres, not standardised
 
 
 def test_loader_batches(collection):

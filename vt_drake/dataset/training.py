@@ -8,8 +8,9 @@ is by episode, seeded, disjoint (train / val / test), and saved with it.
 
 ``MultimodalDataset(collection, split)`` returns, per sample (policy step t
 of an episode, t+1 inside it): image (3,128,128) float in [0,1], ft (32,6)
-normalised with the training split's per-channel mean and std, proprio (13,)
-[p_WE, quaternion, v_WE, ω_WE], action (3,) the next action, flow (2,128,128)
+N and N·m, proprio (13,) [p_WE, quaternion, v_WE, ω_WE], action (3,) the next
+action (m), all in SI units (the model standardises them with the training
+split's per-channel mean and std, saved in the cache's stamp), flow (2,128,128)
 in pixels and flow_mask (128,128), contact (the F/T heuristic for the next
 step, float 0/1), and aligned (1 for time-aligned streams, 0 for a negative:
 F/T and proprio taken from another episode of the split, or, in a split of one
@@ -28,10 +29,11 @@ from vt_drake.dataset.collect import read_manifest
 from vt_drake.dataset.labels import CONTACT_FORCE, CameraModel, contact_label, optical_flow
 from vt_drake.recording.reader import open_log
 
-FORMAT = 1
+FORMAT = 2
 SPLITS = {"train": 0.8, "val": 0.1, "test": 0.1}
 NEGATIVE_SHIFT = 10  # policy steps
 NEGATIVE_MOTION = 0.01  # m
+STD_FLOOR = 0.01  # per channel, in the channel's SI unit: a near-constant channel is not blown up into noise
 FIELDS = {  # name: (dtype, per-sample shape)
     "image": (np.uint8, (128, 128, 3)),
     "ft": (np.float32, (32, 6)),
@@ -141,8 +143,12 @@ def build_cache(collection, split_seed: int = 0, force: bool = False) -> Path:
     split = split_episodes(episodes, split_seed)
     episode_of = np.load(cache / "episode.npy")
     train = np.isin(episode_of, split["train"])
-    ft = np.load(cache / "ft.npy", mmap_mode="r")[train].reshape(-1, 6)
-    normalisation = {"ft_mean": ft.mean(axis=0).tolist(), "ft_std": (ft.std(axis=0) + 1e-6).tolist()}
+    normalisation = {}
+    for name in ("ft", "proprio"):
+        values = np.load(cache / f"{name}.npy", mmap_mode="r")[train]
+        values = values.reshape(-1, values.shape[-1]).astype(np.float64)
+        normalisation[f"{name}_mean"] = values.mean(axis=0).tolist()
+        normalisation[f"{name}_std"] = np.maximum(values.std(axis=0), STD_FLOOR).tolist()
     stamp_file.write_text(
         json.dumps({"stamp": stamp, "split": split, "normalisation": normalisation, "samples": total}, indent=1)
     )
@@ -162,8 +168,7 @@ class MultimodalDataset:
         self.split_episodes = info["split"]
         self._arrays = {name: np.load(cache / f"{name}.npy", mmap_mode="r") for name in FIELDS}
         self.indices = np.flatnonzero(np.isin(self._arrays["episode"], info["split"][split]))
-        self._ft_mean = np.array(info["normalisation"]["ft_mean"], dtype=np.float32)
-        self._ft_std = np.array(info["normalisation"]["ft_std"], dtype=np.float32)
+        self.normalisation = info["normalisation"]
         self.seed, self.negative_share, self.epoch = seed, negative_share, 0
 
     def __len__(self):
@@ -200,7 +205,7 @@ class MultimodalDataset:
         j = i if aligned else self._negative(i, rng)
         return {
             "image": torch.from_numpy(np.ascontiguousarray(a["image"][i].transpose(2, 0, 1))).float() / 255.0,
-            "ft": torch.from_numpy((a["ft"][j] - self._ft_mean) / self._ft_std),
+            "ft": torch.from_numpy(np.array(a["ft"][j])),
             "proprio": torch.from_numpy(np.array(a["proprio"][j])),
             "action": torch.from_numpy(np.array(a["action"][i])),
             "flow": torch.from_numpy(a["flow"][i].astype(np.float32).transpose(2, 0, 1)),

@@ -1,7 +1,14 @@
 """The self-supervised multimodal representation of spec.md section 4.
 
-Inputs: image (B,3,128,128) in [0,1], F/T window (B,32,6) normalised, proprio
-(B,13). Encoders: image, 6 stride-2 convolutions (FlowNet-like) + FC -> 128;
+Inputs, in SI units as the station and the dataset give them: image
+(B,3,128,128) in [0,1], F/T window (B,32,6) N and N·m in S, proprio (B,13)
+[p_WE m, quaternion, v_WE m/s, ω_WE rad/s], next action (B,3) m in W. The
+model standardises them itself: F/T and proprio per channel with the training
+split's mean and std (buffers, set once by ``set_normalisation`` and saved in
+the checkpoint, so the policy cannot pair a model with another's statistics),
+the action divided by ``action_scale`` (the scenario's per-step bound), so
+that no input reaches the first layer a thousand times smaller than its
+weights. Encoders: image, 6 stride-2 convolutions (FlowNet-like) + FC -> 128;
 F/T, 5 causal stride-2 1-D convolutions -> 64; proprio, 2-layer MLP -> 32.
 Fusion: concat (224) -> 2-layer MLP -> the 128-d representation z. Heads:
 the action encoder (2-layer MLP on the next action) conditions the flow
@@ -36,6 +43,7 @@ class ModelConfig:
     action_dim: int = 32  # width of the encoded action
     proprio_dim: int = 13
     ft_window: int = 32
+    action_scale: float = 0.01  # m; actions are divided by it (the scenario's control.max_action)
 
 
 class CausalConv1d(nn.Module):
@@ -145,8 +153,24 @@ class MultimodalModel(nn.Module):
         self.flow_decoder = FlowDecoder(config.z_dim + config.action_dim)
         self.contact_head = _mlp([config.z_dim + config.action_dim, 64, 1])
         self.alignment_head = _mlp([config.z_dim, 64, 1])
+        self.register_buffer("ft_mean", torch.zeros(6))
+        self.register_buffer("ft_std", torch.ones(6))
+        self.register_buffer("proprio_mean", torch.zeros(config.proprio_dim))
+        self.register_buffer("proprio_std", torch.ones(config.proprio_dim))
+
+    def set_normalisation(self, statistics: dict) -> None:
+        """Per-channel mean and std (keys ft_mean, ft_std, proprio_mean, proprio_std), from the training split."""
+        for name in ("ft_mean", "ft_std", "proprio_mean", "proprio_std"):
+            value = torch.as_tensor(statistics[name], dtype=torch.float32)
+            if value.shape != getattr(self, name).shape:
+                raise ValueError(
+                    f"normalisation {name}: shape {tuple(value.shape)}, expected {tuple(getattr(self, name).shape)}"
+                )
+            getattr(self, name).copy_(value)
 
     def _represent(self, image, ft, proprio):
+        ft = (ft - self.ft_mean) / self.ft_std
+        proprio = (proprio - self.proprio_mean) / self.proprio_std
         image_code, skips = self.image_encoder(image)
         if not self.use_vision:
             image_code, skips = image_code * 0, [s * 0 for s in skips]
@@ -157,7 +181,7 @@ class MultimodalModel(nn.Module):
     def forward(self, image, ft, proprio, action) -> dict:
         """Flow (B,2,128,128) px, contact and alignment logits (B,), the representation z."""
         z, skips = self._represent(image, ft, proprio)
-        conditioned = torch.cat([z, self.action_encoder(action)], dim=1)
+        conditioned = torch.cat([z, self.action_encoder(action / self.config.action_scale)], dim=1)
         return {
             "z": z,
             "flow": self.flow_decoder(conditioned, skips),

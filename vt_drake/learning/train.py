@@ -149,6 +149,7 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
         for split in ("train", "val", "test")
     }
     model = MultimodalModel(config.model).to(device)
+    model.set_normalisation(cache_info["normalisation"])
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
     start_epoch, history = 0, []
     last = out / "last.pt"
@@ -199,7 +200,6 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
             {
                 "dataset": dataset_version,
                 "history": history,
-                "ft_normalisation": cache_info["normalisation"],
                 "config": json.dumps(dataclasses.asdict(config)),
             },
         )

@@ -44,7 +44,7 @@ class TorchPolicy(PolicySystem):
     | port              | dir | size      | units                        | frame |
     |-------------------|-----|-----------|------------------------------|-------|
     | camera.rgb        | in  | 128×128×3 | 0-255                        | camera |
-    | ft.window         | in  | 32·6      | N, N·m (normalised as in training) | S |
+    | ft.window         | in  | 32·6      | N, N·m                       | S |
     | robot.ee_pose     | in  | 7         | m, quaternion wxyz           | W     |
     | robot.ee_velocity | in  | 6         | m/s, rad/s                   | W     |
     | noise             | in  | 3         | standard normal              | —     |
@@ -55,9 +55,6 @@ class TorchPolicy(PolicySystem):
         super().__init__(period)
         self.model, state = load_checkpoint(checkpoint)
         self.model.eval()
-        normalisation = state["extra"]["ft_normalisation"]
-        self._ft_mean = np.asarray(normalisation["ft_mean"], dtype=np.float32)
-        self._ft_std = np.asarray(normalisation["ft_std"], dtype=np.float32)
         policy = state["policy"]
         self.network = PolicyNetwork(max_action=policy["max_action"])
         self.network.load_state_dict(policy["state"])
@@ -72,7 +69,7 @@ class TorchPolicy(PolicySystem):
     @torch.no_grad()
     def features(self, context) -> torch.Tensor:
         image = torch.from_numpy(np.ascontiguousarray(self._rgb.Eval(context).data.transpose(2, 0, 1))).float() / 255
-        ft = (self._ft.Eval(context).reshape(32, 6).astype(np.float32) - self._ft_mean) / self._ft_std
+        ft = self._ft.Eval(context).reshape(32, 6).astype(np.float32)
         proprio = np.concatenate([self._pose.Eval(context), self._velocity.Eval(context)]).astype(np.float32)
         return self.model.encode(image[None], torch.from_numpy(ft)[None], torch.from_numpy(proprio)[None])
 

@@ -36,10 +36,7 @@ class PegInsertionEnv(gym.Env):
         self.action_space = spaces.Box(-bound, bound, shape=(3,), dtype=np.float32)
         self.encoder = None
         if checkpoint is not None:
-            self.encoder, state = load_checkpoint(checkpoint)
-            normalisation = state["extra"]["ft_normalisation"]
-            self._ft_mean = np.asarray(normalisation["ft_mean"], dtype=np.float32)
-            self._ft_std = np.asarray(normalisation["ft_std"], dtype=np.float32)
+            self.encoder, _ = load_checkpoint(checkpoint)
             self.observation_space = spaces.Box(-np.inf, np.inf, shape=(self.encoder.config.z_dim,), dtype=np.float32)
         else:
             self.observation_space = spaces.Dict(
@@ -71,7 +68,7 @@ class PegInsertionEnv(gym.Env):
             return {"image": image, "ft": ft, "proprio": proprio}
         tensors = (
             torch.from_numpy(image.transpose(2, 0, 1).copy()).float()[None] / 255,
-            torch.from_numpy((ft - self._ft_mean) / self._ft_std)[None],
+            torch.from_numpy(ft)[None],
             torch.from_numpy(proprio)[None],
         )
         start = time.perf_counter()
