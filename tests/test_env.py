@@ -65,7 +65,10 @@ def test_terminates_when_the_insertion_completes(scenario):
 def test_short_trpo_run_writes_its_outputs_and_evaluates(scenario, representation, tmp_path):
     import json
 
+    from sb3_contrib import TRPO
+
     from sims.evaluate import main as evaluate
+    from vt_drake.policies.torch_policy import TorchPolicy
     from vt_drake.rl.trpo import TrpoConfig, train_policy
 
     config = TrpoConfig(
@@ -86,19 +89,16 @@ def test_short_trpo_run_writes_its_outputs_and_evaluates(scenario, representatio
     )
     assert (tmp_path / "trpo.zip").exists() and (tmp_path / "curve.csv").exists()
     assert (tmp_path / "curve.png").stat().st_size > 5000
-    evaluate(
-        [
-            "--policy",
-            str(tmp_path / "trpo.zip"),
-            "--representation",
-            str(representation),
-            "--episodes",
-            "2",
-            "--max-steps",
-            "8",
-        ]
-    )
-    result = json.loads((tmp_path / "trpo.evaluation.json").read_text())
+    # The exported actor (policy.pt, what TorchPolicy runs) is sb3's policy: same mean action, in metres.
+    trained = TRPO.load(tmp_path / "trpo.zip")
+    network = TorchPolicy(tmp_path / "policy.pt", 0.05).network
+    z = np.random.default_rng(0).normal(size=(5, 128)).astype(np.float32)
+    expected = trained.predict(z, deterministic=True)[0] * scenario.control.max_action
+    with torch.no_grad():
+        mean = network(torch.from_numpy(z))[0].numpy()
+    np.testing.assert_allclose(np.clip(mean, -0.01, 0.01), expected, rtol=1e-5, atol=1e-8)
+    evaluate(["--policy", str(tmp_path / "policy.pt"), "--episodes", "2", "--max-steps", "8"])
+    result = json.loads((tmp_path / "policy.evaluation.json").read_text())
     assert result["failed"] + result["touched"] + result["inserted"] + result["completed"] == pytest.approx(1)
 
 

@@ -19,7 +19,7 @@ def checkpoint(tmp_path_factory):
     save_checkpoint(representation, MultimodalModel(), None, 0)
     network = PolicyNetwork()
     with torch.no_grad():
-        network.mean[2].weight.mul_(20)  # a policy whose output visibly follows its inputs
+        network.action_net.weight.mul_(20)  # a policy whose output visibly follows its inputs
     save_policy(folder / "policy.pt", representation, network)
     return folder / "policy.pt"
 

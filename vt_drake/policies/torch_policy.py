@@ -14,23 +14,43 @@ from vt_drake.policies.base import PolicySystem
 
 
 class PolicyNetwork(nn.Module):
-    """z (128) -> 2-layer MLP -> the Gaussian's mean Δx (bounded by tanh to ±max_action); a learned log-std."""
+    """The Gaussian policy: z (128) -> 2 hidden tanh layers -> mean; a state-independent learned log-std.
 
-    def __init__(self, z_dim: int = 128, hidden: int = 64, max_action: float = 0.01):
+    It is exactly the actor of sb3's ``MlpPolicy`` that TRPO trains (``from_sb3`` copies its weights),
+    which works in the normalised action space [-1, 1]^3 (see ``rl.env.normalised_actions``):
+    ``forward`` returns mean and std in metres, the normalised values times ``max_action``.
+    A sampled or mean action is then clipped to ±max_action, as sb3's ``predict`` clips it.
+    """
+
+    def __init__(self, z_dim: int = 128, hidden: int = 64, max_action: float = 0.01, log_std: float = 0.0):
         super().__init__()
         self.max_action = max_action
-        self.mean = nn.Sequential(nn.Linear(z_dim, hidden), nn.Tanh(), nn.Linear(hidden, 3), nn.Tanh())
-        self.log_std = nn.Parameter(torch.full((3,), np.log(0.3)))
+        self.policy_net = nn.Sequential(nn.Linear(z_dim, hidden), nn.Tanh(), nn.Linear(hidden, hidden), nn.Tanh())
+        self.action_net = nn.Linear(hidden, 3)
+        self.log_std = nn.Parameter(torch.full((3,), float(log_std)))
 
     def forward(self, z):
         """(mean, std) in metres."""
-        return self.max_action * self.mean(z), self.max_action * self.log_std.exp().expand(len(z), 3)
+        mean = self.action_net(self.policy_net(z))
+        return self.max_action * mean, self.max_action * self.log_std.exp().expand(len(z), 3)
+
+    @classmethod
+    def from_sb3(cls, policy, max_action: float) -> "PolicyNetwork":
+        """The actor of a trained sb3 ``ActorCriticPolicy`` (``model.policy``) with net_arch [h, h]."""
+        first = policy.mlp_extractor.policy_net[0]
+        network = cls(first.in_features, first.out_features, max_action)
+        network.policy_net.load_state_dict(policy.mlp_extractor.policy_net.state_dict())
+        network.action_net.load_state_dict(policy.action_net.state_dict())
+        with torch.no_grad():
+            network.log_std.copy_(policy.log_std)
+        return network.cpu()
 
 
 def save_policy(path, representation_checkpoint, network: PolicyNetwork) -> None:
     """A policy checkpoint: the representation's checkpoint file contents plus the policy network."""
     state = torch.load(representation_checkpoint, map_location="cpu", weights_only=False)
-    state["policy"] = {"state": network.state_dict(), "max_action": network.max_action}
+    hidden = network.action_net.in_features
+    state["policy"] = {"state": network.state_dict(), "max_action": network.max_action, "hidden": hidden}
     torch.save(state, path)
 
 
@@ -56,7 +76,7 @@ class TorchPolicy(PolicySystem):
         self.model, state = load_checkpoint(checkpoint)
         self.model.eval()
         policy = state["policy"]
-        self.network = PolicyNetwork(max_action=policy["max_action"])
+        self.network = PolicyNetwork(self.model.config.z_dim, policy["hidden"], policy["max_action"])
         self.network.load_state_dict(policy["state"])
         self.network.eval()
         self.stochastic = stochastic
@@ -79,7 +99,7 @@ class TorchPolicy(PolicySystem):
         action = mean[0].numpy().astype(float)
         if self.stochastic:
             action = action + std[0].numpy() * self._noise.Eval(context)
-        return action
+        return np.clip(action, -self.network.max_action, self.network.max_action)
 
 
 def make_torch_policy(checkpoint, scenario, stochastic: bool = False):

@@ -107,15 +107,25 @@ class PegInsertionEnv(gym.Env):
         return None
 
 
-def _single_threaded_env(**kwargs):
+def normalised_actions(env: PegInsertionEnv) -> gym.Env:
+    """The env with actions in [-1, 1]^3 (times ``control.max_action`` = Δx in m), the scale sb3's Gaussian
+    policies assume: their initial std is 1, which in metres would be a hundred times the action bound."""
+    one = np.ones(3, dtype=np.float32)
+    return gym.wrappers.RescaleAction(env, -one, one)
+
+
+def _single_threaded_env(normalised: bool, **kwargs):
     torch.set_num_threads(1)  # one core per worker: torch's own threads would fight over them
-    return PegInsertionEnv(**kwargs)
+    env = PegInsertionEnv(**kwargs)
+    return normalised_actions(env) if normalised else env
 
 
-def make_vector_env(count: int, **kwargs):
-    """``count`` environments in spawned worker processes (sb3's SubprocVecEnv), one core each."""
+def make_vector_env(count: int, normalised: bool = False, **kwargs):
+    """``count`` environments in spawned worker processes (sb3's SubprocVecEnv), one core each;
+    ``normalised``: each wrapped by ``normalised_actions``."""
     import functools
 
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
-    return SubprocVecEnv([functools.partial(_single_threaded_env, **kwargs)] * count, start_method="spawn")
+    worker = functools.partial(_single_threaded_env, normalised, **kwargs)
+    return SubprocVecEnv([worker] * count, start_method="spawn")

@@ -1,11 +1,15 @@
 """TRPO on the frozen representation (spec.md section 5), with sb3-contrib's maintained TRPO.
 
 The policy is sb3's MlpPolicy (2 hidden layers) on the 128-d features of
-``PegInsertionEnv(checkpoint=...)``, Gaussian and stochastic while training.
-Every ``eval_every`` training episodes, ``eval_trials`` stochastic episodes
-are run on a separate env: normalised reward (mean, std) and the share of
-each outcome go to ``curve.csv`` (and ``curve.png`` at the end); the model
-is saved as ``trpo.zip`` then. The paper's protocol is the ``paper`` preset.
+``PegInsertionEnv(checkpoint=...)``, Gaussian and stochastic while training,
+in the normalised action space of ``normalised_actions``. Training runs on
+``envs`` environments (worker processes when more than one). After every
+``eval_every`` training episodes, ``eval_trials`` stochastic episodes are run
+on a separate env: normalised reward (mean, std) and the share of each outcome
+go to ``curve.csv`` (and ``curve.png`` at the end), and the policy is saved,
+both as sb3's ``trpo.zip`` and as ``policy.pt`` (representation + actor, what
+``TorchPolicy`` and ``vt-evaluate`` load). The paper's protocol is the
+``paper`` preset.
 """
 
 import dataclasses
@@ -15,9 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
+from vt_drake.policies.torch_policy import PolicyNetwork, save_policy
 from vt_drake.reporting import pyplot, write_csv
-from vt_drake.rl.env import PegInsertionEnv
-from vt_drake.systems.task_reward import Stage
+from vt_drake.rl.env import PegInsertionEnv, make_vector_env, normalised_actions
+from vt_drake.rl.evaluation import run_episodes
 
 
 @dataclasses.dataclass
@@ -29,8 +34,9 @@ class TrpoConfig:
     max_steps: int = 500  # policy steps per episode
     eval_every: int = 10  # training episodes between evaluations
     eval_trials: int = 10
-    n_steps: int = 2048  # environment steps per TRPO update
+    n_steps: int = 2048  # environment steps per TRPO update (per env)
     hidden: int = 64
+    envs: int = 1  # training environments; more than one run in worker processes, a core each
     seed: int = 0
 
 
@@ -41,27 +47,6 @@ TRPO_PRESETS = {
 }
 
 
-def run_episodes(model, env, episodes: int, seed: int, deterministic: bool) -> dict:
-    """Normalised reward (mean, std) and outcome shares over seeded episodes."""
-    rewards, stages = [], []
-    best = env.scenario.reward.completion
-    for i in range(episodes):
-        observation, info = env.reset(seed=seed + i)
-        total, steps, done = 0.0, 0, False
-        while not done:
-            action, _ = model.predict(observation, deterministic=deterministic)
-            observation, reward, terminated, truncated, info = env.step(action)
-            total, steps, done = total + reward, steps + 1, terminated or truncated
-        rewards.append(total / (best * steps))
-        stages.append(info["stage"])
-    shares = {s.name.lower(): stages.count(s.name.lower()) / episodes for s in Stage}
-    return {
-        "normalized_reward_mean": float(np.mean(rewards)),
-        "normalized_reward_std": float(np.std(rewards)),
-        **shares,
-    }
-
-
 def train_policy(config: TrpoConfig, progress: bool = True) -> list[dict]:
     from sb3_contrib import TRPO
     from stable_baselines3.common.callbacks import BaseCallback
@@ -69,35 +54,46 @@ def train_policy(config: TrpoConfig, progress: bool = True) -> list[dict]:
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps(dataclasses.asdict(config), indent=1))
-    env = PegInsertionEnv(config.scenario, checkpoint=config.representation, max_steps=config.max_steps)
-    evaluation_env = PegInsertionEnv(config.scenario, checkpoint=config.representation, max_steps=config.max_steps)
-    env.reset(seed=config.seed)
+    env_args = {"scenario": config.scenario, "checkpoint": config.representation, "max_steps": config.max_steps}
+    if config.envs > 1:
+        env = make_vector_env(config.envs, normalised=True, **env_args)
+        env.seed(config.seed)
+    else:
+        env = normalised_actions(PegInsertionEnv(**env_args))
+        env.reset(seed=config.seed)
+    evaluation_env = normalised_actions(PegInsertionEnv(**env_args))
+    max_action = evaluation_env.unwrapped.scenario.control.max_action
     model = TRPO(
         "MlpPolicy",
         env,
         n_steps=config.n_steps,
-        batch_size=min(128, config.n_steps),
+        batch_size=min(128, config.n_steps * config.envs),
         seed=config.seed,
         policy_kwargs={"net_arch": [config.hidden, config.hidden]},
         verbose=0,
     )
     curve = []
 
+    def save():
+        model.save(out / "trpo.zip")
+        save_policy(out / "policy.pt", config.representation, PolicyNetwork.from_sb3(model.policy, max_action))
+
     class Evaluate(BaseCallback):
         def __init__(self):
             super().__init__()
-            self.episodes = 0
+            self.episodes, self.next_evaluation = 0, config.eval_every
 
         def _on_step(self) -> bool:
             self.episodes += int(sum(self.locals["dones"]))
-            if self.locals["dones"].any() and self.episodes % config.eval_every == 0:
+            if self.episodes >= self.next_evaluation:
+                self.next_evaluation += config.eval_every
                 seed = 10**6 + self.episodes * config.eval_trials
                 row = {
                     "episodes": self.episodes,
                     **run_episodes(self.model, evaluation_env, config.eval_trials, seed, False),
                 }
                 curve.append(row)
-                self.model.save(out / "trpo.zip")
+                save()
                 if progress:
                     sys.stderr.write(
                         f"\r  episodes {self.episodes}/{config.episodes}  eval reward "
@@ -107,7 +103,8 @@ def train_policy(config: TrpoConfig, progress: bool = True) -> list[dict]:
             return self.episodes < config.episodes
 
     model.learn(total_timesteps=config.episodes * config.max_steps, callback=Evaluate())
-    model.save(out / "trpo.zip")
+    save()
+    env.close()
     if progress:
         sys.stderr.write("\n")
     _write_curve(out, curve)
