@@ -1,0 +1,59 @@
+"""The modality ablation: ``vt-ablation --collection logs/dataset --preset small``.
+
+Trains a representation and a TRPO policy for each of Full, No vision, No
+haptics and No vision No haptics under one budget (preset ``small`` fits this
+2-core machine; ``paper`` is spec.md section 5's), evaluates each final policy
+on the same seeded episodes, and writes ``ablation.csv``,
+``training_curves.png`` and ``outcomes.png`` to ``--out``. Rerunning the
+same command resumes; ``--representation-epochs``, ``--policy-episodes``
+and ``--max-steps`` change the budget for every ablation alike.
+"""
+
+import argparse
+import dataclasses
+
+from vt_drake.learning.model import PRESETS
+from vt_drake.rl.ablation import ABLATION_PRESETS, OUTCOMES, run_ablation
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--collection", default="logs/dataset")
+    parser.add_argument("--preset", default="small", choices=sorted(ABLATION_PRESETS))
+    parser.add_argument("--out", default="logs/ablation")
+    parser.add_argument("--modalities", nargs="+", choices=sorted(PRESETS), help="default: all four")
+    parser.add_argument("--representation-epochs", type=int)
+    parser.add_argument("--policy-episodes", type=int)
+    parser.add_argument("--max-steps", type=int, help="policy steps per episode, training and evaluation")
+    parser.add_argument("--evaluation-episodes", type=int)
+    parser.add_argument("--envs", type=int, help="TRPO training environments (worker processes)")
+    args = parser.parse_args(argv)
+    preset = ABLATION_PRESETS[args.preset]
+    policy_changes = {
+        k: v
+        for k, v in {"episodes": args.policy_episodes, "max_steps": args.max_steps, "envs": args.envs}.items()
+        if v is not None
+    }
+    config = dataclasses.replace(
+        preset,
+        collection=args.collection,
+        out=args.out,
+        modalities=args.modalities or preset.modalities,
+        representation=dataclasses.replace(
+            preset.representation, epochs=args.representation_epochs or preset.representation.epochs
+        ),
+        policy=dataclasses.replace(preset.policy, **policy_changes),
+        evaluation_episodes=args.evaluation_episodes or preset.evaluation_episodes,
+    )
+    rows = run_ablation(config)
+    print(f"{'ablation':<22}" + "".join(f"{k:>11}" for k in ["reward", *OUTCOMES]))
+    for row in rows:
+        print(
+            f"{row['modalities']:<22}{row['normalized_reward_mean']:>11.3f}"
+            + "".join(f"{row[k]:>11.0%}" for k in OUTCOMES)
+        )
+    print(f"-> {args.out}/ablation.csv, training_curves.png, outcomes.png")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,57 @@
+"""The ablation runner end to end on a tiny budget: table, figures, masked models, resumption."""
+
+import pytest
+
+from vt_drake.learning.train import TrainConfig, load_checkpoint
+from vt_drake.reporting import read_csv
+from vt_drake.rl.ablation import AblationConfig, outcomes_figure, run_ablation, training_curves_figure
+from vt_drake.rl.trpo import TrpoConfig
+
+
+@pytest.mark.slow
+def test_ablation_trains_evaluates_and_resumes(collection, tmp_path):
+    config = AblationConfig(
+        collection=str(collection),
+        out=str(tmp_path),
+        modalities=["full", "no_vision"],
+        representation=TrainConfig(epochs=1, max_batches=2, batch_size=8),
+        policy=TrpoConfig(episodes=2, max_steps=8, eval_every=1, eval_trials=1, n_steps=16),
+        evaluation_episodes=2,
+    )
+    rows = run_ablation(config, progress=False)
+    assert [row["modalities"] for row in rows] == ["full", "no_vision"]
+    for row in rows:
+        assert row["completed"] + row["inserted"] + row["touched"] + row["failed"] == pytest.approx(1)
+    assert [row["modalities"] for row in read_csv_rows(tmp_path / "ablation.csv")] == ["full", "no_vision"]
+    for figure in ("training_curves.png", "outcomes.png"):
+        assert (tmp_path / figure).stat().st_size > 5000
+    model, _ = load_checkpoint(tmp_path / "no_vision" / "representation" / "last.pt")
+    assert model.config.modalities == "no_vision" and not model.use_vision
+    assert len(read_csv(tmp_path / "no_vision" / "policy" / "curve.csv")) == 2
+    done = {p: p.stat().st_mtime_ns for p in tmp_path.rglob("*") if p.suffix in (".pt", ".zip", ".json")}
+    done.pop(tmp_path / "config.json")
+    assert run_ablation(config, progress=False) == rows  # resumed: nothing retrained or re-evaluated
+    assert all(p.stat().st_mtime_ns == t for p, t in done.items())
+
+
+def read_csv_rows(path):
+    import csv
+
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_unknown_modalities_are_rejected(tmp_path):
+    with pytest.raises(ValueError, match="no_touch"):
+        run_ablation(AblationConfig(out=str(tmp_path), modalities=["full", "no_touch"]), progress=False)
+
+
+def test_figures_from_results(tmp_path):
+    curve = [{"episodes": e, "normalized_reward_mean": 0.1 * e, "normalized_reward_std": 0.05} for e in (10, 20)]
+    training_curves_figure({"full": curve, "no_haptics": curve[::-1]}, tmp_path / "curves.png")
+    rows = [
+        {"modalities": "full", "completed": 0.8, "inserted": 0.1, "touched": 0.1, "failed": 0.0},
+        {"modalities": "no_vision", "completed": 0.0, "inserted": 0.0, "touched": 0.5, "failed": 0.5},
+    ]
+    outcomes_figure(rows, tmp_path / "outcomes.png")
+    assert (tmp_path / "curves.png").stat().st_size > 5000 and (tmp_path / "outcomes.png").stat().st_size > 5000

@@ -1,0 +1,147 @@
+"""The modality ablation of spec.md section 5: one representation and one policy per modality preset.
+
+For each of Full, No vision, No haptics and No vision No haptics (the model's
+``PRESETS``), the runner trains a representation with the masked model on the
+same collection and budget, trains a TRPO policy on it with the same budget,
+and evaluates the final policy on the same seeded episodes. Every stage
+writes into ``out/<modalities>/`` and is skipped when its output is already
+there, so an interrupted run resumes. At the end it writes the table
+(``ablation.csv``) and the paper's two figures: training curves per ablation
+(``training_curves.png``) and stacked bars of outcome categories
+(``outcomes.png``).
+"""
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+
+from vt_drake.learning.model import PRESETS
+from vt_drake.learning.train import TRAIN_PRESETS, TrainConfig
+from vt_drake.reporting import pyplot, read_csv, write_csv
+from vt_drake.rl.trpo import TRPO_PRESETS, TrpoConfig
+from vt_drake.systems.task_reward import Stage
+
+OUTCOMES = [s.name.lower() for s in reversed(Stage)]  # completed, inserted, touched, failed
+LABELS = {
+    "full": "Full",
+    "no_vision": "No vision",
+    "no_haptics": "No haptics",
+    "no_vision_no_haptics": "No vision No haptics",
+}
+
+
+@dataclasses.dataclass
+class AblationConfig:
+    collection: str = "logs/dataset"
+    out: str = "logs/ablation"
+    modalities: list[str] = dataclasses.field(default_factory=lambda: list(PRESETS))
+    representation: TrainConfig = dataclasses.field(default_factory=lambda: TRAIN_PRESETS["quick"])
+    policy: TrpoConfig = dataclasses.field(default_factory=lambda: TRPO_PRESETS["small"])
+    evaluation_episodes: int = 20  # final evaluation: the mean action, seeds evaluation_seed + i
+    evaluation_seed: int = 2 * 10**6
+
+
+ABLATION_PRESETS = {
+    "paper": AblationConfig(representation=TRAIN_PRESETS["paper"], policy=TRPO_PRESETS["paper"]),
+    "small": AblationConfig(),
+}
+
+
+def _stage_configs(config: AblationConfig, modalities: str) -> tuple[TrainConfig, TrpoConfig]:
+    folder = Path(config.out) / modalities
+    representation = dataclasses.replace(
+        config.representation,
+        collection=config.collection,
+        out=str(folder / "representation"),
+        model=dataclasses.replace(config.representation.model, modalities=modalities),
+    )
+    policy = dataclasses.replace(
+        config.policy, representation=str(folder / "representation" / "last.pt"), out=str(folder / "policy")
+    )
+    return representation, policy
+
+
+def run_ablation(config: AblationConfig, progress: bool = True) -> list[dict]:
+    """Trains and evaluates every ablation (resuming what is done); returns the table's rows."""
+    from vt_drake.learning.train import train
+    from vt_drake.rl.evaluation import evaluate_checkpoint
+    from vt_drake.rl.trpo import train_policy
+    from vt_drake.scenario import load_scenario
+
+    unknown = sorted(set(config.modalities) - set(PRESETS))
+    if unknown:
+        raise ValueError(f"ablation modalities {unknown}: expected some of {sorted(PRESETS)}")
+    out = Path(config.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.json").write_text(json.dumps(dataclasses.asdict(config), indent=1))
+    rows = []
+    for modalities in config.modalities:
+        representation, policy = _stage_configs(config, modalities)
+        if not (Path(representation.out) / "metrics.json").exists():
+            if progress:
+                print(f"[{modalities}] representation -> {representation.out}", flush=True)
+            train(representation, progress)
+        evaluation_file = Path(policy.out) / "evaluation.json"
+        if not evaluation_file.exists():
+            if not (Path(policy.out) / "curve.csv").exists():
+                if progress:
+                    print(f"[{modalities}] policy -> {policy.out}", flush=True)
+                train_policy(policy, progress)
+            result = evaluate_checkpoint(
+                Path(policy.out) / "policy.pt",
+                load_scenario(policy.scenario),
+                config.evaluation_episodes,
+                config.evaluation_seed,
+                policy.max_steps,
+                stochastic=False,
+            )
+            evaluation_file.write_text(json.dumps(result, indent=1))
+        result = json.loads(evaluation_file.read_text())
+        rows.append({"modalities": modalities, "episodes": config.evaluation_episodes, **result})
+        if progress:
+            print(f"[{modalities}] " + ", ".join(f"{k} {result[k]:.0%}" for k in OUTCOMES), flush=True)
+    write_csv(out / "ablation.csv", rows)
+    curves = {m: read_csv(Path(_stage_configs(config, m)[1].out) / "curve.csv") for m in config.modalities}
+    training_curves_figure(curves, out / "training_curves.png")
+    outcomes_figure(rows, out / "outcomes.png")
+    return rows
+
+
+def training_curves_figure(curves: dict[str, list[dict]], path) -> None:
+    """Normalised evaluation reward (mean ± std) vs training episodes, one line per ablation."""
+    plt = pyplot()
+    figure, axis = plt.subplots(figsize=(6, 3.8))
+    for modalities, curve in curves.items():
+        x = np.array([row["episodes"] for row in curve])
+        mean = np.array([row["normalized_reward_mean"] for row in curve])
+        std = np.array([row["normalized_reward_std"] for row in curve])
+        (line,) = axis.plot(x, mean, label=LABELS[modalities])
+        axis.fill_between(x, mean - std, mean + std, color=line.get_color(), alpha=0.2)
+    axis.set_xlabel("training episodes")
+    axis.set_ylabel("normalised episode reward")
+    axis.grid(alpha=0.3)
+    axis.legend(fontsize=8)
+    figure.tight_layout()
+    figure.savefig(path, dpi=90)
+    plt.close(figure)
+
+
+def outcomes_figure(rows: list[dict], path) -> None:
+    """Stacked bars: the share of final evaluation episodes in each outcome category, per ablation."""
+    plt = pyplot()
+    figure, axis = plt.subplots(figsize=(6, 3.8))
+    x = np.arange(len(rows))
+    bottom = np.zeros(len(rows))
+    for outcome in OUTCOMES:
+        share = np.array([row[outcome] for row in rows])
+        axis.bar(x, share, bottom=bottom, label=outcome)
+        bottom += share
+    axis.set_xticks(x, [LABELS[row["modalities"]] for row in rows], fontsize=8)
+    axis.set_ylabel("share of episodes")
+    axis.set_ylim(0, 1)
+    axis.legend(fontsize=8, loc="upper right")
+    figure.tight_layout()
+    figure.savefig(path, dpi=90)
+    plt.close(figure)
