@@ -1,5 +1,7 @@
 """The ablation runner end to end on a tiny budget: table, figures, masked models, resumption."""
 
+import dataclasses
+
 import pytest
 
 from vt_drake.learning.train import TrainConfig, load_checkpoint
@@ -32,6 +34,8 @@ def test_ablation_trains_evaluates_and_resumes(collection, tmp_path):
     done.pop(tmp_path / "config.json")
     assert run_ablation(config, progress=False) == rows  # resumed: nothing retrained or re-evaluated
     assert all(p.stat().st_mtime_ns == t for p, t in done.items())
+    with pytest.raises(ValueError, match="evaluation_episodes"):  # never mixes budgets in one table
+        run_ablation(dataclasses.replace(config, evaluation_episodes=3), progress=False)
 
 
 def read_csv_rows(path):

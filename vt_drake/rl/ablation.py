@@ -5,7 +5,8 @@ For each of Full, No vision, No haptics and No vision No haptics (the model's
 same collection and budget, trains a TRPO policy on it with the same budget,
 and evaluates the final policy on the same seeded episodes. Every stage
 writes into ``out/<modalities>/`` and is skipped when its output is already
-there, so an interrupted run resumes. At the end it writes the table
+there, so an interrupted run resumes (the same settings only: a folder that
+holds a run with other settings is an error). At the end it writes the table
 (``ablation.csv``) and the paper's two figures: training curves per ablation
 (``training_curves.png``) and stacked bars of outcome categories
 (``outcomes.png``).
@@ -75,7 +76,11 @@ def run_ablation(config: AblationConfig, progress: bool = True) -> list[dict]:
         raise ValueError(f"ablation modalities {unknown}: expected some of {sorted(PRESETS)}")
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "config.json").write_text(json.dumps(dataclasses.asdict(config), indent=1))
+    saved, wanted = out / "config.json", json.loads(json.dumps(dataclasses.asdict(config)))
+    if saved.exists() and json.loads(saved.read_text()) != wanted:
+        changed = sorted(k for k, v in json.loads(saved.read_text()).items() if wanted.get(k) != v)
+        raise ValueError(f"{out}: holds an ablation run with other settings ({', '.join(changed)}); use another --out")
+    saved.write_text(json.dumps(wanted, indent=1))
     rows = []
     for modalities in config.modalities:
         representation, policy = _stage_configs(config, modalities)
