@@ -1,6 +1,11 @@
 """Collection: manifest, determinism, and resuming an interrupted run."""
 
 import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import pytest
 
@@ -39,3 +44,45 @@ def test_bad_manifest_row_is_named(tmp_path):
     (tmp_path / MANIFEST).write_text('{"episode": 0}\nnot json\n')
     with pytest.raises(ValueError, match=r"manifest.jsonl:2: not a JSON manifest row"):
         read_manifest(tmp_path)
+
+
+def _children(pid: int) -> list[int]:
+    children = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            children.append(int(stat.parent.name))
+    return children
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.slow
+def test_workers_exit_when_the_collector_is_killed(tmp_path):
+    """SIGTERM leaves no orphaned worker holding a core (the pool cannot shut down by itself then)."""
+    process = subprocess.Popen(
+        [sys.executable, "-m", "sims.collect", "--out", str(tmp_path), "--episodes", "50", "--workers", "2"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.monotonic() + 60
+    workers = []
+    while time.monotonic() < deadline and not list(tmp_path.glob("*.mcap.partial")):
+        time.sleep(0.2)
+    workers = [pid for pid in _children(process.pid) if "spawn_main" in Path(f"/proc/{pid}/cmdline").read_text()]
+    assert workers, "no worker started"
+    process.send_signal(signal.SIGTERM)
+    process.wait(10)
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and any(_alive(pid) for pid in workers):
+        time.sleep(0.2)
+    assert not any(_alive(pid) for pid in workers)

@@ -92,6 +92,19 @@ def read_manifest(folder) -> list[dict]:
     return rows
 
 
+def _exit_with_parent(parent: int, poll_s: float = 0.5) -> None:
+    """Worker initialiser: exit when the collecting process is gone (killed with SIGTERM or SIGKILL,
+    it cannot shut its pool down, and its workers would linger as orphans, holding a core)."""
+    import threading
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(poll_s)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True, name="exit-with-parent").start()
+
+
 def _progress(done, total_text, states, rate, eta):
     sys.stderr.write(f"\r  episodes {done}{total_text}  states {states}  {rate:6.1f} states/s  ETA {eta}   ")
     sys.stderr.flush()
@@ -129,7 +142,8 @@ def collect(
     start, new_states = time.perf_counter(), 0
     # "spawn": forking a process that already runs Drake's and VTK's threads can deadlock.
     context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(workers, mp_context=context) as pool, open(folder / MANIFEST, "a") as manifest:
+    pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_exit_with_parent, initargs=(os.getpid(),))
+    with pool, open(folder / MANIFEST, "a") as manifest:
         pending = set()
         while True:
             while (
