@@ -8,15 +8,14 @@ mean steps) and writes it with the per-episode rows to ``--out``.
 import argparse
 import dataclasses
 import json
-import multiprocessing
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from vt_drake.closed_loop import build_closed_loop, run_episode
 from vt_drake.geometry import SHAPES
 from vt_drake.scenario import load_scenario
 from vt_drake.systems.task_reward import Stage
+from vt_drake.workers import process_pool
 
 
 def _run_shape(shape: str, seeds: list[int], clearance: float, policy: str) -> list[dict]:
@@ -63,7 +62,7 @@ def main(argv=None):
 
     seeds = list(range(args.episodes))
     start = time.perf_counter()
-    with ProcessPoolExecutor(args.workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+    with process_pool(args.workers) as pool:
         futures = [
             pool.submit(_run_shape, shape, seeds[i :: args.workers], args.clearance, args.policy)
             for shape in args.shapes

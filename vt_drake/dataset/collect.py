@@ -12,16 +12,16 @@ never appears in the manifest.
 
 import dataclasses
 import json
-import multiprocessing
 import os
 import sys
 import time
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, wait
 from pathlib import Path
 
 import numpy as np
 
 from vt_drake.geometry import SHAPES
+from vt_drake.workers import process_pool
 
 MANIFEST = "manifest.jsonl"
 
@@ -92,19 +92,6 @@ def read_manifest(folder) -> list[dict]:
     return rows
 
 
-def _exit_with_parent(parent: int, poll_s: float = 0.5) -> None:
-    """Worker initialiser: exit when the collecting process is gone (killed with SIGTERM or SIGKILL,
-    it cannot shut its pool down, and its workers would linger as orphans, holding a core)."""
-    import threading
-
-    def watch():
-        while os.getppid() == parent:
-            time.sleep(poll_s)
-        os._exit(1)
-
-    threading.Thread(target=watch, daemon=True, name="exit-with-parent").start()
-
-
 def _progress(done, total_text, states, rate, eta):
     sys.stderr.write(f"\r  episodes {done}{total_text}  states {states}  {rate:6.1f} states/s  ETA {eta}   ")
     sys.stderr.flush()
@@ -140,10 +127,7 @@ def collect(
         return rows_count >= episodes if episodes is not None else state_count >= states
 
     start, new_states = time.perf_counter(), 0
-    # "spawn": forking a process that already runs Drake's and VTK's threads can deadlock.
-    context = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_exit_with_parent, initargs=(os.getpid(),))
-    with pool, open(folder / MANIFEST, "a") as manifest:
+    with process_pool(workers) as pool, open(folder / MANIFEST, "a") as manifest:
         pending = set()
         while True:
             while (
