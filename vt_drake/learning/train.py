@@ -207,15 +207,7 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
             sys.stderr.write("\n")
     result = {"val": evaluate(model, loaders["val"], device), "test": evaluate(model, loaders["test"], device)}
     _write_curves(out, history)
-    moving = [
-        (float(s["flow"].abs().sum()), n)
-        for n, s in ((n, loaders["test"].dataset[n]) for n in range(0, len(loaders["test"].dataset), 5))
-    ]
-    example = loaders["test"].dataset[max(moving)[1]] if moving else loaders["test"].dataset[0]
-    step = 0.01
-    flow_figure(
-        model, example, [[step, 0, 0], [-step, 0, 0], [0, step, 0], [0, 0, -step]], out / "flow_predictions.png", device
-    )
+    flow_figure(model, _most_moving(loaders["test"].dataset), FIGURE_ACTIONS, out / "flow_predictions.png", device)
     (out / "metrics.json").write_text(json.dumps({**result, "history": history}, indent=1))
     return result
 
