@@ -4,7 +4,14 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform
 
-from vt_drake.dataset.labels import CameraModel, contact_accuracy, contact_label, optical_flow, warp_back
+from vt_drake.dataset.labels import (
+    CONTACT_FORCE,
+    CameraModel,
+    contact_accuracy,
+    contact_label,
+    optical_flow,
+    warp_back,
+)
 from vt_drake.dataset.training import labelled_episode
 from vt_drake.recording.reader import open_log
 
@@ -55,8 +62,8 @@ def test_static_bodies_background_and_invalid_depth_are_zero():
 
 def test_contact_heuristic_and_its_accuracy():
     ft = np.zeros((4, 50, 6))
-    ft[1, 20, 2] = -2.5  # one sample above 2 N
-    ft[2, :, 0] = 1.5  # below
+    ft[1, 20, 2] = -(CONTACT_FORCE + 0.5)  # one sample above the threshold
+    ft[2, :, 0] = CONTACT_FORCE - 0.5  # below, on every sample
     ft[3, :, 3] = 5.0  # torque alone does not count
     predicted = contact_label(ft)
     np.testing.assert_array_equal(predicted, [False, True, False, False])
