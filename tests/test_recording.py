@@ -19,8 +19,9 @@ from vt_drake.scenario import dump_scenario, load_scenario_string
 def test_topics_schemas_and_counts(recorded):
     log = open_log(recorded[0])
     topics = log.topics()
-    assert set(topics) == {t.name for t in TOPICS}
-    assert {name: schema for name, (schema, _) in topics.items()} == {t.name: t.schema_name for t in TOPICS}
+    expected = [t for t in TOPICS if not t.optional]  # a heuristic policy has no features to record
+    assert set(topics) == {t.name for t in expected}
+    assert {name: schema for name, (schema, _) in topics.items()} == {t.name: t.schema_name for t in expected}
     counts = {name: count for name, (_, count) in topics.items()}
     for name in ["/camera/rgb", "/camera/depth", "/camera/label", "/task/reward", "/task/stage", "/tf"]:
         assert counts[name] == 21  # t = 0, 0.05, ..., 1.0

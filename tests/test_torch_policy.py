@@ -8,7 +8,7 @@ from pydrake.systems.analysis import Simulator
 from vt_drake.closed_loop import build_closed_loop, run_episode
 from vt_drake.learning.model import MultimodalModel
 from vt_drake.learning.train import save_checkpoint
-from vt_drake.policies.torch_policy import PolicyNetwork, make_torch_policy, save_policy
+from vt_drake.policies.torch_policy import PolicyNetwork, TorchPolicy, make_torch_policy, save_policy
 
 
 @pytest.fixture(scope="module")
@@ -63,3 +63,21 @@ def test_checkpoint_reproduces_the_actions(checkpoint, scenario):
         result = run_episode(loop, 3, 0.2)
         actions.append(result.station_output(loop, "policy.action"))
     np.testing.assert_allclose(actions[0], actions[1], rtol=1e-6, atol=1e-8)  # renders: see above
+
+
+def test_features_are_recorded_with_the_actions(checkpoint, scenario, tmp_path):
+    """/policy/features holds, at each policy step, the representation the action came from."""
+    from vt_drake.recording.reader import open_log
+    from vt_drake.recording.recorder import McapSink
+
+    loop = build_closed_loop(scenario, make_torch_policy(checkpoint, scenario), record=True)
+    with McapSink(tmp_path / "run.mcap", scenario) as sink:
+        run_episode(loop, 5, 0.3, sink=sink)
+    log = open_log(tmp_path / "run.mcap")
+    assert log.topics()["/policy/features"] == ("vt_drake.Features", 6)
+    episode = log.load_episode(0)
+    policy = TorchPolicy(checkpoint, scenario.control.policy_period)
+    with torch.no_grad():
+        expected = policy.network(torch.from_numpy(episode["features"]).float())[0].numpy()
+    np.testing.assert_allclose(np.clip(expected, -0.01, 0.01), episode["action"], rtol=1e-5, atol=1e-7)
+    assert episode["features"].shape == (6, 128) and np.ptp(episode["features"], axis=0).max() > 0

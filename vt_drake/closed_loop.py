@@ -40,7 +40,8 @@ def build_closed_loop(scenario: Scenario, policy="heuristic", meshcat=None, reco
     """Station + policy: every policy input is wired from the station output of the same name.
 
     The loop diagram exports every station output and the policy's action
-    (``policy.action``) under their names, for loggers and benchmarks.
+    (``policy.action``) under their names, for loggers and benchmarks, and
+    ``policy.features`` when the policy has a ``features`` output.
 
     ``policy`` is a name of ``vt_drake.policies.POLICIES`` or a System; ``meshcat``
     (optional) visualises the station; ``record`` adds an ``McapRecorder``
@@ -61,11 +62,14 @@ def build_closed_loop(scenario: Scenario, policy="heuristic", meshcat=None, reco
     builder.Connect(policy_system.GetOutputPort("action"), station.diagram.GetInputPort("policy.action"))
     for name in sorted(station_outputs):  # the loop exports every station output under its own name
         builder.ExportOutput(station.diagram.GetOutputPort(name), name)
-    builder.ExportOutput(policy_system.GetOutputPort("action"), "policy.action")
+    policy_outputs = {"policy.action": policy_system.GetOutputPort("action")}
+    if policy_system.HasOutputPort("features"):  # a learned policy's representation
+        policy_outputs["policy.features"] = policy_system.GetOutputPort("features")
+    for name, port in policy_outputs.items():
+        builder.ExportOutput(port, name)
     recorder = None
     if record:
-        ports = {name: station.diagram.GetOutputPort(name) for name in station_outputs}
-        ports["policy.action"] = policy_system.GetOutputPort("action")
+        ports = {name: station.diagram.GetOutputPort(name) for name in station_outputs} | policy_outputs
         plant = station.plant
         bodies = {i: plant.get_body(BodyIndex(i)).name() for i in range(1, plant.num_bodies())}
         recorder = builder.AddNamedSystem("recorder", McapRecorder(ports, scenario, bodies))

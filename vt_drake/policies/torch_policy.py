@@ -69,6 +69,10 @@ class TorchPolicy(PolicySystem):
     | robot.ee_velocity | in  | 6         | m/s, rad/s                   | W     |
     | noise             | in  | 3         | standard normal              | —     |
     | action            | out | 3         | m (Δx per step)              | W     |
+    | features          | out | z_dim     | — (the representation z the action came from) | — |
+
+    ``features`` is discrete state set with the action at each decision, so
+    recording it (``/policy/features``) shows exactly what the policy saw.
     """
 
     def __init__(self, checkpoint, period: float, stochastic: bool = False):
@@ -85,6 +89,8 @@ class TorchPolicy(PolicySystem):
         self._pose = self.DeclareVectorInputPort("robot.ee_pose", 7)
         self._velocity = self.DeclareVectorInputPort("robot.ee_velocity", 6)
         self._noise = self.DeclareVectorInputPort("noise", 3)
+        self._features_state = self.DeclareDiscreteState(self.model.config.z_dim)
+        self.DeclareStateOutputPort("features", self._features_state)
 
     @torch.no_grad()
     def features(self, context) -> torch.Tensor:
@@ -95,7 +101,9 @@ class TorchPolicy(PolicySystem):
 
     @torch.no_grad()
     def act(self, context, state):
-        mean, std = self.network(self.features(context))
+        z = self.features(context)
+        state.get_mutable_discrete_state(self._features_state).SetFromVector(z[0].numpy().astype(float))
+        mean, std = self.network(z)
         action = mean[0].numpy().astype(float)
         if self.stochastic:
             action = action + std[0].numpy() * self._noise.Eval(context)
@@ -112,6 +120,7 @@ def make_torch_policy(checkpoint, scenario, stochastic: bool = False):
     for name in ("camera.rgb", "ft.window", "robot.ee_pose", "robot.ee_velocity"):
         builder.ExportInput(policy.GetInputPort(name), name)
     builder.ExportOutput(policy.GetOutputPort("action"), "action")
+    builder.ExportOutput(policy.GetOutputPort("features"), "features")
     diagram = builder.Build()
     diagram.set_name("torch_policy")
     return diagram

@@ -207,7 +207,8 @@ class McapLog:
         image (N,H,W,3) uint8, depth (N,H,W) float32 m, label (N,H,W) int16 body ids:
         the camera at t_k. ft (N,W,6): the F/T window the policy saw at t_k (samples
         t_k − W·period ... t_k − period). proprio (N,13): p_WE, quaternion R_WE, v_WE, ω_WE at
-        t_k. joints (N,14). action (N,3): decided at t_k. reward (N,), stage (N,): after the
+        t_k. joints (N,14). action (N,3): decided at t_k (features (N,z): what a learned policy
+        encoded then, when recorded). reward (N,), stage (N,): after the
         action, at t_k+1. ft_next (N,S,6): the F/T samples during the step, [t_k, t_k+1).
         contact_next (N,) bool: the peg touched anything in (t_k, t_k+1] (ground truth, 200 Hz).
         body_poses (N,B,7) with body_names (B,) and body_ids (B,) (their render label ids):
@@ -284,6 +285,8 @@ class McapLog:
             joints = [at("/robot/joint_states", t) for t in steps]
             out["joints"] = np.array([j["position"] + j["velocity"] for j in joints])
         out["action"] = np.array([at("/policy/action", t)["delta"] for t in steps])
+        if "/policy/features" in by_topic:
+            out["features"] = np.array([at("/policy/features", t)["z"] for t in steps])
         out["reward"] = np.array([at("/task/reward", t + period_ns)["reward"] for t in steps])
         if "/task/stage" in by_topic:
             out["stage"] = np.array([at("/task/stage", t + period_ns)["stage"] for t in steps], dtype=np.int64)

@@ -26,6 +26,7 @@ from vt_drake.scenario import Scenario, dump_scenario
 
 NS = 1_000_000_000
 EPISODE_GAP_NS = NS  # between episodes sharing one file
+DECISIONS = ("/policy/action", "/policy/features")  # stamped with the policy step that decided them
 
 
 def topic_rates(scenario: Scenario) -> dict[str, float]:
@@ -40,6 +41,8 @@ def topic_rates(scenario: Scenario) -> dict[str, float]:
         raise ValueError("recording.topics['/ft/wrench'].rate: above the F/T rate 1/ft.period")
     if "/policy/action" in rates and abs(rates["/policy/action"] * scenario.control.policy_period - 1) > 1e-9:
         raise ValueError("recording.topics['/policy/action'].rate: actions are recorded once per policy step")
+    if "/policy/features" in rates and abs(rates["/policy/features"] * scenario.control.policy_period - 1) > 1e-9:
+        raise ValueError("recording.topics['/policy/features'].rate: features are recorded once per policy step")
     return rates
 
 
@@ -67,8 +70,12 @@ class McapSink:
         self._bodies_described = False
         self._last_time_ns = 0
         self._writer.add_metadata("vt_drake", run_metadata(scenario))
-        enabled = topic_rates(scenario)
-        for topic in (t for t in TOPICS if t.name in enabled):
+
+    def _channel(self, name: str) -> int:
+        """The topic's channel, registered with its schema on its first message (an optional topic
+        whose ports the loop lacks never gets an empty channel)."""
+        if name not in self._channels:
+            topic = TOPIC_BY_NAME[name]
             if topic.json_schema is None:
                 schema = self._writer.register_schema(
                     topic.schema_name, "protobuf", file_descriptor_set(PROTOBUF_CLASSES[topic.schema_name])
@@ -77,12 +84,13 @@ class McapSink:
             else:
                 schema = self._writer.register_schema(topic.schema_name, "jsonschema", encode_json(topic.json_schema))
                 encoding = "json"
-            self._channels[topic.name] = self._writer.register_channel(topic.name, encoding, schema)
+            self._channels[name] = self._writer.register_channel(name, encoding, schema)
+        return self._channels[name]
 
     def write(self, topic: str, time_ns: int, data: bytes) -> None:
         log_time = self.time_offset_ns + time_ns
         self._last_time_ns = max(self._last_time_ns, log_time)
-        self._writer.add_message(self._channels[topic], log_time=log_time, data=data, publish_time=log_time)
+        self._writer.add_message(self._channel(topic), log_time=log_time, data=data, publish_time=log_time)
 
     def describe_bodies(self, body_names: dict[int, str]) -> None:
         """Writes, once, which body index (= render label id) each /tf frame name is."""
@@ -158,6 +166,7 @@ class McapRecorder(LeafSystem):
     | robot.ee_pose / ee_velocity | in | 7 / 6          | m, quat / m/s, rad/s | W |
     | control.desired_state / control.torque | in | 9 / 7 | m, m/s, m/s² / N·m | W / joints |
     | policy.action        | in  | 3                    | m              | W     |
+    | policy.features      | in  | z_dim (when the policy outputs it) | — | —  |
     | task.reward / stage / peg_in_hole | in | 1 / 1 / 7 | —, code, m+quat | H |
     | plant.body_poses     | in  | abstract             | m              | W     |
     """
@@ -180,6 +189,9 @@ class McapRecorder(LeafSystem):
         for topic in TOPICS:
             if topic.name not in self._rates:
                 continue
+            if topic.optional and not all(p in ports for p in topic.ports):
+                del self._rates[topic.name]
+                continue
             for port_name in topic.ports:
                 if port_name in self._inputs:
                     continue
@@ -197,8 +209,8 @@ class McapRecorder(LeafSystem):
             # Offsets stay 0: Drake can skip a periodic event whose offset makes its
             # times land a rounding error away from the 1 ms plant steps.
             return self._ft_batch * self._ft_period, 0.0, self._publish_wrench
-        if topic == "/policy/action":
-            return period, 0.0, self._publish_action
+        if topic in DECISIONS:
+            return period, 0.0, lambda context: self._publish_decision(topic, context)
         return period, 0.0, lambda context: self._publish(topic, context)
 
     def _value(self, port_name, context):
@@ -218,8 +230,8 @@ class McapRecorder(LeafSystem):
             data = encode_json(json_payload(topic, values))
         self.sink.write(topic, time_ns, data)
 
-    def _publish_action(self, context, final: bool = False):
-        """At t, the action decided at the previous policy step (the decision at t is not yet made).
+    def _publish_decision(self, topic, context, final: bool = False):
+        """At t, what was decided at the previous policy step (the decision at t is not yet made).
 
         ``final``: the action decided at the last policy step before t, when t lies between steps.
         """
@@ -232,7 +244,7 @@ class McapRecorder(LeafSystem):
         else:
             decided = (round(steps) - 1) * period
         if decided >= 0:
-            self._publish("/policy/action", context, stamp_shift=decided - context.get_time())
+            self._publish(topic, context, stamp_shift=decided - context.get_time())
 
     def _publish_wrench(self, context, final: bool = False):
         """Samples taken in [t − batch·period, t) (all since the last batch when ``final``)."""
@@ -265,5 +277,6 @@ class McapRecorder(LeafSystem):
                 handler(context)
         if "/ft/wrench" in self._rates:
             self._publish_wrench(context, final=True)
-        if "/policy/action" in self._rates:
-            self._publish_action(context, final=True)
+        for topic in DECISIONS:
+            if topic in self._rates:
+                self._publish_decision(topic, context, final=True)

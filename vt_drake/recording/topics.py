@@ -3,8 +3,9 @@
 Timestamps are simulation time in nanoseconds. Convention: a message stamped
 t reflects the Context at t *before* the events of t, i.e. what the policy
 observes when it decides at t. Two exceptions, both stamped with the time the
-value belongs to: ``/policy/action`` at t is the action decided at t (read one
-control period later, once the decision is in the state), and ``/ft/wrench``
+value belongs to: ``/policy/action`` (and ``/policy/features``) at t is what
+the policy decided at t (read one control period later, once the decision is
+in the state), and ``/ft/wrench``
 samples are written in batches from the F/T window, each stamped with the
 time its sample was taken (one ``ft.period`` before the window's next update).
 
@@ -44,6 +45,7 @@ class Topic:
     rate: float  # Hz, default
     schema_name: str
     json_schema: dict | None = None  # None: a protobuf (Foxglove) schema
+    optional: bool = False  # recorded only when the loop has its ports (a policy that outputs them)
 
 
 TOPICS = (
@@ -106,6 +108,17 @@ TOPICS = (
         20.0,
         "vt_drake.Action",
         _object("Peg-tip displacement commanded by the policy, W", delta=_vector(3, "m")),
+    ),
+    Topic(
+        "/policy/features",
+        ("policy.features",),
+        20.0,
+        "vt_drake.Features",
+        _object(
+            "The learned policy's input: the frozen encoder's representation z of the step's observation",
+            z={"type": "array", "items": {"type": "number"}, "description": "unitless features"},
+        ),
+        optional=True,
     ),
     Topic(
         "/task/reward", ("task.reward",), 20.0, "vt_drake.Reward", _object("Staged reward", reward={"type": "number"})
@@ -217,6 +230,8 @@ def json_payload(topic: str, values) -> dict:
         return {"torque": values[0].tolist()}
     if topic == "/policy/action":
         return {"delta": values[0].tolist()}
+    if topic == "/policy/features":
+        return {"z": values[0].tolist()}
     if topic == "/task/reward":
         return {"reward": float(values[0][0])}
     if topic == "/task/stage":
