@@ -1,6 +1,7 @@
 """Train the multimodal representation: ``vt-train-repr --collection logs/dataset --preset quick``.
 
-Presets (vt_drake/learning/train.py): ``quick`` (minutes on this CPU) and
+Presets (vt_drake/learning/train.py): ``quick`` (4 epochs, minutes on this CPU),
+``cpu`` (10 epochs: what meets the targets here, about 35 min on 12k states) and
 ``paper`` (100k states, 20 epochs; for a GPU). ``--modalities`` picks the
 ablation (full, no_vision, no_haptics, no_vision_no_haptics). Rerunning with
 the same ``--out`` resumes from the last epoch.

@@ -46,6 +46,8 @@ class TrainConfig:
 TRAIN_PRESETS = {
     # A few minutes on this 2-core CPU (the smoke test uses max_batches to be shorter still).
     "quick": TrainConfig(epochs=4, batch_size=32, lr=5e-4),
+    # The quick settings for 10 epochs: what meets the targets on 12k states in about 35 min here.
+    "cpu": TrainConfig(epochs=10, batch_size=32, lr=5e-4),
     # The paper's schedule: 100k states, 20 epochs (for a GPU).
     "paper": TrainConfig(epochs=20, batch_size=64, lr=1e-4),
 }
