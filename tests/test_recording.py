@@ -187,3 +187,14 @@ def test_ctrl_c_still_finalises_the_file(scenario, tmp_path):
     log = open_log(path)
     assert log.recovered is None and log.episodes()[0].info["error"].startswith("KeyboardInterrupt")
     assert log.topics()["/ft/wrench"][1] == 200  # every sample up to the interruption at 0.2 s
+
+
+@pytest.mark.parametrize("topic", ["/policy/action", "/policy/features"])
+def test_decisions_are_recorded_once_per_policy_step(scenario, topic):
+    from vt_drake.recording.recorder import topic_rates
+
+    tuned = dataclasses.replace(
+        scenario, recording=load_scenario_string(f"recording:\n  topics:\n    {topic}: {{rate: 10}}\n").recording
+    )
+    with pytest.raises(ValueError, match=topic):
+        topic_rates(tuned)

@@ -39,10 +39,9 @@ def topic_rates(scenario: Scenario) -> dict[str, float]:
         rates[topic.name] = override.rate if override is not None and override.rate > 0 else topic.rate
     if "/ft/wrench" in rates and (scenario.ft.period * rates["/ft/wrench"] > 1 + 1e-9):
         raise ValueError("recording.topics['/ft/wrench'].rate: above the F/T rate 1/ft.period")
-    if "/policy/action" in rates and abs(rates["/policy/action"] * scenario.control.policy_period - 1) > 1e-9:
-        raise ValueError("recording.topics['/policy/action'].rate: actions are recorded once per policy step")
-    if "/policy/features" in rates and abs(rates["/policy/features"] * scenario.control.policy_period - 1) > 1e-9:
-        raise ValueError("recording.topics['/policy/features'].rate: features are recorded once per policy step")
+    for name in DECISIONS:
+        if name in rates and abs(rates[name] * scenario.control.policy_period - 1) > 1e-9:
+            raise ValueError(f"recording.topics['{name}'].rate: decisions are recorded once per policy step")
     return rates
 
 
