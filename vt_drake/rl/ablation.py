@@ -21,7 +21,7 @@ import numpy as np
 from vt_drake.learning.model import PRESETS
 from vt_drake.learning.train import TRAIN_PRESETS, TrainConfig
 from vt_drake.reporting import pyplot, read_csv, write_csv
-from vt_drake.rl.trpo import TRPO_PRESETS, TrpoConfig
+from vt_drake.rl.trpo import TRPO_PRESETS, TrpoConfig, plot_reward_curve
 from vt_drake.systems.task_reward import Stage
 
 OUTCOMES = [s.name.lower() for s in reversed(Stage)]  # completed, inserted, touched, failed
@@ -81,7 +81,7 @@ def run_ablation(config: AblationConfig, progress: bool = True) -> list[dict]:
         changed = sorted(k for k, v in json.loads(saved.read_text()).items() if wanted.get(k) != v)
         raise ValueError(f"{out}: holds an ablation run with other settings ({', '.join(changed)}); use another --out")
     saved.write_text(json.dumps(wanted, indent=1))
-    rows = []
+    rows, curves = [], {}
     for modalities in config.modalities:
         representation, policy = _stage_configs(config, modalities)
         if not (Path(representation.out) / "metrics.json").exists():
@@ -105,10 +105,10 @@ def run_ablation(config: AblationConfig, progress: bool = True) -> list[dict]:
             evaluation_file.write_text(json.dumps(result, indent=1))
         result = json.loads(evaluation_file.read_text())
         rows.append({"modalities": modalities, "episodes": config.evaluation_episodes, **result})
+        curves[modalities] = read_csv(Path(policy.out) / "curve.csv")
         if progress:
             print(f"[{modalities}] " + ", ".join(f"{k} {result[k]:.0%}" for k in OUTCOMES), flush=True)
     write_csv(out / "ablation.csv", rows)
-    curves = {m: read_csv(Path(_stage_configs(config, m)[1].out) / "curve.csv") for m in config.modalities}
     training_curves_figure(curves, out / "training_curves.png")
     outcomes_figure(rows, out / "outcomes.png")
     return rows
@@ -119,13 +119,8 @@ def training_curves_figure(curves: dict[str, list[dict]], path) -> None:
     plt = pyplot()
     figure, axis = plt.subplots(figsize=(6, 3.8))
     for modalities, curve in curves.items():
-        x = np.array([row["episodes"] for row in curve])
-        mean = np.array([row["normalized_reward_mean"] for row in curve])
-        std = np.array([row["normalized_reward_std"] for row in curve])
-        (line,) = axis.plot(x, mean, label=LABELS[modalities])
-        axis.fill_between(x, mean - std, mean + std, color=line.get_color(), alpha=0.2)
+        plot_reward_curve(axis, curve, LABELS[modalities])
     axis.set_xlabel("training episodes")
-    axis.set_ylabel("normalised episode reward")
     axis.grid(alpha=0.3)
     axis.legend(fontsize=8)
     figure.tight_layout()

@@ -111,20 +111,25 @@ def train_policy(config: TrpoConfig, progress: bool = True) -> list[dict]:
     return curve
 
 
+def plot_reward_curve(axis, curve: list[dict], label=None) -> None:
+    """Evaluation reward of a training curve (rows of curve.csv): the mean, and a ±std band, vs episodes."""
+    x = np.array([row["episodes"] for row in curve])
+    mean = np.array([row["normalized_reward_mean"] for row in curve])
+    std = np.array([row["normalized_reward_std"] for row in curve])
+    (line,) = axis.plot(x, mean, label=label)
+    axis.fill_between(x, mean - std, mean + std, color=line.get_color(), alpha=0.25)
+    axis.set_ylabel("normalised episode reward")
+
+
 def _write_curve(out: Path, curve: list[dict]) -> None:
     if not curve:
         return
     write_csv(out / "curve.csv", curve)
     plt = pyplot()
 
-    x = [row["episodes"] for row in curve]
-    mean = np.array([row["normalized_reward_mean"] for row in curve])
-    std = np.array([row["normalized_reward_std"] for row in curve])
     figure, (left, right) = plt.subplots(1, 2, figsize=(10, 3.5))
-    left.plot(x, mean)
-    left.fill_between(x, mean - std, mean + std, alpha=0.3)
-    left.set_ylabel("normalised episode reward")
-    right.plot(x, [row["completed"] for row in curve])
+    plot_reward_curve(left, curve)
+    right.plot([row["episodes"] for row in curve], [row["completed"] for row in curve])
     right.set_ylabel("completed insertions")
     for a in (left, right):
         a.set_xlabel("training episodes")
