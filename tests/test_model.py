@@ -1,5 +1,6 @@
 """The representation model on synthetic tensors."""
 
+import numpy as np
 import pytest
 import torch
 
@@ -148,3 +149,18 @@ def test_inputs_are_standardised_by_the_saved_statistics():
     assert not torch.allclose(model(image, ft, proprio, action * 0.01)["z"], standard["z"])
     with pytest.raises(ValueError, match="proprio_std"):
         model.set_normalisation({**STATISTICS, "proprio_std": [1.0] * 6})
+
+
+def test_encode_observation_is_encode_of_the_port_values():
+    """The policy's and the env's path (uint8 HWC image, flat F/T window, pose + velocity) is the dataset's."""
+    torch.manual_seed(0)
+    model = MultimodalModel()
+    rng = np.random.default_rng(0)
+    rgb = rng.integers(0, 256, (128, 128, 3), dtype=np.uint8)
+    ft, pose, velocity = rng.normal(size=32 * 6), rng.normal(size=7), rng.normal(size=6)
+    expected = model.encode(
+        torch.from_numpy(rgb.transpose(2, 0, 1).astype(np.float32) / 255)[None],
+        torch.from_numpy(ft.reshape(32, 6).astype(np.float32))[None],
+        torch.from_numpy(np.concatenate([pose, velocity]).astype(np.float32))[None],
+    )[0].numpy()
+    np.testing.assert_allclose(model.encode_observation(rgb, ft, pose, velocity), expected, rtol=1e-5, atol=1e-6)

@@ -24,6 +24,7 @@ at all (not even through biases).
 
 import dataclasses
 
+import numpy as np
 import torch
 from torch import nn
 from torch.nn import functional as F
@@ -188,6 +189,15 @@ class MultimodalModel(nn.Module):
             "contact": self.contact_head(conditioned).squeeze(1),
             "aligned": self.alignment_head(z).squeeze(1),
         }
+
+    @torch.no_grad()
+    def encode_observation(self, rgb, ft_window, ee_pose, ee_velocity) -> np.ndarray:
+        """``encode`` of one observation as the station's ports give it: rgb (128,128,3) uint8, the F/T
+        window (32·6 or 32×6, N and N·m), ee_pose (7) and ee_velocity (6); returns z (z_dim,) float32."""
+        image = torch.from_numpy(np.ascontiguousarray(np.asarray(rgb).transpose(2, 0, 1))).float() / 255
+        ft = torch.from_numpy(np.asarray(ft_window, dtype=np.float32).reshape(-1, 6))
+        proprio = torch.from_numpy(np.concatenate([ee_pose, ee_velocity]).astype(np.float32))
+        return self.encode(image[None], ft[None], proprio[None])[0].numpy()
 
     @torch.no_grad()
     def encode(self, image, ft, proprio) -> torch.Tensor:

@@ -22,12 +22,12 @@ class PolicyNetwork(nn.Module):
     A sampled or mean action is then clipped to ±max_action, as sb3's ``predict`` clips it.
     """
 
-    def __init__(self, z_dim: int = 128, hidden: int = 64, max_action: float = 0.01, log_std: float = 0.0):
+    def __init__(self, z_dim: int = 128, hidden: int = 64, max_action: float = 0.01):
         super().__init__()
         self.max_action = max_action
         self.policy_net = nn.Sequential(nn.Linear(z_dim, hidden), nn.Tanh(), nn.Linear(hidden, hidden), nn.Tanh())
         self.action_net = nn.Linear(hidden, 3)
-        self.log_std = nn.Parameter(torch.full((3,), float(log_std)))
+        self.log_std = nn.Parameter(torch.zeros(3))  # sb3's initial value
 
     def forward(self, z):
         """(mean, std) in metres."""
@@ -93,17 +93,12 @@ class TorchPolicy(PolicySystem):
         self.DeclareStateOutputPort("features", self._features_state)
 
     @torch.no_grad()
-    def features(self, context) -> torch.Tensor:
-        image = torch.from_numpy(np.ascontiguousarray(self._rgb.Eval(context).data.transpose(2, 0, 1))).float() / 255
-        ft = self._ft.Eval(context).reshape(32, 6).astype(np.float32)
-        proprio = np.concatenate([self._pose.Eval(context), self._velocity.Eval(context)]).astype(np.float32)
-        return self.model.encode(image[None], torch.from_numpy(ft)[None], torch.from_numpy(proprio)[None])
-
-    @torch.no_grad()
     def act(self, context, state):
-        z = self.features(context)
-        state.get_mutable_discrete_state(self._features_state).SetFromVector(z[0].numpy().astype(float))
-        mean, std = self.network(z)
+        z = self.model.encode_observation(
+            self._rgb.Eval(context).data, self._ft.Eval(context), self._pose.Eval(context), self._velocity.Eval(context)
+        )
+        state.get_mutable_discrete_state(self._features_state).SetFromVector(z.astype(float))
+        mean, std = self.network(torch.from_numpy(z)[None])
         action = mean[0].numpy().astype(float)
         if self.stochastic:
             action = action + std[0].numpy() * self._noise.Eval(context)

@@ -66,13 +66,8 @@ class PegInsertionEnv(gym.Env):
         proprio = np.concatenate([self._port("robot.ee_pose"), self._port("robot.ee_velocity")]).astype(np.float32)
         if self.encoder is None:
             return {"image": image, "ft": ft, "proprio": proprio}
-        tensors = (
-            torch.from_numpy(image.transpose(2, 0, 1).copy()).float()[None] / 255,
-            torch.from_numpy(ft)[None],
-            torch.from_numpy(proprio)[None],
-        )
         start = time.perf_counter()
-        features = self.encoder.encode(*tensors)[0].numpy().astype(np.float32)
+        features = self.encoder.encode_observation(image, ft, proprio[:7], proprio[7:])
         self.timings["encoder"] += time.perf_counter() - start
         return features
 
