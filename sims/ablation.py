@@ -11,6 +11,7 @@ and ``--max-steps`` change the budget for every ablation alike.
 
 import argparse
 import dataclasses
+import time
 
 from vt_drake.learning.model import PRESETS
 from vt_drake.rl.ablation import ABLATION_PRESETS, OUTCOMES, run_ablation
@@ -45,6 +46,7 @@ def main(argv=None):
         policy=dataclasses.replace(preset.policy, **policy_changes),
         evaluation_episodes=args.evaluation_episodes or preset.evaluation_episodes,
     )
+    began = time.perf_counter()
     rows = run_ablation(config)
     print(f"{'ablation':<22}" + "".join(f"{k:>11}" for k in ["reward", *OUTCOMES]))
     for row in rows:
@@ -52,7 +54,8 @@ def main(argv=None):
             f"{row['modalities']:<22}{row['normalized_reward_mean']:>11.3f}"
             + "".join(f"{row[k]:>11.0%}" for k in OUTCOMES)
         )
-    print(f"-> {args.out}/ablation.csv, training_curves.png, outcomes.png")
+    minutes = (time.perf_counter() - began) / 60
+    print(f"-> {args.out}/ablation.csv, training_curves.png, outcomes.png ({minutes:.0f} min)")
 
 
 if __name__ == "__main__":

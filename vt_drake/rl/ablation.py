@@ -14,6 +14,7 @@ holds a run with other settings is an error). At the end it writes the table
 
 import dataclasses
 import json
+import time
 from pathlib import Path
 
 import numpy as np
@@ -87,13 +88,26 @@ def run_ablation(config: AblationConfig, progress: bool = True) -> list[dict]:
         if not (Path(representation.out) / "metrics.json").exists():
             if progress:
                 print(f"[{modalities}] representation -> {representation.out}", flush=True)
+            began = time.perf_counter()
             train(representation, progress)
+            if progress:
+                print(f"[{modalities}] representation trained in {time.perf_counter() - began:.0f} s", flush=True)
         evaluation_file = Path(policy.out) / "evaluation.json"
         if not evaluation_file.exists():
             if not (Path(policy.out) / "curve.csv").exists():
                 if progress:
                     print(f"[{modalities}] policy -> {policy.out}", flush=True)
-                train_policy(policy, progress)
+                began = time.perf_counter()
+                curve = train_policy(policy, progress)
+                if progress:
+                    seconds = time.perf_counter() - began
+                    steps = policy.episodes * policy.max_steps + len(curve) * policy.eval_trials * policy.max_steps
+                    print(
+                        f"[{modalities}] policy trained in {seconds:.0f} s "
+                        f"(up to {steps} env steps with its evaluations, fewer if episodes complete: "
+                        f"at most {steps / seconds:.0f} steps/s)",
+                        flush=True,
+                    )
             result = evaluate_checkpoint(
                 Path(policy.out) / "policy.pt",
                 load_scenario(policy.scenario),
