@@ -41,8 +41,11 @@ class ForceTorqueSensor(LeafSystem):
         self._peg = int(peg.index())
         self._weight_W = inertia.get_mass() * plant.gravity_field().gravity_vector()
         px, py, pz = inertia.get_com()  # p_SPcm
-        # W_g,S = [I; [p_SPcm]×] · R_SW · (m g_W): one 6×3 matrix, no per-sample cross product.
-        self._gravity_map = np.vstack([np.eye(3), [[0, -pz, py], [pz, 0, -px], [-py, px, 0]]])
+        # The closed form as w = A [τ; f] + B (R_SW m g_W), two constant matrices, so that a sample
+        # (at 1 kHz) is two small products: A = −(swap of Drake's [τ; f] to [f; τ]) and
+        # B = −[I; [p_SPcm]×], which maps the weight in S to its wrench about S.
+        self._negate_swap = -np.block([[np.zeros((3, 3)), np.eye(3)], [np.eye(3), np.zeros((3, 3))]])
+        self._negate_gravity_map = -np.vstack([np.eye(3), [[0, -pz, py], [pz, 0, -px], [-py, px, 0]]])
         self._reaction = self.DeclareAbstractInputPort(
             "reaction_forces", plant.get_reaction_forces_output_port().Allocate()
         )
@@ -59,14 +62,13 @@ class ForceTorqueSensor(LeafSystem):
 
     def reading(self, F_PS_S, R_WS) -> np.ndarray:
         """The closed form of the class docstring, on plain arrays."""
-        gravity_wrench = self._gravity_map @ (R_WS.matrix().T @ self._weight_W)
-        torque_force = F_PS_S.get_coeffs()  # Drake's order: [τ; f]
-        return -np.concatenate([torque_force[3:], torque_force[:3]]) - gravity_wrench
+        # self._weight_W @ R_WS = R_WSᵀ · m g_W = R_SW · m g_W
+        return self._negate_swap @ F_PS_S.get_coeffs() + self._negate_gravity_map @ (self._weight_W @ R_WS.matrix())
 
     def _sample(self, context, discrete_state):
         F_PS_S = self._reaction.Eval(context)[self._weld]
         R_WS = self._poses.Eval(context)[self._peg].rotation()
         window = discrete_state.get_mutable_value(self._samples)  # starts as a copy of the current window
-        window[:-6] = window[6:].copy()
+        window[:-6] = window[6:]  # numpy buffers overlapping copies
         window[-6:] = self.reading(F_PS_S, R_WS)
         return EventStatus.Succeeded()
