@@ -144,6 +144,11 @@ class Scenario:
             time_step=0.001,
             contact_model="hydroelastic_with_fallback",
             discrete_contact_approximation="lagged",
+            # Output ports computed from the current state, not sampled into the state at each
+            # step: Drake's sampling step is an unrestricted update, which invalidates every
+            # cache once per ms, so the 200 Hz controllers and the recorder computed the same
+            # values twice (7 % of the closed loop's time; benchmarks/bench_station.py).
+            use_sampled_output_ports=False,
         )
     )
     simulator_config: SimulatorConfig = _field(default_factory=SimulatorConfig)
