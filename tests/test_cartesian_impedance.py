@@ -37,3 +37,15 @@ def test_orientation_pd_turns_back_to_the_desired_orientation():
     out = evaluate(system, desired, pose, np.concatenate([np.zeros(3), omega]))
     np.testing.assert_allclose(out[:3], -100.0 * theta * axis - 20.0 * omega, atol=1e-9)
     np.testing.assert_allclose(out[3:], 0.0, atol=1e-12)
+
+
+def test_orientation_error_is_the_rotation_vector_for_either_quaternion_sign_and_large_angles():
+    system = CartesianImpedance(400.0, 40.0, 1.0, 0.0, R_DES)
+    desired = np.concatenate([[0.6, 0.0, 0.2], np.zeros(6)])
+    axis = np.array([0.3, -1.0, 0.4]) / np.linalg.norm([0.3, -1.0, 0.4])
+    for theta in (1e-9, 0.5, 2.0, 3.1):
+        R_WE = RotationMatrix(AngleAxis(theta, axis)).inverse() @ R_DES  # R_DES · R_WEᵀ turns by +theta
+        for sign in (1.0, -1.0):
+            pose = np.concatenate([[0.6, 0.0, 0.2], sign * R_WE.ToQuaternion().wxyz()])
+            out = evaluate(system, desired, pose, np.zeros(6))
+            np.testing.assert_allclose(out[:3], theta * axis, atol=1e-9)

@@ -1,7 +1,8 @@
 """CartesianImpedance: PD on the peg-tip trajectory plus an orientation hold."""
 
+import math
+
 import numpy as np
-from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RotationMatrix
 from pydrake.systems.framework import BasicVector, LeafSystem
 
@@ -28,7 +29,11 @@ class CartesianImpedance(LeafSystem):
     def __init__(self, kp: float, kv: float, kp_rotation: float, kv_rotation: float, R_WE_desired: RotationMatrix):
         super().__init__()
         self._gains = (kp, kv, kp_rotation, kv_rotation)
-        self._R_WE_desired = RotationMatrix(R_WE_desired)
+        w, x, y, z = RotationMatrix(R_WE_desired).ToQuaternion().wxyz()
+        # q_err = q_des ⊗ conj(q) is the quaternion of R_WE_des · R_WEᵀ: the Hamilton product's
+        # left-multiplication matrix of q_des, with conj's signs folded into its columns.
+        left = np.array([[w, -x, -y, -z], [x, w, -z, y], [y, z, w, -x], [z, -y, x, w]])
+        self._error_map = left * np.array([1.0, -1.0, -1.0, -1.0])
         self._desired = self.DeclareVectorInputPort("desired_state", 9)
         self._pose = self.DeclareVectorInputPort("ee_pose", 7)
         self._velocity = self.DeclareVectorInputPort("ee_velocity", 6)
@@ -40,9 +45,13 @@ class CartesianImpedance(LeafSystem):
         x_des, v_des, a_des = np.reshape(desired, (3, 3))
         x, v, omega = pose[:3], velocity[:3], velocity[3:]
         a_u = a_des - kp * (x - x_des) - kv * (v - v_des)
-        R_WE = RotationMatrix(Quaternion(pose[3:] / np.linalg.norm(pose[3:])))
-        error = (self._R_WE_desired @ R_WE.inverse()).ToAngleAxis()
-        alpha_u = kp_rot * error.angle() * error.axis() - kv_rot * omega
+        q_error = self._error_map @ pose[3:]
+        if q_error[0] < 0:  # q and −q are one rotation: take the short way round (angle ≤ π)
+            q_error = -q_error
+        w, v = q_error[0], q_error[1:]
+        sin_half = math.sqrt(v @ v)  # |q| cancels out of the angle and of the axis
+        theta_error = v * (2.0 * math.atan2(sin_half, w) / sin_half) if sin_half > 1e-12 else 2.0 * v / w
+        alpha_u = kp_rot * theta_error - kv_rot * omega
         return np.concatenate([alpha_u, a_u])
 
     def _calc(self, context, output: BasicVector):

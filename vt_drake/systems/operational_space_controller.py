@@ -72,17 +72,22 @@ class OperationalSpaceController(LeafSystem):
         return M, J, Jdot_v, plant.CalcBiasTerm(ctx), plant.CalcGravityGeneralizedForces(ctx)
 
     def compute(self, context, nullspace: bool = True, clip: bool = True) -> np.ndarray:
-        """The torque law of the class docstring, at the context's inputs."""
+        """The torque law of the class docstring, at the context's inputs.
+
+        Evaluated as τ = Jᵀ Λ (a_u − J̇v − J M⁻¹ τ₀) + Cv − τ_g + τ₀, which is the same law
+        (Nᵀ τ₀ = τ₀ − Jᵀ Λ J M⁻¹ τ₀) with one solve against M and one against Λ⁻¹, no inverse.
+        """
         M, J, Jdot_v, Cv, tau_g = self.terms(context)
         a_u = self._acceleration.Eval(context)
-        q, v = np.split(self._state.Eval(context), 2)
-        M_inv_JT = np.linalg.solve(M, J.T)
-        Lambda = np.linalg.inv(J @ M_inv_JT)
-        tau = J.T @ (Lambda @ (a_u - Jdot_v)) + Cv - tau_g
+        state = self._state.Eval(context)
+        n = len(Cv)
         if nullspace:
-            J_bar = M_inv_JT @ Lambda
-            tau0 = self._kp_null * (self._q_nominal - q) - self._kv_null * v
-            tau += tau0 - J.T @ (J_bar.T @ tau0)
+            tau0 = self._kp_null * (self._q_nominal - state[:n]) - self._kv_null * state[n:]
+        else:
+            tau0 = np.zeros(n)
+        M_inv = np.linalg.solve(M, np.column_stack([J.T, tau0]))  # [M⁻¹Jᵀ | M⁻¹τ₀]
+        J_M_inv = J @ M_inv  # [Λ⁻¹ | J M⁻¹ τ₀]
+        tau = J.T @ np.linalg.solve(J_M_inv[:, :6], a_u - Jdot_v - J_M_inv[:, 6]) + Cv - tau_g + tau0
         return np.clip(tau, -self._effort, self._effort) if clip else tau
 
     def _update(self, context, discrete_state):

@@ -24,13 +24,16 @@ def quintic_coefficients(duration: float, p0, v0, a0, p1) -> np.ndarray:
 
 def evaluate_quintic(coefficients: np.ndarray, tau: float) -> np.ndarray:
     """Position, velocity, acceleration (9,) of a segment at local time τ."""
-    powers = tau ** np.arange(_NUM_COEFFICIENTS)
-    k = np.arange(_NUM_COEFFICIENTS)
-    d1 = np.zeros(_NUM_COEFFICIENTS)
-    d1[1:] = k[1:] * powers[:-1]
-    d2 = np.zeros(_NUM_COEFFICIENTS)
-    d2[2:] = k[2:] * (k[2:] - 1) * powers[:-2]
-    return np.concatenate([coefficients @ powers, coefficients @ d1, coefficients @ d2])
+    t = float(tau)
+    t2, t3 = t * t, t * t * t
+    basis = np.array(
+        [
+            [1.0, t, t2, t3, t3 * t, t3 * t2],  # d⁰/dτ⁰ of τ^k
+            [0.0, 1.0, 2 * t, 3 * t2, 4 * t3, 5 * t3 * t],  # d/dτ
+            [0.0, 0.0, 2.0, 6 * t, 12 * t2, 20 * t3],  # d²/dτ²
+        ]
+    )
+    return (basis @ coefficients.T).ravel()
 
 
 class TrajectoryInterpolator(LeafSystem):
