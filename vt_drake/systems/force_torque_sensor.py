@@ -3,6 +3,8 @@
 import numpy as np
 from pydrake.systems.framework import EventStatus, LeafSystem
 
+_RAW = 9  # per sample: Drake's reaction [τ; f] (6) and the peg's weight in S, R_SW m g_W (3)
+
 
 class ForceTorqueSensor(LeafSystem):
     """Samples the weld joint's reaction wrench at 1 kHz and keeps a window.
@@ -19,8 +21,12 @@ class ForceTorqueSensor(LeafSystem):
     towards its tip, so pushing the tip down onto a surface (peg pointing
     down) reads a negative f_z.
 
-    Every ``period`` the new reading is appended to the window (discrete
-    state), oldest first; ``wrench`` is the newest row.
+    Every ``period`` a sample is taken. The discrete state is a ring of the
+    last W raw samples (F_PS_S and the weight in S, taken at the sample time)
+    and the number of samples taken; the readings are computed from it when an
+    output is evaluated (the 1 kHz update only copies 9 numbers). ``window``
+    is the last W readings, oldest first (rows not yet sampled read 0);
+    ``wrench`` is the newest.
 
     | port            | dir | size   | units            | frame |
     |-----------------|-----|--------|------------------|-------|
@@ -39,36 +45,46 @@ class ForceTorqueSensor(LeafSystem):
         inertia = peg.default_spatial_inertia()
         self._weld = int(weld.index())  # the reaction port is indexed by JointIndex
         self._peg = int(peg.index())
+        self._size = window
         self._weight_W = inertia.get_mass() * plant.gravity_field().gravity_vector()
         px, py, pz = inertia.get_com()  # p_SPcm
-        # The closed form as w = A [τ; f] + B (R_SW m g_W), two constant matrices, so that a sample
-        # (at 1 kHz) is two small products: A = −(swap of Drake's [τ; f] to [f; τ]) and
-        # B = −[I; [p_SPcm]×], which maps the weight in S to its wrench about S.
-        self._negate_swap = -np.block([[np.zeros((3, 3)), np.eye(3)], [np.eye(3), np.zeros((3, 3))]])
-        self._negate_gravity_map = -np.vstack([np.eye(3), [[0, -pz, py], [pz, 0, -px], [-py, px, 0]]])
+        # The closed form on a raw sample r = [τ; f; R_SW m g_W] is w = K r, with
+        # K = −[swap of Drake's [τ; f] to [f; τ] | [I; [p_SPcm]×]].
+        swap = np.block([[np.zeros((3, 3)), np.eye(3)], [np.eye(3), np.zeros((3, 3))]])
+        self._reading_map = -np.hstack([swap, np.vstack([np.eye(3), [[0, -pz, py], [pz, 0, -px], [-py, px, 0]]])])
         self._reaction = self.DeclareAbstractInputPort(
             "reaction_forces", plant.get_reaction_forces_output_port().Allocate()
         )
         self._poses = self.DeclareAbstractInputPort("body_poses", plant.get_body_poses_output_port().Allocate())
-        self._samples = self.DeclareDiscreteState(6 * window)
+        self._ring = self.DeclareDiscreteState(_RAW * window)
+        self._count = self.DeclareDiscreteState(1)  # samples taken; the next goes to row count mod W
         self.DeclareVectorOutputPort(
             "wrench",
             6,
-            lambda c, out: out.SetFromVector(c.get_discrete_state(self._samples).value()[-6:]),
+            lambda context, out: out.SetFromVector(self.readings(context)[-1]),
             prerequisites_of_calc={self.xd_ticket()},
         )
-        self.DeclareStateOutputPort("window", self._samples)
+        self.DeclareVectorOutputPort(
+            "window",
+            6 * window,
+            lambda context, out: out.SetFromVector(self.readings(context).ravel()),
+            prerequisites_of_calc={self.xd_ticket()},
+        )
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._sample)
 
-    def reading(self, F_PS_S, R_WS) -> np.ndarray:
-        """The closed form of the class docstring, on plain arrays."""
-        # self._weight_W @ R_WS = R_WSᵀ · m g_W = R_SW · m g_W
-        return self._negate_swap @ F_PS_S.get_coeffs() + self._negate_gravity_map @ (self._weight_W @ R_WS.matrix())
+    def readings(self, context) -> np.ndarray:
+        """The window's readings (W×6), oldest first."""
+        raw = context.get_discrete_state(self._ring).value().reshape(self._size, _RAW)
+        newest = int(context.get_discrete_state(self._count).GetAtIndex(0)) - 1
+        return np.roll(raw, self._size - 1 - newest % self._size, axis=0) @ self._reading_map.T
 
     def _sample(self, context, discrete_state):
         F_PS_S = self._reaction.Eval(context)[self._weld]
         R_WS = self._poses.Eval(context)[self._peg].rotation()
-        window = discrete_state.get_mutable_value(self._samples)  # starts as a copy of the current window
-        window[:-6] = window[6:]  # numpy buffers overlapping copies
-        window[-6:] = self.reading(F_PS_S, R_WS)
+        count = discrete_state.get_mutable_value(self._count)
+        row = _RAW * (int(count[0]) % self._size)
+        ring = discrete_state.get_mutable_value(self._ring)
+        ring[row : row + 6] = F_PS_S.get_coeffs()
+        ring[row + 6 : row + _RAW] = self._weight_W @ R_WS.matrix()  # = R_WSᵀ m g_W
+        count[0] += 1
         return EventStatus.Succeeded()
