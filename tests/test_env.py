@@ -68,19 +68,15 @@ def test_short_trpo_run_writes_its_outputs_and_evaluates(scenario, representatio
     from sb3_contrib import TRPO
 
     from sims.evaluate import main as evaluate
+    from sims.train_policy import main as train
     from vt_drake.policies.torch_policy import TorchPolicy
-    from vt_drake.rl.trpo import TrpoConfig, train_policy
+    from vt_drake.reporting import read_csv
 
-    config = TrpoConfig(
-        representation=str(representation),
-        out=str(tmp_path),
-        episodes=4,
-        max_steps=16,
-        eval_every=2,
-        eval_trials=1,
-        n_steps=32,
-    )
-    curve = train_policy(config, progress=False)
+    budget = {"episodes": 4, "max_steps": 16, "eval_every": 2, "eval_trials": 1, "n_steps": 32}
+    flags = [f"--{name.replace('_', '-')}={value}" for name, value in budget.items()]
+    train(["--representation", str(representation), "--out", str(tmp_path), *flags])
+    assert budget.items() <= json.loads((tmp_path / "config.json").read_text()).items()  # the overrides ran
+    curve = read_csv(tmp_path / "curve.csv")
     assert [row["episodes"] for row in curve] == [2, 4]
     assert all(
         0 <= row["normalized_reward_mean"] <= 1
