@@ -61,7 +61,7 @@ class ForceTorqueSensor(LeafSystem):
         self.DeclareVectorOutputPort(
             "wrench",
             6,
-            lambda context, out: out.SetFromVector(self.readings(context)[-1]),
+            lambda context, out: out.SetFromVector(self._reading_map @ self._raw(context)[self._newest(context)]),
             prerequisites_of_calc={self.xd_ticket()},
         )
         self.DeclareVectorOutputPort(
@@ -72,11 +72,17 @@ class ForceTorqueSensor(LeafSystem):
         )
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._sample)
 
+    def _raw(self, context) -> np.ndarray:
+        return context.get_discrete_state(self._ring).value().reshape(self._size, _RAW)
+
+    def _newest(self, context) -> int:
+        """The ring row of the newest sample (row W−1 before the first: all rows are 0 then)."""
+        return (int(context.get_discrete_state(self._count).GetAtIndex(0)) - 1) % self._size
+
     def readings(self, context) -> np.ndarray:
         """The window's readings (W×6), oldest first."""
-        raw = context.get_discrete_state(self._ring).value().reshape(self._size, _RAW)
-        newest = int(context.get_discrete_state(self._count).GetAtIndex(0)) - 1
-        return np.roll(raw, self._size - 1 - newest % self._size, axis=0) @ self._reading_map.T
+        oldest_first = np.roll(self._raw(context), self._size - 1 - self._newest(context), axis=0)
+        return oldest_first @ self._reading_map.T
 
     def _sample(self, context, discrete_state):
         F_PS_S = self._reaction.Eval(context)[self._weld]

@@ -71,7 +71,7 @@ class OperationalSpaceController(LeafSystem):
         ).get_coeffs()
         return M, J, Jdot_v, plant.CalcBiasTerm(ctx), plant.CalcGravityGeneralizedForces(ctx)
 
-    def compute(self, context, nullspace: bool = True, clip: bool = True) -> np.ndarray:
+    def compute(self, context, nullspace: bool = True) -> np.ndarray:
         """The torque law of the class docstring, at the context's inputs.
 
         Evaluated as τ = Jᵀ Λ (a_u − J̇v − J M⁻¹ τ₀) + Cv − τ_g + τ₀, which is the same law
@@ -88,7 +88,7 @@ class OperationalSpaceController(LeafSystem):
         M_inv = np.linalg.solve(M, np.column_stack([J.T, tau0]))  # [M⁻¹Jᵀ | M⁻¹τ₀]
         J_M_inv = J @ M_inv  # [Λ⁻¹ | J M⁻¹ τ₀]
         tau = J.T @ np.linalg.solve(J_M_inv[:, :6], a_u - Jdot_v - J_M_inv[:, 6]) + Cv - tau_g + tau0
-        return np.clip(tau, -self._effort, self._effort) if clip else tau
+        return np.clip(tau, -self._effort, self._effort)
 
     def _update(self, context, discrete_state):
         discrete_state.set_value(self._torque, self.compute(context))
