@@ -11,12 +11,17 @@
    camera.rgb so the camera renders as it does when recorded or read by a
    learned policy (a heuristic episode: reach, insert, hold);
 4. (3) with depth and label images also consumed at 20 Hz: what they cost
-   when someone uses them (unconsumed, they are never rendered).
+   when someone uses them (unconsumed, they are never rendered);
+5. (3) with Drake's default sampled plant output ports, which our default
+   plant config turns off (see vt_drake/scenario.py).
 Prints each RTF (simulated s / wall s), median and best of ``--repeats``
-rounds (this VM's timings vary by ±15 %), and the ratios the targets name.
+rounds (this VM's timings vary by ±15 %), the ratios the targets name, and the
+per-frame render costs the rows imply.
 """
 
 import argparse
+import copy
+import dataclasses
 import os
 import statistics
 import time
@@ -106,6 +111,9 @@ def main():
     if not args.all_cores:
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
     scenario = load_scenario(args.scenario)
+    sampled_config = copy.copy(scenario.plant_config)
+    sampled_config.use_sampled_output_ports = True
+    sampled = dataclasses.replace(scenario, plant_config=sampled_config)
     print(f"scenario {args.scenario}, {args.seconds:g} s simulated per row, cores {sorted(os.sched_getaffinity(0))}")
     snapshot = contact_snapshot(scenario, args.seed)
     measurements = {
@@ -115,6 +123,7 @@ def main():
         "full closed loop + depth + label": lambda: time_closed_loop(
             scenario, args.seed, args.seconds, consume=("camera.rgb", "camera.depth", "camera.label")
         ),
+        "full closed loop, sampled plant ports": lambda: time_closed_loop(sampled, args.seed, args.seconds),
     }
     # Rounds over all rows, so that drift in the machine's speed affects every row alike.
     runs = {name: [] for name in measurements}
@@ -129,8 +138,14 @@ def main():
     full, camera = median["full closed loop (RGB)"], median["plant + camera (RGB, 20 Hz)"]
     print(f"full loop cost / plant+camera cost (medians): {camera / full:.2f} (target <= 1.5)")
     print(f"full loop real-time factor (median): {full:.2f} (target >= 2)")
-    extra = full / median["full closed loop + depth + label"]
-    print(f"depth + label, when consumed: x{extra:.2f} the loop's cost (unconsumed: never rendered)")
+    depth_label = median["full closed loop + depth + label"]
+    print(f"depth + label, when consumed: x{full / depth_label:.2f} the loop's cost (unconsumed: never rendered)")
+    frames = 1 / scenario.control.policy_period  # camera frames per simulated s
+    rgb_ms = (1 / camera - 1 / median["bare plant with contact"]) / frames * 1e3
+    depth_label_ms = (1 / depth_label - 1 / full) / frames * 1e3
+    print(f"per frame: RGB {rgb_ms:.1f} ms, depth + label {depth_label_ms:.1f} ms (wall, inside the simulation)")
+    sampled_cost = full / median["full closed loop, sampled plant ports"]
+    print(f"sampled plant output ports: x{sampled_cost:.2f} the loop's cost")
 
 
 if __name__ == "__main__":
