@@ -100,6 +100,11 @@ def _square_corners_between(a: np.ndarray, b: np.ndarray) -> list[np.ndarray]:
     return [c for _, c in sorted(corners, key=lambda rc: rc[0])]
 
 
+def square(half_width: float) -> np.ndarray:
+    """The box's outline, [-w, w]^2, as (4, 2) counter-clockwise vertices."""
+    return half_width * np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+
+
 def hole_wall_pieces(hole: np.ndarray, half_width: float) -> list[np.ndarray]:
     """Convex polygons (CCW, (K, 2)) tiling the square [-w, w]^2 minus ``hole``."""
     if np.max(np.abs(hole)) >= half_width:

@@ -15,7 +15,6 @@ from pydrake.geometry import (
     AddCompliantHydroelasticProperties,
     AddContactMaterial,
     AddRigidHydroelasticProperties,
-    Box,
     CollisionFilterDeclaration,
     GeometryFrame,
     GeometryInstance,
@@ -37,7 +36,7 @@ from pydrake.solvers import Solve
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.sensors import RgbdSensor
 
-from vt_drake.geometry import PegHoleGeometry, convex_prism, make_peg_hole
+from vt_drake.geometry import PegHoleGeometry, convex_prism, make_peg_hole, square
 from vt_drake.scenario import Scenario
 from vt_drake.systems.cartesian_impedance import CartesianImpedance
 from vt_drake.systems.force_torque_sensor import ForceTorqueSensor
@@ -152,13 +151,12 @@ def add_box(plant: MultibodyPlant, scenario: Scenario, geometry: PegHoleGeometry
         (f"wall_{i}", convex_prism(p, config.bottom_thickness, height, f"wall_{i}.obj"), RigidTransform())
         for i, p in enumerate(geometry.wall_pieces)
     ]
-    pieces.append(
-        (
-            "bottom",
-            Box(config.size, config.size, config.bottom_thickness),
-            RigidTransform([0, 0, config.bottom_thickness / 2]),
-        )
-    )
+    # The floor is a prism too, not a Box: Drake meshes a rigid Box with a vertex at each face
+    # centre, i.e. right under the hole, and the peg's tetrahedra then cut 18 contact polygons
+    # (SAP constraints) from its top face where the prism's diagonal gives 13, for the same
+    # pressure field: the bare plant in contact runs 9 % faster (benchmarks/bench_station.py).
+    floor = convex_prism(square(config.size / 2), 0.0, config.bottom_thickness, "bottom.obj")
+    pieces.append(("bottom", floor, RigidTransform()))
     ids = []
     for name, shape, X_BG in pieces:
         ids.append(plant.RegisterCollisionGeometry(body, X_BG, shape, f"box_{name}", props))
