@@ -13,16 +13,27 @@
 4. (3) with depth and label images also consumed at 20 Hz: what they cost
    when someone uses them (unconsumed, they are never rendered);
 5. (3) with Drake's default sampled plant output ports, which our default
-   plant config turns off (see vt_drake/scenario.py).
+   plant config turns off (see vt_drake/scenario.py);
+6. (1) with one empty Python periodic update at 1 kHz: what the simulator's
+   call into a Python event costs before the event does anything.
 Prints each RTF (simulated s / wall s), median and best of ``--repeats``
 rounds (this VM's timings vary by ±15 %), the ratios the targets name, and the
-per-frame render costs the rows imply.
+per-frame render costs the rows imply. Then one more run of (3) with a timer
+on every call the simulator makes into our Python systems: where the loop's
+time goes, per system (each including what its callbacks evaluate), the rest
+being the plant's steps and the simulator (C++).
 """
 
 import argparse
+import collections
+import contextlib
 import copy
 import dataclasses
+import functools
+import importlib
+import inspect
 import os
+import pkgutil
 import statistics
 import time
 
@@ -30,9 +41,11 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.controllers import PidController
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, EventStatus, LeafSystem
 from pydrake.systems.primitives import Adder, ConstantVectorSource, ZeroOrderHold
 
+import vt_drake.policies
+import vt_drake.systems
 from vt_drake.closed_loop import build_closed_loop, run_episode
 from vt_drake.scenario import load_scenario
 from vt_drake.station import add_camera, add_world
@@ -42,6 +55,55 @@ def hold(builder, port, period):
     """A 20 Hz zero-order hold on an abstract (image) port: forces it to render every period."""
     zoh = builder.AddSystem(ZeroOrderHold(period, AbstractValue.Make(port.Allocate().get_value())))
     builder.Connect(port, zoh.get_input_port())
+
+
+class EmptyUpdate(LeafSystem):
+    """A periodic discrete update whose Python callback does nothing."""
+
+    def __init__(self, period):
+        super().__init__()
+        self.DeclareDiscreteState(1)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, lambda context, state: EventStatus.Succeeded())
+
+
+@contextlib.contextmanager
+def callback_timers():
+    """Wall time of every call the simulator makes into our LeafSystems' methods, summed per class.
+
+    A call made while another is running (an input evaluated inside a callback)
+    counts towards the outer one. The classes are restored on exit.
+    """
+    totals, depth, patched = collections.Counter(), [0], []
+
+    def timed(name, method):
+        @functools.wraps(method)
+        def call(*args, **kwargs):
+            if depth[0]:
+                return method(*args, **kwargs)
+            depth[0] += 1
+            start = time.perf_counter()
+            try:
+                return method(*args, **kwargs)
+            finally:
+                totals[name] += time.perf_counter() - start
+                depth[0] -= 1
+
+        return call
+
+    for package in (vt_drake.systems, vt_drake.policies):
+        for info in pkgutil.iter_modules(package.__path__, package.__name__ + "."):
+            module = importlib.import_module(info.name)
+            for cls in vars(module).values():
+                if inspect.isclass(cls) and issubclass(cls, LeafSystem) and cls.__module__ == module.__name__:
+                    for name, method in list(vars(cls).items()):
+                        if inspect.isfunction(method) and name.startswith("_") and not name.startswith("__"):
+                            patched.append((cls, name, method))
+                            setattr(cls, name, timed(cls.__name__, method))
+    try:
+        yield totals
+    finally:
+        for cls, name, method in patched:
+            setattr(cls, name, method)
 
 
 def contact_snapshot(scenario, seed):
@@ -57,7 +119,7 @@ def contact_snapshot(scenario, seed):
     return plant.GetPositionsAndVelocities(plant_context), box_pose, torque, result.stage, contacts
 
 
-def time_world(scenario, snapshot, seconds, camera: bool):
+def time_world(scenario, snapshot, seconds, camera: bool, python_event: bool = False):
     x, (p_box, yaw), torque, _, _ = snapshot
     builder = DiagramBuilder()
     world = add_world(builder, scenario)
@@ -75,6 +137,8 @@ def time_world(scenario, snapshot, seconds, camera: bool):
     if camera:
         _, rgb = add_camera(builder, world, scenario.camera)
         hold(builder, rgb.get_output_port(), scenario.control.policy_period)
+    if python_event:
+        builder.AddSystem(EmptyUpdate(scenario.ft.period))
     simulator = Simulator(builder.Build())
     plant_context = plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
     plant.SetPositionsAndVelocities(plant_context, x)
@@ -124,6 +188,9 @@ def main():
             scenario, args.seed, args.seconds, consume=("camera.rgb", "camera.depth", "camera.label")
         ),
         "full closed loop, sampled plant ports": lambda: time_closed_loop(sampled, args.seed, args.seconds),
+        "bare + empty Python 1 kHz update": lambda: time_world(
+            scenario, snapshot, args.seconds, camera=False, python_event=True
+        ),
     }
     # Rounds over all rows, so that drift in the machine's speed affects every row alike.
     runs = {name: [] for name in measurements}
@@ -146,6 +213,19 @@ def main():
     print(f"per frame: RGB {rgb_ms:.1f} ms, depth + label {depth_label_ms:.1f} ms (wall, inside the simulation)")
     sampled_cost = full / median["full closed loop, sampled plant ports"]
     print(f"sampled plant output ports: x{sampled_cost:.2f} the loop's cost")
+    event_s = 1 / median["bare + empty Python 1 kHz update"] - 1 / median["bare plant with contact"]
+    print(f"an empty Python update event: {event_s * scenario.ft.period * 1e6:.0f} us a call")
+
+    with callback_timers() as totals:
+        rtf = time_closed_loop(scenario, args.seed, args.seconds)
+    loop_s = 1 / rtf
+    print(f"\nwhere the full loop's time goes (one timed run, RTF {rtf:.2f}), wall s per simulated s:")
+    for name, seconds in totals.most_common():
+        print(f"  {name:34s} {seconds / args.seconds:6.3f}")
+    rest = loop_s - sum(totals.values()) / args.seconds
+    print(f"  {'plant steps and simulator (C++)':34s} {rest:6.3f}")
+    render = totals["RgbImage"] / args.seconds
+    print(f"with every other Python system free, plant steps + RGB render alone: RTF {1 / (rest + render):.2f}")
 
 
 if __name__ == "__main__":
