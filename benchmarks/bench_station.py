@@ -115,7 +115,13 @@ def contact_snapshot(scenario, seed):
     torque = result.station_output(loop, "control.torque")
     joint = loop.station.box.joint
     box_pose = (joint.get_translation(plant_context), joint.get_rotation(plant_context))
-    contacts = result.station_output(loop, "plant.contact_results").num_hydroelastic_contacts()
+    contact_results = result.station_output(loop, "plant.contact_results")
+    inspector = loop.station.diagram.GetSubsystemByName("scene_graph").model_inspector()
+    contacts = []  # (rigid geometry name, polygons) per hydroelastic contact surface
+    for i in range(contact_results.num_hydroelastic_contacts()):
+        surface = contact_results.hydroelastic_contact_info(i).contact_surface()
+        names = [inspector.GetName(g) for g in (surface.id_M(), surface.id_N())]
+        contacts.append((next(n for n in names if not n.startswith("ft_sensor")), surface.num_faces()))
     return plant.GetPositionsAndVelocities(plant_context), box_pose, torque, result.stage, contacts
 
 
@@ -148,6 +154,25 @@ def time_world(scenario, snapshot, seconds, camera: bool, python_event: bool = F
     start = time.perf_counter()
     simulator.AdvanceTo(seconds)
     return seconds / (time.perf_counter() - start)
+
+
+def time_rgb_alone(scenario, snapshot, frames=100):
+    """Wall ms per RGB frame rendered in a loop at the snapshot (joint 1 nudged so each frame renders)."""
+    builder = DiagramBuilder()
+    world = add_world(builder, scenario)
+    _, rgb = add_camera(builder, world, scenario.camera)
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant_context = world.plant.GetMyMutableContextFromRoot(context)
+    q = snapshot[0][: world.plant.num_positions()].copy()
+    port, rgb_context = rgb.get_output_port(), rgb.GetMyContextFromRoot(context)
+    port.Eval(rgb_context)
+    start = time.perf_counter()
+    for _ in range(frames):
+        q[0] += 1e-6
+        world.plant.SetPositions(plant_context, q)
+        port.Eval(rgb_context)
+    return (time.perf_counter() - start) / frames * 1e3
 
 
 def time_closed_loop(scenario, seed, seconds, consume=("camera.rgb",)):
@@ -197,7 +222,8 @@ def main():
     for _ in range(args.repeats):
         for name, measure in measurements.items():
             runs[name].append(measure())
-    print(f"(snapshot: {snapshot[3].name.lower()} insertion, {snapshot[4]} hydroelastic contact surfaces)")
+    surfaces = ", ".join(f"{name} {faces} polygons" for name, faces in snapshot[4])
+    print(f"(snapshot: {snapshot[3].name.lower()} insertion; peg contact surfaces: {surfaces})")
     print(f"{'':36s} {'median':>7s} {'best':>7s}   all {args.repeats} runs")
     median = {name: statistics.median(r) for name, r in runs.items()}
     for name, r in runs.items():
@@ -211,6 +237,7 @@ def main():
     rgb_ms = (1 / camera - 1 / median["bare plant with contact"]) / frames * 1e3
     depth_label_ms = (1 / depth_label - 1 / full) / frames * 1e3
     print(f"per frame: RGB {rgb_ms:.1f} ms, depth + label {depth_label_ms:.1f} ms (wall, inside the simulation)")
+    print(f"RGB frames rendered back to back, outside a simulation: {time_rgb_alone(scenario, snapshot):.1f} ms")
     sampled_cost = full / median["full closed loop, sampled plant ports"]
     print(f"sampled plant output ports: x{sampled_cost:.2f} the loop's cost")
     event_s = 1 / median["bare + empty Python 1 kHz update"] - 1 / median["bare plant with contact"]
