@@ -87,22 +87,21 @@ def _ray_to_square(direction: np.ndarray, half_width: float) -> np.ndarray:
     return direction * (half_width / np.max(np.abs(direction)))
 
 
-def _square_corners_between(a: np.ndarray, b: np.ndarray) -> list[np.ndarray]:
-    """Square corners strictly inside the CCW angle from direction a to b (< pi)."""
+def square(half_width: float) -> np.ndarray:
+    """The box's outline, [-w, w]^2, as (4, 2) counter-clockwise vertices."""
+    return half_width * np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+
+
+def _square_corners_between(a: np.ndarray, b: np.ndarray, half_width: float) -> list[np.ndarray]:
+    """Corners of ``square(half_width)`` strictly inside the CCW angle from direction a to b (< pi), CCW."""
     corners = []
     angle_a = np.arctan2(a[1], a[0])
     span = (np.arctan2(b[1], b[0]) - angle_a) % (2 * np.pi)
-    for corner in ([1, 1], [-1, 1], [-1, -1], [1, -1]):
-        c = np.array(corner, dtype=float)
+    for c in square(half_width):
         rel = (np.arctan2(c[1], c[0]) - angle_a) % (2 * np.pi)
         if 0 < rel < span:
             corners.append((rel, c))
     return [c for _, c in sorted(corners, key=lambda rc: rc[0])]
-
-
-def square(half_width: float) -> np.ndarray:
-    """The box's outline, [-w, w]^2, as (4, 2) counter-clockwise vertices."""
-    return half_width * np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
 
 
 def hole_wall_pieces(hole: np.ndarray, half_width: float) -> list[np.ndarray]:
@@ -113,7 +112,7 @@ def hole_wall_pieces(hole: np.ndarray, half_width: float) -> list[np.ndarray]:
     for i in range(len(hole)):
         a, b = hole[i], hole[(i + 1) % len(hole)]
         outer = [_ray_to_square(b, half_width)]
-        outer += [half_width * c for c in reversed(_square_corners_between(a, b))]
+        outer += reversed(_square_corners_between(a, b, half_width))
         outer.append(_ray_to_square(a, half_width))
         # a -> b runs clockwise around the piece (it lies outside the edge), so
         # the listed loop is reversed to make the piece counter-clockwise.

@@ -152,9 +152,10 @@ def add_box(plant: MultibodyPlant, scenario: Scenario, geometry: PegHoleGeometry
         for i, p in enumerate(geometry.wall_pieces)
     ]
     # The floor is a prism too, not a Box: Drake meshes a rigid Box with a vertex at each face
-    # centre, i.e. right under the hole, and the peg's tetrahedra then cut 18 contact polygons
-    # (SAP constraints) from its top face where the prism's diagonal gives 13, for the same
-    # pressure field: the bare plant in contact runs about 8 % faster (benchmarks/bench_station.py).
+    # centre, i.e. right under the hole. At bench_station.py's contact snapshot (square peg at
+    # the bottom) the peg's tetrahedra cut 18 contact polygons (SAP constraints) from a Box's
+    # top face and 13 from the prism's, for the same pressure field; the bare plant in contact
+    # runs about 8 % faster.
     floor = convex_prism(square(config.size / 2), 0.0, config.bottom_thickness, "bottom.obj")
     pieces.append(("bottom", floor, RigidTransform()))
     ids = []
