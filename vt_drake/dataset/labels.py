@@ -21,7 +21,7 @@ import numpy as np
 # sensor removes the peg's weight, not m·a, and under the random policy's 1 cm steps the free-space
 # peak |f| of a step is 1.5 N (median) to 2.1 N (90th percentile). Against the plant's contact on
 # 8084 steps of a square collection (30 episodes, half random; benchmarks/contact_threshold.py):
-# at 2 N, accuracy 0.879 and precision 0.58; at 3 N, accuracy 0.971, precision 0.859, recall 0.982.
+# at 2 N, accuracy 0.879 and precision 0.58; at 3 N, accuracy 0.971, precision 0.860, recall 0.982.
 CONTACT_FORCE = 3.0
 STATIC_TOLERANCE = 1e-9  # m (and rad): a body whose pose changes less is static
 
