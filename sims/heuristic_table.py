@@ -1,8 +1,13 @@
-"""Outcome table of the heuristic policy: shapes × seeded episodes (README's table).
+"""Outcome table of the heuristic policy: shapes × seeded episodes (README's tables).
 
-``vt-heuristic-table --episodes 20 --clearance 0.002 --workers 2``
-prints a Markdown table (shape × completed / inserted / touched / failed,
-mean steps) and writes it with the per-episode rows to ``--out``.
+``vt-heuristic-table --episodes 20 --clearance 0.002 --workers 2 [--belief-error 0.0025]``
+prints a Markdown table (shape × completed / inserted / touched / failed, mean
+steps, and what it took: the peak net contact force on the peg from the plant's
+contact results, median and max over the episodes, and the share of 200 Hz
+torque commands scaled at an effort limit) and writes it with the per-episode
+rows to ``--out``. ``--belief-error`` offsets the hole centre the heuristic
+believes in by that distance, in a direction drawn from the episode's seed, so
+it lands on the rim and must search.
 """
 
 import argparse
@@ -11,20 +16,34 @@ import json
 import time
 from pathlib import Path
 
+import numpy as np
+
 from vt_drake.closed_loop import build_closed_loop, run_episode
 from vt_drake.geometry import SHAPES
+from vt_drake.policies.heuristic import HeuristicPolicy
 from vt_drake.scenario import load_scenario
 from vt_drake.systems.task_reward import Stage
 from vt_drake.workers import process_pool
 
 
-def _run_shape(shape: str, seeds: list[int], clearance: float, policy: str) -> list[dict]:
+def belief_offset(seed: int, distance: float) -> np.ndarray:
+    """The heuristic's error of the believed hole centre (m, H's xy): ``distance`` in a seeded direction."""
+    angle = np.random.default_rng([seed, 7]).uniform(0.0, 2.0 * np.pi)
+    return distance * np.array([np.cos(angle), np.sin(angle)])
+
+
+def _run_shape(shape: str, seeds: list[int], clearance: float, policy: str, belief_error: float) -> list[dict]:
     scenario = load_scenario(shape)
     scenario = dataclasses.replace(scenario, peg=dataclasses.replace(scenario.peg, clearance=clearance))
-    loop = build_closed_loop(scenario, policy)
     rows = []
     for seed in seeds:
         start = time.perf_counter()
+        if policy == "heuristic":  # one loop per episode: the belief is the policy's construction argument
+            loop = build_closed_loop(scenario, HeuristicPolicy(scenario, belief_offset(seed, belief_error)))
+        elif belief_error:
+            raise ValueError(f"--belief-error applies to the heuristic policy, not {policy!r}")
+        else:
+            loop = build_closed_loop(scenario, policy)
         result = run_episode(loop, seed, scenario.duration)
         rows.append(
             {
@@ -33,6 +52,8 @@ def _run_shape(shape: str, seeds: list[int], clearance: float, policy: str) -> l
                 "stage": result.stage.name.lower(),
                 "steps": result.steps,
                 "normalized_reward": round(result.normalized_reward, 4),
+                "peak_contact_force": round(result.peak_contact_force, 2),
+                "saturation_share": round(result.saturation_share, 5),
                 "wall_s": round(time.perf_counter() - start, 2),
             }
         )
@@ -41,12 +62,19 @@ def _run_shape(shape: str, seeds: list[int], clearance: float, policy: str) -> l
 
 def table(rows: list[dict], shapes) -> str:
     stages = [s.name.lower() for s in reversed(Stage)]
-    lines = ["| shape | " + " | ".join(stages) + " | mean steps |", "|---" * (len(stages) + 2) + "|"]
+    extra = ["mean steps", "peak force median (N)", "peak force max (N)", "saturated samples"]
+    lines = ["| shape | " + " | ".join(stages + extra) + " |", "|---" * (len(stages) + len(extra) + 1) + "|"]
     for shape in shapes:
         mine = [r for r in rows if r["shape"] == shape]
         counts = [sum(r["stage"] == s for r in mine) for s in stages]
-        mean_steps = sum(r["steps"] for r in mine) / len(mine)
-        lines.append(f"| {shape} | " + " | ".join(f"{c}/{len(mine)}" for c in counts) + f" | {mean_steps:.0f} |")
+        peaks = [r["peak_contact_force"] for r in mine]
+        steps = sum(r["steps"] for r in mine)
+        saturated = sum(r["saturation_share"] * r["steps"] for r in mine) / steps  # weighted by length
+        lines.append(
+            f"| {shape} | "
+            + " | ".join(f"{c}/{len(mine)}" for c in counts)
+            + f" | {steps / len(mine):.0f} | {np.median(peaks):.0f} | {max(peaks):.0f} | {100 * saturated:.2f} % |"
+        )
     return "\n".join(lines)
 
 
@@ -56,6 +84,9 @@ def main(argv=None):
     parser.add_argument("--clearance", type=float, default=0.002, help="m")
     parser.add_argument("--shapes", nargs="+", default=list(SHAPES), choices=SHAPES)
     parser.add_argument("--policy", default="heuristic")
+    parser.add_argument(
+        "--belief-error", type=float, default=0.0, help="m: error of the heuristic's hole centre (seeded direction)"
+    )
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default="logs/heuristic_table.json")
     args = parser.parse_args(argv)
@@ -64,14 +95,15 @@ def main(argv=None):
     start = time.perf_counter()
     with process_pool(args.workers) as pool:
         futures = [
-            pool.submit(_run_shape, shape, seeds[i :: args.workers], args.clearance, args.policy)
+            pool.submit(_run_shape, shape, seeds[i :: args.workers], args.clearance, args.policy, args.belief_error)
             for shape in args.shapes
             for i in range(args.workers)
         ]
         rows = [row for future in futures for row in future.result()]
     text = table(rows, args.shapes)
     print(
-        f"policy {args.policy}, clearance {args.clearance * 1000:g} mm, {args.episodes} episodes per shape, "
+        f"policy {args.policy}, clearance {args.clearance * 1000:g} mm, belief error {args.belief_error * 1000:g} mm, "
+        f"{args.episodes} episodes per shape, "
         f"at most 500 policy steps each ({time.perf_counter() - start:.0f} s wall)"
     )
     print(text)

@@ -1,6 +1,7 @@
 """CartesianImpedance against its closed form, through its ports."""
 
 import numpy as np
+import pytest
 from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RotationMatrix
 
@@ -49,3 +50,22 @@ def test_orientation_error_is_the_rotation_vector_for_either_quaternion_sign_and
             pose = np.concatenate([[0.6, 0.0, 0.2], sign * R_WE.ToQuaternion().wxyz()])
             out = evaluate(system, desired, pose, np.zeros(6))
             np.testing.assert_allclose(out[:3], theta * axis, atol=1e-9)
+
+
+def test_an_axis_beyond_the_error_bound_is_a_saturated_spring_with_plain_damping():
+    """z 5 mm behind its reference (contact holds it), x and y within 2 mm: z saturates, drops the
+    reference's velocity and acceleration, and is reported as blocked; x and y keep the PD law."""
+    system = CartesianImpedance(400.0, 40.0, 100.0, 20.0, R_DES, max_position_error=0.002)
+    x, v = np.array([0.6, 0.1, 0.2]), np.array([0.01, -0.02, 0.003])
+    x_des, v_des, a_des = np.array([0.601, 0.099, 0.195]), np.array([0.0, 0.01, -0.03]), np.array([0.2, 0.0, -0.1])
+    pose = np.concatenate([x, R_DES.ToQuaternion().wxyz()])
+    desired = np.concatenate([x_des, v_des, a_des])
+    out = evaluate(system, desired, pose, np.concatenate([v, np.zeros(3)]))
+    pd = a_des - 400.0 * (x - x_des) - 40.0 * (v - v_des)
+    np.testing.assert_allclose(out[3:5], pd[:2], atol=1e-12)
+    assert out[5] == pytest.approx(-400.0 * 0.002 - 40.0 * v[2])
+    context = system.CreateDefaultContext()
+    system.GetInputPort("desired_state").FixValue(context, desired)
+    system.GetInputPort("ee_pose").FixValue(context, pose)
+    system.GetInputPort("ee_velocity").FixValue(context, np.concatenate([v, np.zeros(3)]))
+    np.testing.assert_allclose(system.GetOutputPort("blocked").Eval(context), [0, 0, 0, 0, 0, out[5]], atol=1e-12)

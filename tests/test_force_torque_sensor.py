@@ -1,16 +1,16 @@
 """F/T sensor: closed form and 1 kHz window on fixed inputs; free space and pressing in the station."""
 
-import dataclasses
-
 import numpy as np
+import pytest
+from closed_loop_rig import box_top, fixed_scenario
 from pydrake.common.eigen_geometry import Quaternion
-from pydrake.common.schema import UniformVector
 from pydrake.math import RotationMatrix
 from pydrake.multibody.math import SpatialForce
 from pydrake.systems.analysis import Simulator
 
 from vt_drake.closed_loop import build_closed_loop, run_episode
 from vt_drake.policies import make_constant_policy
+from vt_drake.systems.episode_statistics import peg_contact_force
 from vt_drake.systems.force_torque_sensor import ForceTorqueSensor
 
 
@@ -38,21 +38,9 @@ def test_window_is_oldest_first_and_updates_at_1khz(station):
     np.testing.assert_allclose(sensor.GetOutputPort("wrench").Eval(context), window[-1])
 
 
-def hold_scenario(scenario, offset_x, friction=None):
-    """Box fixed at (0.6, 0); the tip starts 5 mm above the rim, ``offset_x`` from the hole's centre.
-
-    ``friction`` (both peg and box) lets a test hold the peg still while it presses: the OSC's
-    force F = Λ a_u has lateral components once contact stops the motion it was meant to cause.
-    """
-    top = scenario.box.hole_depth + scenario.box.bottom_thickness
-    start = [0.6 + offset_x, 0.0, top + 0.005]
-    mu = {} if friction is None else {"friction": friction}
-    return dataclasses.replace(
-        scenario,
-        peg=dataclasses.replace(scenario.peg, **mu),
-        box=dataclasses.replace(scenario.box, position=UniformVector[2](min=[0.6, 0.0], max=[0.6, 0.0]), **mu),
-        robot=dataclasses.replace(scenario.robot, initial_ee_position=UniformVector[3](min=start, max=start)),
-    )
+def hold_scenario(scenario, offset_x):
+    """Box fixed at (0.6, 0); the tip starts 5 mm above the rim, ``offset_x`` from the hole's centre."""
+    return fixed_scenario(scenario, [0.6 + offset_x, 0.0, box_top(scenario) + 0.005])
 
 
 def test_free_space_reads_zero(scenario):
@@ -65,23 +53,31 @@ def test_free_space_reads_zero(scenario):
     assert result.station_output(loop, "task.contact")[0] == 0
 
 
-def test_pressing_on_the_box_reads_the_commanded_force(scenario):
-    loop = build_closed_loop(hold_scenario(scenario, 0.03, friction=1.0), make_constant_policy([0.0, 0.0, -0.01]))
+def test_pressing_on_the_box_reads_the_plants_contact_force_and_the_commanded_press(scenario):
+    """At the default friction. The reading equals the plant's contact force on the peg (in S), and
+    its normal part the OSC's press along the blocked z axis, Λ_zz a_b,z (OperationalSpaceController)."""
+    loop = build_closed_loop(hold_scenario(scenario, 0.03), make_constant_policy([0.0, 0.0, -0.01]))
     result = run_episode(loop, seed=0, duration=2.0)
     station = loop.diagram.GetSubsystemByName("station")
     station_context = station.GetMyContextFromRoot(result.context)
     osc = station.GetSubsystemByName("operational_space_controller")
-    osc_context = osc.GetMyContextFromRoot(result.context)
-    M, J, Jdot_v, _, _ = osc.terms(osc_context)
+    M, J, Jdot_v, _, _ = osc.terms(osc.GetMyContextFromRoot(result.context))
     Lambda = np.linalg.inv(J @ np.linalg.solve(M, J.T))
+    impedance = station.GetSubsystemByName("cartesian_impedance")
+    a_b = impedance.GetOutputPort("blocked").Eval(impedance.GetMyContextFromRoot(result.context))
     a_u = station.GetOutputPort("control.acceleration").Eval(station_context)
-    commanded_W = (Lambda @ (a_u - Jdot_v))[3:]  # the task force the OSC applies at the tip, in W
-    assert commanded_W[2] < -20.0  # it does press down (≈ Λ k_p · 1 cm)
+    assert a_b[5] < 0  # z is held by the box: its press is a saturated spring
+    commanded_z = (Lambda @ (a_u - a_b - Jdot_v) + np.diag(Lambda) * a_b)[5]  # N, W: the OSC's task force
     pose = station.GetOutputPort("robot.ee_pose").Eval(station_context)
     R_WS = RotationMatrix(Quaternion(pose[3:]))  # S and E share orientation
-    expected_S = R_WS.inverse() @ (-commanded_W)  # the box pushes back with the opposite force
+    results = station.GetOutputPort("plant.contact_results").Eval(station_context)
+    peg = loop.station.arm.peg_body
+    on_peg_W = peg_contact_force(
+        results, frozenset(loop.station.plant.GetCollisionGeometriesForBody(peg)), int(peg.index())
+    )
     measured_S = station.GetOutputPort("ft.wrench").Eval(station_context)[:3]
-    np.testing.assert_allclose(measured_S, expected_S, atol=0.02 * np.linalg.norm(expected_S))
-    assert measured_S[2] < -20.0  # the tip is pushed back along -z of S
+    np.testing.assert_allclose(measured_S, R_WS.inverse() @ on_peg_W, atol=0.02 * np.linalg.norm(on_peg_W))
+    assert on_peg_W[2] == pytest.approx(-commanded_z, rel=0.05)  # the box pushes back what the OSC presses
+    assert measured_S[2] < -10.0  # the tip is pushed back along -z of S
     assert station.GetOutputPort("task.stage").Eval(station_context)[0] == 1  # touched
     assert station.GetOutputPort("task.contact").Eval(station_context)[0] == 1

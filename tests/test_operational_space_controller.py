@@ -21,6 +21,7 @@ def torque(osc, q, v, a_u):
     context = osc.CreateDefaultContext()
     osc.GetInputPort("joint_state").FixValue(context, np.concatenate([q, v]))
     osc.GetInputPort("acceleration").FixValue(context, a_u)
+    osc.GetInputPort("blocked").FixValue(context, np.zeros(6))
     return osc.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).CopyToVector()
 
 
@@ -62,7 +63,8 @@ def test_nullspace_term_causes_no_task_acceleration(rig, station):
     context = osc.CreateDefaultContext()
     osc.GetInputPort("joint_state").FixValue(context, np.concatenate([q, v]))
     osc.GetInputPort("acceleration").FixValue(context, a_u)
-    delta_tau = osc.compute(context, nullspace=True) - osc.compute(context, nullspace=False)
+    osc.GetInputPort("blocked").FixValue(context, np.zeros(6))
+    delta_tau = osc.compute(context, nullspace=True)[0] - osc.compute(context, nullspace=False)[0]
     assert np.linalg.norm(delta_tau) > 1.0  # the posture term is active...
     # Forward dynamics are affine in τ: this difference is M⁻¹ Δτ.
     delta_vdot = forward_dynamics(plant, q, v, delta_tau) - forward_dynamics(plant, q, v, np.zeros(7))
@@ -74,9 +76,50 @@ def test_nullspace_term_causes_no_task_acceleration(rig, station):
     np.testing.assert_allclose(J @ delta_vdot, 0.0, atol=1e-9)  # ...but not the end effector
 
 
-def test_torques_respect_effort_limits(rig, station):
+def test_a_saturated_command_keeps_its_direction(rig, station):
+    """Too large a task acceleration: the task torque is scaled as a whole until one joint is at its
+    limit, so the joints' torques above gravity keep their ratios (no per-joint clipping)."""
     plant, frame_E, osc = rig
     q = np.asarray(station.scenario.robot.q_nominal)
-    tau = torque(osc, q, np.zeros(7), np.full(6, 1e4))
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    gravity = -plant.CalcGravityGeneralizedForces(context)
+    a_u = np.array([0.1, -0.2, 0.05, 1.0, -0.5, 2.0])
+    small = torque(osc, q, np.zeros(7), a_u) - gravity
+    big = torque(osc, q, np.zeros(7), 1e3 * a_u) - gravity
+    tau = big + gravity
     assert np.all(np.abs(tau) <= EFFORT + 1e-9)
-    assert np.any(np.isclose(np.abs(tau), EFFORT))
+    assert np.isclose(np.max(np.abs(tau) / EFFORT), 1.0)  # one joint at its limit, none beyond
+    cosine = small @ big / np.linalg.norm(small) / np.linalg.norm(big)
+    assert cosine == pytest.approx(1.0, abs=1e-9)
+    osc_context = osc.CreateDefaultContext()
+    osc.GetInputPort("joint_state").FixValue(osc_context, np.concatenate([q, np.zeros(7)]))
+    osc.GetInputPort("acceleration").FixValue(osc_context, 1e3 * a_u)
+    osc.GetInputPort("blocked").FixValue(osc_context, np.zeros(6))
+    _, saturation = osc.compute(osc_context)
+    scale = np.linalg.norm(big) / (1e3 * np.linalg.norm(small))
+    assert saturation == pytest.approx(1.0 - scale, rel=1e-6) and saturation > 0.9
+
+
+def test_a_blocked_axis_gets_its_force_through_the_diagonal_of_lambda(rig, station):
+    """A push along z held by contact: the task force is diag(Λ) a_b, purely along z; the paper's
+    law (decoupled_feedback=False) would push sideways too, through Λ_xz."""
+    plant, frame_E, osc = rig
+    q = np.asarray(station.scenario.robot.q_nominal)
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    world = plant.world_frame()
+    J = plant.CalcJacobianSpatialVelocity(context, JacobianWrtVariable.kV, frame_E, np.zeros(3), world, world)
+    Lambda = np.linalg.inv(J @ np.linalg.solve(plant.CalcMassMatrix(context), J.T))
+    gravity = -plant.CalcGravityGeneralizedForces(context)
+    a_b = np.array([0.0, 0.0, 0.0, 0.0, 0.0, -2.0])
+    paper = OperationalSpaceController(plant, frame_E, 0.005, q, 10.0, 2.0, decoupled_feedback=False)
+    for system, expected in [(osc, np.diag(Lambda) * a_b), (paper, Lambda @ a_b)]:
+        osc_context = system.CreateDefaultContext()
+        system.GetInputPort("joint_state").FixValue(osc_context, np.concatenate([q, np.zeros(7)]))
+        system.GetInputPort("acceleration").FixValue(osc_context, a_b)
+        system.GetInputPort("blocked").FixValue(osc_context, a_b)
+        tau, _ = system.compute(osc_context)
+        F = np.linalg.lstsq(J.T, tau - gravity, rcond=None)[0]
+        np.testing.assert_allclose(F, expected, atol=1e-8)
+    assert abs(Lambda[3, 5]) > 1.0  # the coupling the decoupled law removes is real here

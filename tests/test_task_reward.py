@@ -2,10 +2,12 @@
 
 import numpy as np
 import pytest
-from pydrake.math import RigidTransform
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import ContactResults
 
 from vt_drake.scenario import RewardConfig
+from vt_drake.station import R_HE_INSERTED
 from vt_drake.systems.task_reward import Stage, TaskReward, stage_of, staged_reward
 
 C = RewardConfig()
@@ -56,10 +58,19 @@ def test_stage_boundaries():
     assert stage_of([0, 0, -(H_D - C.eps_bottom)], True, H_D, C) == Stage.COMPLETED
 
 
-def test_system_stage_never_goes_backwards(station):
+def reward_rig(station):
+    """(system, context, poses, place): the TaskReward on fixed poses; ``place(X_HE)`` puts the peg tip there."""
     plant = station.plant
     system = TaskReward(
-        plant, station.arm.frame_E, station.box.frame_H, [], [], H_D, C, station.scenario.control.control_period
+        plant,
+        station.arm.frame_E,
+        station.box.frame_H,
+        [],
+        [],
+        H_D,
+        C,
+        station.scenario.control.control_period,
+        R_HE_INSERTED,
     )
     context = system.CreateDefaultContext()
     plant_context = plant.CreateDefaultContext()
@@ -69,9 +80,31 @@ def test_system_stage_never_goes_backwards(station):
     peg = int(station.arm.peg_body.index())
     system.GetInputPort("contact_results").FixValue(context, ContactResults())
 
-    def step_at(s):
-        poses[peg] = X_WH @ RigidTransform(s) @ X_PE.inverse()
+    def place(X_HE):
+        poses[peg] = X_WH @ X_HE @ X_PE.inverse()
         system.GetInputPort("body_poses").FixValue(context, poses)
+
+    return system, context, place
+
+
+def test_peg_in_hole_quaternion_is_continuous_through_pointing_down(station):
+    """R_HE pointing down has w = 0, where Drake's w ≥ 0 convention flips sign; ours stays near +q_ref."""
+    system, context, place = reward_rig(station)
+    q_ref = R_HE_INSERTED.ToQuaternion().wxyz()
+    for angle in (-0.05, -1e-6, 0.0, 1e-6, 0.05):
+        for axis in (RotationMatrix.MakeXRotation, RotationMatrix.MakeYRotation, RotationMatrix.MakeZRotation):
+            R_HE = axis(angle) @ R_HE_INSERTED
+            place(RigidTransform(R_HE, [0.0, 0.0, 0.01]))
+            q = system.GetOutputPort("peg_in_hole").Eval(context)[3:]
+            assert q @ q_ref > 0.99, (angle, q)
+            np.testing.assert_allclose(RotationMatrix(Quaternion(q)).matrix(), R_HE.matrix(), atol=1e-12)
+
+
+def test_system_stage_never_goes_backwards(station):
+    system, context, place = reward_rig(station)
+
+    def step_at(s):
+        place(RigidTransform(s))
         np.testing.assert_allclose(system.GetOutputPort("peg_in_hole").Eval(context)[:3], s, atol=1e-12)
         assert system.GetOutputPort("reward").Eval(context)[0] == pytest.approx(staged_reward(s, H_D, C))
         update = system.EvalUniquePeriodicDiscreteUpdate(context)

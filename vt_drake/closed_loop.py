@@ -91,6 +91,8 @@ class EpisodeResult:
     steps: int  # policy steps simulated
     reward_sum: float  # Σ task.reward after each policy step
     normalized_reward: float  # reward_sum / (steps · highest per-step reward)
+    peak_contact_force: float  # N: the largest net contact force on the peg (plant's ground truth, every step)
+    saturation_share: float  # share of the 200 Hz torque commands scaled at an effort limit
     final_time: float
     final_state: np.ndarray  # the whole diagram's discrete state vector at the end
     context: object = dataclasses.field(repr=False, compare=False, default=None)  # final root Context
@@ -153,16 +155,27 @@ def run_episode(
     reward_sum = float(rewards.sum())
     best = scenario.reward.completion
     stage = Stage(int(stage_port.Eval(context)[0]))
+    peak_force = float(loop.diagram.GetOutputPort("task.peak_contact_force").Eval(context)[0])
+    saturation = float(loop.diagram.GetOutputPort("control.saturation_share").Eval(context)[0])
     if sink is not None:
         loop.recorder.flush(context)
         loop.recorder.sink = None
-        sink.end_episode(outcome=stage.name.lower(), steps=steps, reward_sum=reward_sum, end_time=context.get_time())
+        sink.end_episode(
+            outcome=stage.name.lower(),
+            steps=steps,
+            reward_sum=reward_sum,
+            peak_contact_force=round(peak_force, 3),
+            saturation_share=round(saturation, 5),
+            end_time=context.get_time(),
+        )
     return EpisodeResult(
         seed=seed,
         stage=stage,
         steps=steps,
         reward_sum=reward_sum,
         normalized_reward=reward_sum / (best * steps) if steps else 0.0,
+        peak_contact_force=peak_force,
+        saturation_share=saturation,
         final_time=context.get_time(),
         final_state=_discrete_state(context),
         context=context,

@@ -49,7 +49,7 @@ class PegConfig:
     length: float = 0.08  # m, from the F/T tool face to the tip
     clearance: float = 0.002  # m, hole size minus peg size
     density: float = 1200.0  # kg/m^3 (printed PLA)
-    hydroelastic_modulus: float = 5.0e6  # Pa, compliant hydroelastic
+    hydroelastic_modulus: float = 1.0e8  # Pa, compliant hydroelastic (see README, "Contact")
     hunt_crossley_dissipation: float = 5.0  # s/m
     friction: float = 0.3  # static = dynamic Coulomb coefficient
 
@@ -74,12 +74,43 @@ class ControlConfig:
     policy_period: float = 0.05  # s (20 Hz)
     control_period: float = 0.005  # s (200 Hz)
     max_action: float = 0.01  # m; each component of the action is clipped to +-this
+    # The reference is the moving average of the target path over this many policy periods:
+    # peak acceleration 2 max_action / (n T^2) = 4 m/s^2 per axis for a full reversal at n = 2,
+    # well inside the arm's torque budget over the start workspace (benchmarks/bench_station.py).
+    smoothing_steps: int = 2
+    max_lead: float = 0.03  # m; anti-windup: the target stays within this of the measured tip, per axis
+    # m; an axis whose tracking error exceeds this is held by contact: its spring saturates there
+    # (press force about Λ_zz kp * 2 mm ≈ 20 N down) and the OSC decouples it (decoupled_feedback).
+    max_position_error: float = 0.002
     kp: float = 400.0  # 1/s^2, translational impedance stiffness (per unit mass)
     kv: float = 40.0  # 1/s, translational damping
     kp_rotation: float = 400.0  # 1/s^2, orientation PD
     kv_rotation: float = 40.0  # 1/s
+    # OSC task force F = Λ (a_u − a_b − J̇v) + diag(Λ) a_b, a_b = a_u on the axes held by contact
+    # (error beyond max_position_error): a push down held by the box does not also push sideways.
+    # false: the paper's F = Λ (a_u − J̇v) everywhere (systems/operational_space_controller.py).
+    decoupled_feedback: bool = True
     kp_nullspace: float = 10.0  # N m / rad, posture term
     kv_nullspace: float = 2.0  # N m s / rad
+
+
+@dataclasses.dataclass
+class HeuristicConfig:
+    """Tuning of the scripted heuristic policy (vt_drake/policies/heuristic.py); lengths in H, m."""
+
+    hover: float = 0.015  # m above the rim where the reach ends
+    aligned: float = 0.0005  # m: xy error that counts as above the believed centre
+    gain: float = 0.3  # share of the remaining xy (and reach) error commanded per step
+    push: float = 0.003  # m per step down, far from any expected contact
+    approach_push: float = 0.0005  # m per step (1 cm/s) within slow_zone of the rim or the bottom
+    slow_zone: float = 0.004  # m
+    contact_force: float = 3.0  # N: |f| above this, with the tip above -entry_depth, is the rim
+    entry_depth: float = 0.002  # m below the rim: the tip is in the hole
+    press_force: float = 10.0  # N held (by the F/T reading) while searching on the surface
+    force_gain: float = 2.0e-5  # m per N of press-force error, per step
+    spiral_pitch: float = 0.0005  # m between the search spiral's turns (below the 1 mm play)
+    spiral_speed: float = 0.0005  # m per step along the spiral (1 cm/s)
+    spiral_max: float = 0.008  # m, the spiral's largest radius
 
 
 @dataclasses.dataclass
@@ -159,6 +190,7 @@ class Scenario:
     control: ControlConfig = _field(default_factory=ControlConfig)
     ft: ForceTorqueConfig = _field(default_factory=ForceTorqueConfig)
     reward: RewardConfig = _field(default_factory=RewardConfig)
+    heuristic: HeuristicConfig = _field(default_factory=HeuristicConfig)
     recording: RecordingConfig = _field(default_factory=RecordingConfig)
 
 
@@ -207,6 +239,10 @@ def validate(scenario: Scenario, source: str = "<scenario>") -> Scenario:
         problems.append("control.policy_period must be a whole multiple of control.control_period")
     if c.max_action <= 0:
         problems.append("control.max_action must be positive")
+    if c.smoothing_steps < 1:
+        problems.append("control.smoothing_steps must be >= 1")
+    if c.max_lead <= 0 or c.max_position_error <= 0:
+        problems.append("control.max_lead and control.max_position_error must be positive")
     if scenario.ft.window < 1 or scenario.ft.period <= 0:
         problems.append("ft.window must be >= 1 and ft.period > 0")
     if scenario.peg.length <= scenario.box.hole_depth:

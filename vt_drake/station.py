@@ -39,6 +39,7 @@ from pydrake.systems.sensors import RgbdSensor
 from vt_drake.geometry import PegHoleGeometry, convex_prism, make_peg_hole, square
 from vt_drake.scenario import Scenario
 from vt_drake.systems.cartesian_impedance import CartesianImpedance
+from vt_drake.systems.episode_statistics import EpisodeStatistics
 from vt_drake.systems.force_torque_sensor import ForceTorqueSensor
 from vt_drake.systems.operational_space_controller import OperationalSpaceController
 from vt_drake.systems.proprioception import Proprioception
@@ -72,9 +73,12 @@ STATION_PORTS = {
         "task.stage",
         "task.peg_in_hole",
         "task.contact",
+        "task.peak_contact_force",
         "control.desired_state",
         "control.acceleration",
         "control.torque",
+        "control.saturated",
+        "control.saturation_share",
         "plant.body_poses",
         "plant.contact_results",
     ],
@@ -184,7 +188,13 @@ class Station:
     geometry: PegHoleGeometry
 
     def solve_initial_posture(self, p_WE) -> np.ndarray:
-        """IK: the arm posture with the peg tip at p_WE, pointing down (nearest q_nominal)."""
+        """IK: the arm posture with the peg tip at p_WE, pointing down (nearest q_nominal).
+
+        SNOPT started from q_nominal itself can end infeasible at the far corners of the
+        start box; started from q_nominal turned towards p_WE (joint 1 at the point's
+        azimuth, joint 7 turned by the same angle, which keeps the peg's yaw) it solves every
+        point of the distribution (tests/test_station.py). q_nominal is the fallback start.
+        """
         plant = self.controller_plant
         ik = InverseKinematics(plant)
         q = ik.q()
@@ -194,13 +204,16 @@ class Station:
         )
         q_nominal = np.asarray(self.scenario.robot.q_nominal)
         ik.prog().AddQuadraticErrorCost(np.eye(len(q_nominal)), q_nominal, q)
-        ik.prog().SetInitialGuess(q, q_nominal)
-        result = Solve(ik.prog())
-        if not result.is_success():
-            raise RuntimeError(
-                f"robot.initial_ee_position: no arm posture puts the peg tip at {np.round(p_WE, 4).tolist()} m"
-            )
-        return result.GetSolution(q)
+        turned = q_nominal.copy()
+        turned[[0, 6]] += np.arctan2(p_WE[1], p_WE[0])  # joint 7 points down: the same turn undoes the yaw
+        for guess in (turned, q_nominal):
+            ik.prog().SetInitialGuess(q, guess)
+            result = Solve(ik.prog())
+            if result.is_success():
+                return result.GetSolution(q)
+        raise RuntimeError(
+            f"robot.initial_ee_position: no arm posture puts the peg tip at {np.round(p_WE, 4).tolist()} m"
+        )
 
     def sample_initial_state(self, root_context, generator) -> None:
         """Draws the box pose and the arm's start from the scenario's distributions."""
@@ -308,11 +321,24 @@ def build_station(scenario: Scenario, meshcat=None):
 
     interpolator = add(
         "trajectory_interpolator",
-        TrajectoryInterpolator(control.policy_period, control.max_action, action_port_name="policy.action"),
+        TrajectoryInterpolator(
+            control.policy_period,
+            control.max_action,
+            control.smoothing_steps,
+            control.max_lead,
+            action_port_name="policy.action",
+        ),
     )
     impedance = add(
         "cartesian_impedance",
-        CartesianImpedance(control.kp, control.kv, control.kp_rotation, control.kv_rotation, R_WE_desired(scenario)),
+        CartesianImpedance(
+            control.kp,
+            control.kv,
+            control.kp_rotation,
+            control.kv_rotation,
+            R_WE_desired(scenario),
+            control.max_position_error,
+        ),
     )
     osc = add(
         "operational_space_controller",
@@ -323,6 +349,7 @@ def build_station(scenario: Scenario, meshcat=None):
             scenario.robot.q_nominal,
             control.kp_nullspace,
             control.kv_nullspace,
+            control.decoupled_feedback,
         ),
     )
     builder.Connect(proprio.GetOutputPort("ee_pose"), interpolator.GetInputPort("ee_pose"))
@@ -330,6 +357,7 @@ def build_station(scenario: Scenario, meshcat=None):
     builder.Connect(proprio.GetOutputPort("ee_pose"), impedance.GetInputPort("ee_pose"))
     builder.Connect(proprio.GetOutputPort("ee_velocity"), impedance.GetInputPort("ee_velocity"))
     builder.Connect(impedance.GetOutputPort("acceleration"), osc.GetInputPort("acceleration"))
+    builder.Connect(impedance.GetOutputPort("blocked"), osc.GetInputPort("blocked"))
     builder.Connect(plant.get_state_output_port(arm.instance), osc.GetInputPort("joint_state"))
     builder.Connect(osc.GetOutputPort("torque"), plant.get_actuation_input_port(arm.instance))
 
@@ -349,10 +377,24 @@ def build_station(scenario: Scenario, meshcat=None):
             scenario.box.hole_depth,
             scenario.reward,
             control.control_period,
+            R_HE_INSERTED,
         ),
     )
     builder.Connect(plant.get_body_poses_output_port(), reward.GetInputPort("body_poses"))
     builder.Connect(plant.get_contact_results_output_port(), reward.GetInputPort("contact_results"))
+
+    statistics = add(
+        "episode_statistics",
+        EpisodeStatistics(
+            plant,
+            peg_geometries,
+            int(arm.peg_body.index()),
+            scenario.plant_config.time_step,
+            control.control_period,
+        ),
+    )
+    builder.Connect(plant.get_contact_results_output_port(), statistics.GetInputPort("contact_results"))
+    builder.Connect(osc.GetOutputPort("saturation"), statistics.GetInputPort("saturation"))
 
     camera, rgb = add_camera(builder, world, scenario.camera)
 
@@ -373,9 +415,12 @@ def build_station(scenario: Scenario, meshcat=None):
         "task.stage": reward.GetOutputPort("stage"),
         "task.peg_in_hole": reward.GetOutputPort("peg_in_hole"),
         "task.contact": reward.GetOutputPort("contact"),
+        "task.peak_contact_force": statistics.GetOutputPort("peak_contact_force"),
         "control.desired_state": interpolator.GetOutputPort("desired_state"),
         "control.acceleration": impedance.GetOutputPort("acceleration"),
         "control.torque": osc.GetOutputPort("torque"),
+        "control.saturated": osc.GetOutputPort("saturation"),
+        "control.saturation_share": statistics.GetOutputPort("saturation_share"),
         "plant.body_poses": plant.get_body_poses_output_port(),
         "plant.contact_results": plant.get_contact_results_output_port(),
     }

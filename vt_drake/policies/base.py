@@ -21,6 +21,7 @@ class PolicySystem(LeafSystem):
 
     def __init__(self, period: float):
         super().__init__()
+        self._period = period
         self._action_state = self.DeclareDiscreteState(3)
         self.DeclareStateOutputPort("action", self._action_state)
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._step)
@@ -32,3 +33,15 @@ class PolicySystem(LeafSystem):
         action = self.act(context, state)
         state.get_mutable_discrete_state(self._action_state).SetFromVector(action)
         return EventStatus.Succeeded()
+
+
+class ActionSequencePolicy(PolicySystem):
+    """Commands ``actions[k]`` at policy step k (m, W), then zero: step responses, scripted probes."""
+
+    def __init__(self, period: float, actions):
+        super().__init__(period)
+        self._actions = np.asarray(actions, dtype=float).reshape(-1, 3)
+
+    def act(self, context, state) -> np.ndarray:
+        k = round(context.get_time() / self._period)
+        return self._actions[k] if k < len(self._actions) else np.zeros(3)

@@ -1,4 +1,4 @@
-"""The scripted heuristic: reach above the hole, descend to contact, search, insert."""
+"""The scripted heuristic: reach above the hole, descend, search compliantly on the surface, insert."""
 
 import enum
 
@@ -11,23 +11,38 @@ from vt_drake.policies.base import PolicySystem
 
 class Phase(enum.IntEnum):
     REACH = 0  # move above the hole's centre at the hover height
-    DESCEND = 1  # go straight down, pushing through the hole
-    SEARCH = 2  # on the surface: spiral around the believed centre while pressing
+    DESCEND = 1  # go straight down, through the hole to its bottom
+    SEARCH = 2  # on the surface: spiral around the believed centre at a constant press force
 
 
 class HeuristicPolicy(PolicySystem):
     """Privileged scripted policy (knows the hole pose; feels contact through F/T).
 
-    Works in the hole frame H on s = p_HE (``task.peg_in_hole``) and turns the
-    displacement into W with R_WH = R_WE R_HEᵀ. REACH drives s to
-    (0, 0, hover), commanding ``gain`` of the remaining error per step so it
-    arrives without overshoot; DESCEND pushes down ``push`` m per step,
-    holding s_xy at 0;
-    if the wrench reads contact (|f| > ``contact_force``) while the tip is
-    still above ``−entry_depth``, the peg is on the surface: SEARCH presses
-    down while the xy target walks a spiral around the centre (radius growing
-    ``spiral_growth`` m per step, up to ``spiral_max``) until the tip drops in.
-    Below ``−entry_depth`` it only pushes down and lets the hole's walls guide it.
+    Works in the hole frame H on s = p_HE (``task.peg_in_hole``). The station's
+    trajectory generator integrates actions (target += Δx, see
+    ``TrajectoryInterpolator``), so the policy keeps its own copy of that target,
+    T (in H, state), and each step chooses a setpoint and commands
+    Δx = R_WH (setpoint − T), clipped like the station clips it. Its tuning is the
+    scenario's ``heuristic`` section (``HeuristicConfig``, saved with every log).
+
+    - REACH: the setpoint walks to (0, 0, hover) above the believed centre, at
+      most ``gain`` of the remaining distance per step.
+    - DESCEND: the setpoint goes down ``push`` per step (from the lower of T and
+      the tip, so a blocked press does not wind up), slowing to ``approach_push``
+      (1 cm/s) within ``slow_zone`` of the rim and of the hole's bottom, so
+      touching the box is a gentle contact, not an impact. Its xy is the
+      believed centre until a search has begun or the tip is in the hole; then it
+      is the tip's own xy, so the walls guide the peg with no lateral push.
+    - SEARCH (the wrench reads contact, |f| > ``contact_force``, while the tip is
+      above −``entry_depth``: the peg is on the surface): the setpoint's height
+      moves by ``force_gain`` per newton of press-force error (the F/T reading
+      against ``press_force``), so the force settles where asked whatever the
+      surface's height, while its xy walks a spiral around the believed centre
+      (``spiral_pitch`` between turns, at ``spiral_speed`` per step, out to
+      ``spiral_max``). The pitch is below the hole's play, and the speed slow
+      enough for the pressed peg to drop in as it passes. The search ends when
+      the press gives way (the peg drops into the hole) or the tip is below
+      −``entry_depth``: back to DESCEND.
 
     | port             | dir | size | units                           | frame |
     |------------------|-----|------|---------------------------------|-------|
@@ -36,64 +51,79 @@ class HeuristicPolicy(PolicySystem):
     | ft.wrench        | in  | 6    | N, N·m                          | S     |
     | action           | out | 3    | m (Δx per step)                 | W     |
 
-    State: [phase, search step count].
+    State: [phase, search step count, started, T (3, m, H)].
     """
-
-    hover = 0.015  # m above the rim
-    aligned = 0.0005  # m: xy error that counts as above the centre
-    gain = 0.5  # share of the remaining error commanded per step (no overshoot)
-    push = 0.003  # m per step downwards
-    contact_force = 4.0  # N
-    entry_depth = 0.003  # m below the rim: the tip is in the hole
-    spiral_growth = 0.00005  # m per step
-    spiral_max = 0.008  # m
-    spiral_turn = 0.6  # rad per step
 
     def __init__(self, scenario, belief_error=(0.0, 0.0)):
         """``belief_error``: offset (m, in H's xy) of the hole centre the policy believes in;
         zero is the exact privileged pose, a few mm makes it land on the rim and search."""
         super().__init__(scenario.control.policy_period)
+        self._config = scenario.heuristic
+        self._depth = scenario.box.hole_depth
         self._belief = np.asarray(belief_error, dtype=float)
         self._max = scenario.control.max_action
         self._s = self.DeclareVectorInputPort("task.peg_in_hole", 7)
         self._pose = self.DeclareVectorInputPort("robot.ee_pose", 7)
         self._wrench = self.DeclareVectorInputPort("ft.wrench", 6)
-        self._memory = self.DeclareDiscreteState(2)
+        self._memory = self.DeclareDiscreteState(6)
 
     def memory(self, context) -> tuple[Phase, int]:
         """(phase, search step count) in this policy's part of ``context``."""
-        phase, steps = context.get_discrete_state(self._memory).value()
+        phase, steps = context.get_discrete_state(self._memory).value()[:2]
         return Phase(int(phase)), int(steps)
 
+    def spiral(self, steps: int) -> np.ndarray:
+        """The search's xy point (m, about the believed centre) after ``steps`` search steps.
+
+        An Archimedean spiral r = b θ (b = pitch / 2π) walked at a constant speed v: its arc
+        length after angle θ is about b θ² / 2, so θ = √(2 v k / b) after k steps.
+        """
+        c = self._config
+        b = c.spiral_pitch / (2 * np.pi)
+        theta = np.sqrt(2 * c.spiral_speed * steps / b)
+        return min(b * theta, c.spiral_max) * np.array([np.cos(theta), np.sin(theta)])
+
+    def _descent(self, s_z: float) -> float:
+        """Downward step (m) at tip height s_z: slow near the rim and near the bottom."""
+        c = self._config
+        near_rim = -c.slow_zone < s_z < c.slow_zone
+        near_bottom = s_z < -(self._depth - c.slow_zone)
+        return c.approach_push if near_rim or near_bottom else c.push
+
     def act(self, context, state):
+        c = self._config
         X = self._s.Eval(context)
-        s = X[:3] - [*self._belief, 0.0]  # relative to the believed centre
+        s = X[:3]
         R_WE = RotationMatrix(Quaternion(self._pose.Eval(context)[3:]))
-        R_HE = RotationMatrix(Quaternion(X[3:]))
-        R_WH = R_WE @ R_HE.inverse()
-        force = np.linalg.norm(self._wrench.Eval(context)[:3])
-        phase, steps = context.get_discrete_state(self._memory).value()
-        phase = Phase(int(phase))
+        R_WH = R_WE @ RotationMatrix(Quaternion(X[3:])).inverse()
+        wrench = self._wrench.Eval(context)
+        memory = context.get_discrete_state(self._memory).value()
+        phase, steps = Phase(int(memory[0])), int(memory[1])
+        target = memory[3:].copy() if memory[2] else s.copy()  # the generator starts at the tip
+        centre = np.array([*self._belief, 0.0])
 
         if phase == Phase.REACH:
-            goal = np.array([0.0, 0.0, self.hover])
-            if np.hypot(*s[:2]) < self.aligned and abs(s[2] - self.hover) < 0.002:
+            goal = centre + [0.0, 0.0, c.hover]
+            setpoint = target + c.gain * (goal - target)
+            if np.hypot(*(s - goal)[:2]) < c.aligned and abs(s[2] - goal[2]) < 0.002:
                 phase = Phase.DESCEND
-            delta = self.gain * (goal - s)
         else:
-            if phase == Phase.DESCEND and force > self.contact_force and s[2] > -self.entry_depth:
+            above = s[2] > -c.entry_depth
+            touching = np.linalg.norm(wrench[:3]) > c.contact_force
+            if phase == Phase.DESCEND and above and touching:
                 phase = Phase.SEARCH
-            if phase == Phase.SEARCH and s[2] < -self.entry_depth:
-                phase = Phase.DESCEND
-            center = np.zeros(2)
+            elif phase == Phase.SEARCH and (not above or not touching):
+                phase = Phase.DESCEND  # in the hole, or the surface gave way under the press
             if phase == Phase.SEARCH:
                 steps += 1
-                radius = min(self.spiral_growth * steps, self.spiral_max)
-                center = radius * np.array([np.cos(self.spiral_turn * steps), np.sin(self.spiral_turn * steps)])
-            lateral = self.gain * (center - s[:2])
-            if s[2] < -self.entry_depth:
-                lateral = np.zeros(2)  # in the hole: its walls guide the peg, the belief may be off
-            delta = np.array([*lateral, -self.push])
+                press = -wrench[2]  # pressing the tip down reads negative f_z in S
+                setpoint = centre + [*self.spiral(steps), 0.0]
+                setpoint[2] = target[2] - c.force_gain * (c.press_force - press)
+            else:
+                guided = steps > 0 or not above  # a search found the hole, or the tip is in it
+                setpoint = np.array([*(s[:2] if guided else centre[:2]), min(target[2], s[2]) - self._descent(s[2])])
 
-        state.get_mutable_discrete_state(self._memory).SetFromVector([float(phase), steps])
-        return np.clip(R_WH @ delta, -self._max, self._max)
+        action = np.clip(R_WH @ (setpoint - target), -self._max, self._max)
+        target = target + R_WH.inverse() @ action
+        state.get_mutable_discrete_state(self._memory).SetFromVector([float(phase), steps, 1.0, *target])
+        return action

@@ -97,10 +97,17 @@ TOPICS = (
     ),
     Topic(
         "/control/torque",
-        ("control.torque",),
+        ("control.torque", "control.saturated"),
         200.0,
         "vt_drake.JointTorque",
-        _object("Commanded joint torques", torque=_vector(7, "N m")),
+        _object(
+            "Commanded joint torques",
+            torque=_vector(7, "N m"),
+            saturation={
+                "type": "number",
+                "description": "1 - s: share of the task torque cut to stay within the effort limits (0: none)",
+            },
+        ),
     ),
     Topic(
         "/policy/action",
@@ -227,7 +234,7 @@ def json_payload(topic: str, values) -> dict:
         x = values[0]
         return {"position": x[:3].tolist(), "velocity": x[3:6].tolist(), "acceleration": x[6:].tolist()}
     if topic == "/control/torque":
-        return {"torque": values[0].tolist()}
+        return {"torque": values[0].tolist(), "saturation": float(values[1][0])}
     if topic == "/policy/action":
         return {"delta": values[0].tolist()}
     if topic == "/policy/features":

@@ -10,7 +10,17 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 class CartesianImpedance(LeafSystem):
     """Task-space acceleration command of the peg tip E (spec.md section 2).
 
-    Translation:  a_u = a_des − k_p (x − x_des) − k_v (v − v_des).
+    Translation, per axis i with position error e_i = x_i − x_des,i:
+        a_u,i = a_des,i − k_p e_i − k_v (v_i − v_des,i)      if |e_i| ≤ e_max
+        a_u,i = −k_p e_max sign(e_i) − k_v v_i                otherwise,
+    e_max = ``max_position_error``. In free space the tracking error stays far
+    below e_max and this is the paper's law. When contact blocks the motion
+    along an axis, the reference runs on behind the surface; that axis then
+    becomes a saturated spring with plain damping, so the press force along it
+    is bounded by about Λ k_p e_max (≈ 20 N down at the defaults) whatever the
+    target and the reference's velocity, while the other axes keep their full
+    stiffness. (A limit on the error's norm would weaken the lateral spring
+    under a press, and the peg would slide.)
     Orientation:  α_u = k_p,rot · θ_err − k_v,rot · ω, where θ_err is the
     rotation vector (axis·angle, world frame) of R_WE_des · R_WEᵀ, which holds
     the peg pointing down at the box's yaw.
@@ -24,11 +34,21 @@ class CartesianImpedance(LeafSystem):
     | ee_pose       | in  | 7    | m, quaternion wxyz (p_WE, R_WE)    | W     |
     | ee_velocity   | in  | 6    | m/s, rad/s (v_WE, ω_WE)            | W     |
     | acceleration  | out | 6    | rad/s², m/s² (α_u, a_u): Drake's spatial order, angular first | W |
+    | blocked       | out | 6    | rad/s², m/s² (0, a_u,i on the saturated axes, 0 elsewhere) | W |
     """
 
-    def __init__(self, kp: float, kv: float, kp_rotation: float, kv_rotation: float, R_WE_desired: RotationMatrix):
+    def __init__(
+        self,
+        kp: float,
+        kv: float,
+        kp_rotation: float,
+        kv_rotation: float,
+        R_WE_desired: RotationMatrix,
+        max_position_error: float = np.inf,
+    ):
         super().__init__()
         self._gains = (kp, kv, kp_rotation, kv_rotation)
+        self._max_error = max_position_error
         w, x, y, z = RotationMatrix(R_WE_desired).ToQuaternion().wxyz()
         # q_err = q_des ⊗ conj(q) is the quaternion of R_WE_des · R_WEᵀ: the Hamilton product's
         # left-multiplication matrix of q_des, with conj's signs folded into its columns.
@@ -38,13 +58,16 @@ class CartesianImpedance(LeafSystem):
         self._pose = self.DeclareVectorInputPort("ee_pose", 7)
         self._velocity = self.DeclareVectorInputPort("ee_velocity", 6)
         self.DeclareVectorOutputPort("acceleration", 6, self._calc)
+        self.DeclareVectorOutputPort("blocked", 6, self._calc_blocked)
 
     def compute(self, desired, pose, velocity) -> np.ndarray:
         """The closed form, on plain arrays (see the class docstring)."""
         kp, kv, kp_rot, kv_rot = self._gains
         x_des, v_des, a_des = np.reshape(desired, (3, 3))
         x, v, omega = pose[:3], velocity[:3], velocity[3:]
-        a_u = a_des - kp * (x - x_des) - kv * (v - v_des)
+        error = x - x_des
+        free = np.abs(error) <= self._max_error  # axes whose reference the tip can follow
+        a_u = np.where(free, a_des - kp * error - kv * (v - v_des), -kp * np.copysign(self._max_error, error) - kv * v)
         q_error = self._error_map @ pose[3:]
         if q_error[0] < 0:  # q and −q are one rotation: take the short way round (angle ≤ π)
             q_error = -q_error
@@ -53,6 +76,12 @@ class CartesianImpedance(LeafSystem):
         theta_error = v * (2.0 * math.atan2(sin_half, w) / sin_half) if sin_half > 1e-12 else 2.0 * v / w
         alpha_u = kp_rot * theta_error - kv_rot * omega
         return np.concatenate([alpha_u, a_u])
+
+    def _calc_blocked(self, context, output: BasicVector):
+        pose = self._pose.Eval(context)
+        a_u = self.compute(self._desired.Eval(context), pose, self._velocity.Eval(context))
+        blocked = np.abs(pose[:3] - self._desired.Eval(context)[:3]) > self._max_error
+        output.SetFromVector(np.concatenate([np.zeros(3), np.where(blocked, a_u[3:], 0.0)]))
 
     def _calc(self, context, output: BasicVector):
         output.SetFromVector(

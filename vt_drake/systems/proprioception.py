@@ -5,6 +5,14 @@ from pydrake.math import RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
 
+def quaternion_near(R: RotationMatrix, q_reference) -> np.ndarray:
+    """The quaternion (wxyz) of ``R`` with the sign that puts it in the hemisphere of
+    ``q_reference`` (q · q_ref ≥ 0): continuous for every rotation near the reference.
+    (Drake's own choice, w ≥ 0, flips at w = 0, and a peg pointing down sits there.)"""
+    q = R.ToQuaternion().wxyz()
+    return q if q @ q_reference >= 0 else -q
+
+
 class Proprioception(LeafSystem):
     """End-effector E (the peg tip, fixed in the peg body P at p_PE) in W.
 
@@ -13,8 +21,7 @@ class Proprioception(LeafSystem):
 
     The quaternion of R_WE is defined up to sign; the output takes the sign that
     puts it in the hemisphere of ``R_WE_reference`` (q · q_ref ≥ 0), the held
-    orientation, so that it is continuous for every pose near it. (Drake's own
-    choice, w ≥ 0, flips at w = 0, and a peg pointing down sits there.)
+    orientation, so that it is continuous for every pose near it (``quaternion_near``).
 
     | port                    | dir | size | units                     | frame |
     |-------------------------|-----|------|---------------------------|-------|
@@ -38,8 +45,7 @@ class Proprioception(LeafSystem):
 
     def _calc_pose(self, context, output):
         X_WE = self._poses.Eval(context)[self._body] @ self._X_PE
-        q_WE = X_WE.rotation().ToQuaternion().wxyz()
-        output.SetFromVector(np.concatenate([X_WE.translation(), q_WE if q_WE @ self._q_reference >= 0 else -q_WE]))
+        output.SetFromVector(np.concatenate([X_WE.translation(), quaternion_near(X_WE.rotation(), self._q_reference)]))
 
     def _calc_velocity(self, context, output):
         R_WP = self._poses.Eval(context)[self._body].rotation()

@@ -6,6 +6,7 @@ import numpy as np
 from pydrake.systems.framework import EventStatus, LeafSystem
 
 from vt_drake.scenario import RewardConfig
+from vt_drake.systems.proprioception import quaternion_near
 
 
 class Stage(enum.IntEnum):
@@ -60,6 +61,8 @@ class TaskReward(LeafSystem):
     control rate): the maximum of its previous value and the instantaneous
     stage, so it never goes backwards within an episode. "Touched" is any
     contact (hydroelastic or point) between a peg geometry and a box geometry.
+    The quaternion of R_HE takes the sign nearest ``R_HE_reference`` (the peg
+    pointing down into the hole), as ``Proprioception`` does for R_WE.
 
     | port            | dir | size | units                            | frame |
     |-----------------|-----|------|----------------------------------|-------|
@@ -67,7 +70,7 @@ class TaskReward(LeafSystem):
     | contact_results | in  | abstract (plant's ContactResults)          | — | W |
     | reward          | out | 1    | — (staged_reward)                | —     |
     | stage           | out | 1    | Stage code 0..3                  | —     |
-    | peg_in_hole     | out | 7    | m, quaternion wxyz (p_HE, R_HE)  | H     |
+    | peg_in_hole     | out | 7    | m, quaternion wxyz (p_HE, R_HE; sign: q · q_ref ≥ 0) | H |
     | contact         | out | 1    | 1 if the peg touches anything (ground truth) | — |
     """
 
@@ -81,8 +84,10 @@ class TaskReward(LeafSystem):
         hole_depth: float,
         config: RewardConfig,
         period: float,
+        R_HE_reference,
     ):
         super().__init__()
+        self._q_reference = R_HE_reference.ToQuaternion().wxyz()
         self._peg_body = int(frame_E.body().index())
         self._box_body = int(frame_H.body().index())
         self._X_PE = frame_E.GetFixedPoseInBodyFrame()
@@ -135,7 +140,7 @@ class TaskReward(LeafSystem):
 
     def _calc_peg_in_hole(self, context, output):
         X_HE = self.X_HE(context)
-        output.SetFromVector(np.concatenate([X_HE.translation(), X_HE.rotation().ToQuaternion().wxyz()]))
+        output.SetFromVector(np.concatenate([X_HE.translation(), quaternion_near(X_HE.rotation(), self._q_reference)]))
 
     def _update_stage(self, context, discrete_state):
         now = stage_of(self.X_HE(context).translation(), self.touching(context), self._hole_depth, self._config)

@@ -1,83 +1,92 @@
-"""TrajectoryInterpolator: 20 Hz displacement actions -> a smooth 200 Hz reference."""
+"""TrajectoryInterpolator: 20 Hz displacement actions -> a smooth, feasible 200 Hz reference."""
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, DiscreteValues, EventStatus, LeafSystem
 
-_NUM_COEFFICIENTS = 6  # quintic
 
+def smoothed_reference(u: float, period: float, x_k, velocities) -> np.ndarray:
+    """Position, velocity, acceleration (9,) at u ∈ [0, period] after the policy step t_k.
 
-def quintic_coefficients(duration: float, p0, v0, a0, p1) -> np.ndarray:
-    """Minimum-jerk segment from (p0, v0, a0) to p1 at rest after ``duration``.
+    The reference is the moving average, over the last n policy periods, of
+    the ideal path that moves linearly from each target to the next in one
+    period. Its velocity is the moving average of the ideal's piecewise-constant
+    velocities ``velocities`` = [v_k, v_{k−1}, …, v_{k−n}] (3 each, m/s):
 
-    Returns (3, 6) coefficients c such that p(τ) = Σ_k c[:, k] τ^k for
-    τ ∈ [0, duration]. Position, velocity and acceleration match at both
-    ends, with zero velocity and acceleration at the end.
+        v(u) = (u (v_k − v_{k−n}) + T (Σ_{j=1}^{n−1} v_{k−j} + v_{k−n})) / (n T)
+        a(u) = (v_k − v_{k−n}) / (n T)
+        x(u) = x_k + (u²/2 (v_k − v_{k−n}) + T u (Σ_{j=1}^{n−1} v_{k−j} + v_{k−n})) / (n T)
+
+    so velocity is continuous, acceleration is bounded by the largest change of
+    the ideal velocity over n periods divided by n T, and a displacement is
+    reached in full n periods after the step that ends it.
     """
-    T = duration
-    p0, v0, a0, p1 = (np.asarray(x, dtype=float) for x in (p0, v0, a0, p1))
-    h = p1 - p0
-    c3 = (10 * h - 6 * v0 * T - 1.5 * a0 * T**2) / T**3
-    c4 = (-15 * h + 8 * v0 * T + 1.5 * a0 * T**2) / T**4
-    c5 = (6 * h - 3 * v0 * T - 0.5 * a0 * T**2) / T**5
-    return np.stack([p0, v0, a0 / 2, c3, c4, c5], axis=1)
-
-
-def evaluate_quintic(coefficients: np.ndarray, tau: float) -> np.ndarray:
-    """Position, velocity, acceleration (9,) of a segment at local time τ."""
-    t = float(tau)
-    t2, t3 = t * t, t * t * t
-    basis = np.array(
-        [
-            [1.0, t, t2, t3, t3 * t, t3 * t2],  # d⁰/dτ⁰ of τ^k
-            [0.0, 1.0, 2 * t, 3 * t2, 4 * t3, 5 * t3 * t],  # d/dτ
-            [0.0, 0.0, 2.0, 6 * t, 12 * t2, 20 * t3],  # d²/dτ²
-        ]
+    v = np.asarray(velocities).reshape(-1, 3)
+    n = len(v) - 1
+    jump = v[0] - v[n]
+    base = v[1:n].sum(axis=0) + v[n]
+    scale = 1.0 / (n * period)
+    return np.concatenate(
+        [x_k + scale * (0.5 * u * u * jump + period * u * base), scale * (u * jump + period * base), scale * jump]
     )
-    return (basis @ coefficients.T).ravel()
 
 
 class TrajectoryInterpolator(LeafSystem):
-    """Turns each policy action Δx into a quintic reference for the impedance loop.
+    """Turns each policy action Δx into a reference the arm can follow (spec.md section 2).
 
-    At every policy step t_k (``policy_period``) it reads the action and the
+    At every policy step t_k (``policy_period`` T) it reads the action and the
     measured peg-tip position x(t_k), clips each component of Δx to
-    ±``max_action``, and starts a new quintic segment from the current
-    reference's position, velocity and acceleration to the target
-    x(t_k) + Δx, reached at rest at t_k + policy_period and held after that.
-    The reference is therefore continuous in position, velocity and
-    acceleration across policy steps and arrives exactly at the target. A
-    non-finite action raises an error naming ``action_port_name``.
+    ±``max_action``, and moves the target: target_k = target_{k−1} + Δx, so a
+    step's unfinished motion carries over (ten 1 cm steps move 10 cm; with the
+    paper's x(t_k) + Δx the tip's lag behind a smooth reference would be lost
+    at every step). Anti-windup: each component of target_k is kept within
+    ±``max_lead`` of x(t_k), so a blocked motion (contact) never builds up an
+    unbounded target. The ideal path moves linearly from target_{k−1} to
+    target_k during [t_k, t_k + T]; the reference (x_des, v_des, a_des) is its
+    moving average over the last ``smoothing_steps`` periods
+    (``smoothed_reference``). The reference is continuous in position and
+    velocity; its acceleration is piecewise constant and bounded by
+    2·max_action / (smoothing_steps · T²) per axis (a full reversal). Start and
+    target of every segment come from the reference's own state. A non-finite
+    action raises an error naming ``action_port_name``.
 
-    The segment lives in discrete state (start time and 3×6 coefficients).
+    The state is discrete: [initialised, t_k, x_des(t_k) (3), target (3), v_k … v_{k−n} (3 each)].
     Policies decide in the unrestricted-update phase of t_k, and Drake applies
     unrestricted updates before discrete ones, so the segment started at t_k
-    uses the action computed from the observations at t_k (no extra step of
-    latency).
+    uses the action computed from the observations at t_k. Until the
+    initialisation event has run (e.g. while other initialisation events read
+    this output), the reference is the measured position at rest.
 
     | port          | dir | size | units                              | frame |
     |---------------|-----|------|------------------------------------|-------|
     | action        | in  | 3    | m (Δx per policy step)             | W     |
     | ee_pose       | in  | 7    | m, quaternion wxyz (p_WE, R_WE)    | W     |
     | desired_state | out | 9    | m, m/s, m/s² (x_des, v_des, a_des) | W     |
-
-    An initialisation event starts the reference at the measured position, at
-    rest, so a simulation starts without a jump.
     """
 
-    def __init__(self, policy_period: float, max_action: float, action_port_name: str = "action"):
+    def __init__(
+        self,
+        policy_period: float,
+        max_action: float,
+        smoothing_steps: int = 2,
+        max_lead: float = 0.03,
+        action_port_name: str = "action",
+    ):
         super().__init__()
+        if smoothing_steps < 1:
+            raise ValueError("TrajectoryInterpolator: smoothing_steps must be >= 1")
         self._period = policy_period
         self._max_action = max_action
+        self._n = smoothing_steps
+        self._max_lead = max_lead
         self._action_port_name = action_port_name
         self._action = self.DeclareVectorInputPort("action", 3)
         self._ee_pose = self.DeclareVectorInputPort("ee_pose", 7)
-        # [t0, coefficients (3×6, row-major)]
-        self._segment = self.DeclareDiscreteState(1 + 3 * _NUM_COEFFICIENTS)
+        self._state = self.DeclareDiscreteState(8 + 3 * (smoothing_steps + 1))
         self.DeclareVectorOutputPort(
             "desired_state",
             9,
             self._calc_desired,
-            prerequisites_of_calc={self.xd_ticket(), self.time_ticket()},
+            prerequisites_of_calc={self.xd_ticket(), self.time_ticket(), self._ee_pose.ticket()},
         )
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(policy_period, 0.0, self._on_policy_step)
@@ -89,31 +98,35 @@ class TrajectoryInterpolator(LeafSystem):
             raise ValueError(f"{self._action_port_name}: non-finite action {action.tolist()} at t={time:.3f} s")
         return np.clip(action, -self._max_action, self._max_action)
 
-    def _store(self, discrete_state: DiscreteValues, t0: float, coefficients: np.ndarray):
-        discrete_state.set_value(self._segment, np.concatenate([[t0], coefficients.ravel()]))
+    def target(self, context) -> np.ndarray:
+        """The current target (m, W): where the reference comes to rest if no further action moves it."""
+        return context.get_discrete_state(self._state).value()[5:8].copy()
 
     def desired(self, context) -> np.ndarray:
         """x_des, v_des, a_des (9,) at the context's time."""
-        segment = context.get_discrete_state(self._segment).value()
-        coefficients = segment[1:].reshape(3, _NUM_COEFFICIENTS)
-        tau = context.get_time() - segment[0]
-        if tau >= self._period:
-            return np.concatenate([evaluate_quintic(coefficients, self._period)[:3], np.zeros(6)])
-        return evaluate_quintic(coefficients, max(tau, 0.0))
+        state = context.get_discrete_state(self._state).value()
+        if state[0] == 0.0:  # not initialised yet: hold the measured position
+            return np.concatenate([self._ee_pose.Eval(context)[:3], np.zeros(6)])
+        u = min(max(context.get_time() - state[1], 0.0), self._period)
+        return smoothed_reference(u, self._period, state[2:5], state[8:])
+
+    def _store(self, discrete_state: DiscreteValues, t_k, x_k, target, velocities):
+        discrete_state.set_value(self._state, np.concatenate([[1.0, t_k], x_k, target, np.ravel(velocities)]))
 
     def _initialize(self, context, discrete_state):
         p = self._ee_pose.Eval(context)[:3]
-        zero = np.zeros(3)
-        self._store(discrete_state, context.get_time(), quintic_coefficients(self._period, p, zero, zero, p))
+        self._store(discrete_state, context.get_time(), p, p, np.zeros((self._n + 1, 3)))
         return EventStatus.Succeeded()
 
     def _on_policy_step(self, context, discrete_state):
         t = context.get_time()
         delta = self.clip(self._action.Eval(context), t)
         x = self._ee_pose.Eval(context)[:3]
-        reference = self.desired(context)
-        coefficients = quintic_coefficients(self._period, *reference.reshape(3, 3), x + delta)
-        self._store(discrete_state, t, coefficients)
+        state = context.get_discrete_state(self._state).value()
+        previous = state[5:8]
+        target = np.clip(previous + delta, x - self._max_lead, x + self._max_lead)
+        velocities = np.vstack([(target - previous) / self._period, state[8:].reshape(-1, 3)[:-1]])
+        self._store(discrete_state, t, self.desired(context)[:3], target, velocities)
         return EventStatus.Succeeded()
 
     def _calc_desired(self, context, output: BasicVector):
