@@ -5,7 +5,9 @@ prints a Markdown table (shape × completed / inserted / touched / failed, mean
 steps, and what it took: the peak net contact force on the peg from the plant's
 contact results, median and max over the episodes, and the share of 200 Hz
 torque commands scaled at an effort limit) and writes it with the per-episode
-rows to ``--out``. ``--belief-error`` offsets the hole centre the heuristic
+rows to ``--out``. Each episode runs until ``--settle`` s after its completion
+(default 1 s: the press at the bottom counts in the forces; mean steps are the
+steps to completion). ``--belief-error`` offsets the hole centre the heuristic
 believes in by that distance, in a direction drawn from the episode's seed, so
 it lands on the rim and must search.
 """
@@ -32,7 +34,9 @@ def belief_offset(seed: int, distance: float) -> np.ndarray:
     return distance * np.array([np.cos(angle), np.sin(angle)])
 
 
-def _run_shape(shape: str, seeds: list[int], clearance: float, policy: str, belief_error: float) -> list[dict]:
+def _run_shape(
+    shape: str, seeds: list[int], clearance: float, policy: str, belief_error: float, settle: float
+) -> list[dict]:
     scenario = load_scenario(shape)
     scenario = dataclasses.replace(scenario, peg=dataclasses.replace(scenario.peg, clearance=clearance))
     rows = []
@@ -44,16 +48,18 @@ def _run_shape(shape: str, seeds: list[int], clearance: float, policy: str, beli
             raise ValueError(f"--belief-error applies to the heuristic policy, not {policy!r}")
         else:
             loop = build_closed_loop(scenario, policy)
-        result = run_episode(loop, seed, scenario.duration)
+        result = run_episode(loop, seed, scenario.duration, settle=settle)
+        period = scenario.control.policy_period
         rows.append(
             {
                 "shape": shape,
                 "seed": seed,
                 "stage": result.stage.name.lower(),
-                "steps": result.steps,
+                "steps": result.steps if result.completion_time is None else round(result.completion_time / period),
                 "normalized_reward": round(result.normalized_reward, 4),
                 "peak_contact_force": round(result.peak_contact_force, 2),
                 "saturation_share": round(result.saturation_share, 5),
+                "simulated_s": round(result.final_time, 3),
                 "wall_s": round(time.perf_counter() - start, 2),
             }
         )
@@ -69,7 +75,7 @@ def table(rows: list[dict], shapes) -> str:
         counts = [sum(r["stage"] == s for r in mine) for s in stages]
         peaks = [r["peak_contact_force"] for r in mine]
         steps = sum(r["steps"] for r in mine)
-        saturated = sum(r["saturation_share"] * r["steps"] for r in mine) / steps  # weighted by length
+        saturated = sum(r["saturation_share"] * r["simulated_s"] for r in mine) / sum(r["simulated_s"] for r in mine)
         lines.append(
             f"| {shape} | "
             + " | ".join(f"{c}/{len(mine)}" for c in counts)
@@ -87,6 +93,9 @@ def main(argv=None):
     parser.add_argument(
         "--belief-error", type=float, default=0.0, help="m: error of the heuristic's hole centre (seeded direction)"
     )
+    parser.add_argument(
+        "--settle", type=float, default=1.0, help="s simulated after completion (the press at the bottom counts)"
+    )
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default="logs/heuristic_table.json")
     args = parser.parse_args(argv)
@@ -95,7 +104,9 @@ def main(argv=None):
     start = time.perf_counter()
     with process_pool(args.workers) as pool:
         futures = [
-            pool.submit(_run_shape, shape, seeds[i :: args.workers], args.clearance, args.policy, args.belief_error)
+            pool.submit(
+                _run_shape, shape, seeds[i :: args.workers], args.clearance, args.policy, args.belief_error, args.settle
+            )
             for shape in args.shapes
             for i in range(args.workers)
         ]
@@ -103,7 +114,7 @@ def main(argv=None):
     text = table(rows, args.shapes)
     print(
         f"policy {args.policy}, clearance {args.clearance * 1000:g} mm, belief error {args.belief_error * 1000:g} mm, "
-        f"{args.episodes} episodes per shape, "
+        f"{args.episodes} episodes per shape, settle {args.settle:g} s, "
         f"at most 500 policy steps each ({time.perf_counter() - start:.0f} s wall)"
     )
     print(text)

@@ -120,8 +120,11 @@ def test_every_sampled_start_is_reachable(station):
 
 @pytest.mark.parametrize("seed", [0, 6])
 def test_the_heuristic_inserts_gently_with_the_exact_hole_pose(scenario, seed):
-    result = run_episode(build_closed_loop(scenario, "heuristic"), seed, scenario.duration)
+    """A second past completion counts: the landing at the bottom of the hole is gentle too."""
+    result = run_episode(build_closed_loop(scenario, "heuristic"), seed, scenario.duration, settle=1.0)
     assert result.stage.name == "COMPLETED"
+    assert result.final_time == pytest.approx(result.completion_time + 1.0, abs=1e-6)
+    assert result.peak_contact_force > 5.0  # it did reach the bottom and press
     assert result.peak_contact_force <= 100.0
     assert result.saturation_share <= 0.01
 
@@ -131,7 +134,7 @@ def test_the_heuristic_searches_compliantly_at_1_mm_clearance(scenario):
     """2.5 mm off at 1 mm clearance: it lands on the rim, presses at its set force and spirals in."""
     tight = dataclasses.replace(scenario, peg=dataclasses.replace(scenario.peg, clearance=0.001))
     policy = HeuristicPolicy(tight, belief_error=(0.0025, 0.0))
-    result = run_episode(build_closed_loop(tight, policy), 0, tight.duration)
+    result = run_episode(build_closed_loop(tight, policy), 0, tight.duration, settle=1.0)
     assert policy.memory(policy.GetMyContextFromRoot(result.context))[1] > 10  # it did search...
     assert result.stage.name == "COMPLETED"  # ...found the hole...
     assert result.peak_contact_force <= 150.0  # ...and never pressed hard

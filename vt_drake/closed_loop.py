@@ -93,6 +93,7 @@ class EpisodeResult:
     normalized_reward: float  # reward_sum / (steps · highest per-step reward)
     peak_contact_force: float  # N: the largest net contact force on the peg (plant's ground truth, every step)
     saturation_share: float  # share of the 200 Hz torque commands scaled at an effort limit
+    completion_time: float | None  # s: when the insertion completed (None: it did not, or was not watched)
     final_time: float
     final_state: np.ndarray  # the whole diagram's discrete state vector at the end
     context: object = dataclasses.field(repr=False, compare=False, default=None)  # final root Context
@@ -108,9 +109,15 @@ def _discrete_state(context) -> np.ndarray:
 
 
 def run_episode(
-    loop: ClosedLoop, seed: int, duration: float, stop_on_completion: bool = True, sink=None
+    loop: ClosedLoop, seed: int, duration: float, stop_on_completion: bool = True, sink=None, settle: float = 0.0
 ) -> EpisodeResult:
     """Simulates one episode from ``seed``; stops early once the insertion is complete.
+
+    With ``settle`` > 0 it stops that many seconds after the completion instead
+    (within ``duration``), so that the statistics (peak contact force, saturation)
+    include what the policy does once it is at the bottom; the steps and the
+    reward then include those steps too (each completed step earns the completion
+    reward), and ``completion_time`` says when the insertion completed.
 
     With a ``sink`` (an ``McapSink``; the loop built with ``record=True``) the
     episode is recorded; whatever happens during the simulation (a solver
@@ -123,10 +130,13 @@ def run_episode(
     context = simulator.get_mutable_context()
     loop.reset(context, seed)
     stage_port = loop.diagram.GetOutputPort("task.stage")
+    completed_at = []  # simulation time of the first step that ended completed
     if stop_on_completion:
 
         def monitor(root_context):
-            if stage_port.Eval(root_context)[0] >= Stage.COMPLETED:
+            if not completed_at and stage_port.Eval(root_context)[0] >= Stage.COMPLETED:
+                completed_at.append(root_context.get_time())
+            if completed_at and root_context.get_time() >= completed_at[0] + settle - 1e-9:
                 return EventStatus.ReachedTermination(loop.diagram, "insertion completed")
             return EventStatus.DidNothing()
 
@@ -176,6 +186,7 @@ def run_episode(
         normalized_reward=reward_sum / (best * steps) if steps else 0.0,
         peak_contact_force=peak_force,
         saturation_share=saturation,
+        completion_time=completed_at[0] if completed_at else None,
         final_time=context.get_time(),
         final_state=_discrete_state(context),
         context=context,

@@ -29,7 +29,8 @@ class HeuristicPolicy(PolicySystem):
       most ``gain`` of the remaining distance per step.
     - DESCEND: the setpoint goes down ``push`` per step (from the lower of T and
       the tip, so a blocked press does not wind up), slowing to ``approach_push``
-      (1 cm/s) within ``slow_zone`` of the rim and of the hole's bottom, so
+      (1 cm/s) once that base is within ``slow_zone`` of the rim or of the
+      hole's bottom, so
       touching the box is a gentle contact, not an impact. Its xy is the
       believed centre until a search has begun or the tip is in the hole; then it
       is the tip's own xy, so the walls guide the peg with no lateral push.
@@ -83,11 +84,14 @@ class HeuristicPolicy(PolicySystem):
         theta = np.sqrt(2 * c.spiral_speed * steps / b)
         return min(b * theta, c.spiral_max) * np.array([np.cos(theta), np.sin(theta)])
 
-    def _descent(self, s_z: float) -> float:
-        """Downward step (m) at tip height s_z: slow near the rim and near the bottom."""
+    def _descent(self, z: float) -> float:
+        """Downward step (m) from height z (H): slow near the rim and near the bottom.
+
+        z is the target's height, not the tip's: the tip follows the target with a lag of
+        about a step, so a zone judged by the tip would be entered at full speed."""
         c = self._config
-        near_rim = -c.slow_zone < s_z < c.slow_zone
-        near_bottom = s_z < -(self._depth - c.slow_zone)
+        near_rim = -c.slow_zone < z < c.slow_zone
+        near_bottom = z < -(self._depth - c.slow_zone)
         return c.approach_push if near_rim or near_bottom else c.push
 
     def act(self, context, state):
@@ -121,7 +125,8 @@ class HeuristicPolicy(PolicySystem):
                 setpoint[2] = target[2] - c.force_gain * (c.press_force - press)
             else:
                 guided = steps > 0 or not above  # a search found the hole, or the tip is in it
-                setpoint = np.array([*(s[:2] if guided else centre[:2]), min(target[2], s[2]) - self._descent(s[2])])
+                base = min(target[2], s[2])  # the lower: a blocked press does not wind up
+                setpoint = np.array([*(s[:2] if guided else centre[:2]), base - self._descent(base)])
 
         action = np.clip(R_WH @ (setpoint - target), -self._max, self._max)
         target = target + R_WH.inverse() @ action
