@@ -54,6 +54,10 @@ def main(argv=None):
     print(f"scenario {args.scenario}  policy {args.policy}  seed {result.seed}")
     print(f"outcome: {result.stage.name.lower()}  after {result.steps} policy steps ({result.final_time:.2f} s)")
     print(f"reward: sum {result.reward_sum:.2f}  normalised {result.normalized_reward:.3f}")
+    print(
+        f"what it took: peak contact force {result.peak_contact_force:.1f} N (plant), "
+        f"torque saturated in {100 * result.saturation_share:.2f} % of control samples"
+    )
     print(f"wall time {wall:.2f} s  (real-time factor {result.final_time / wall:.2f})")
     if args.record:
         print(f"log: {args.record}  (inspect with: vt-mcap info {args.record})")

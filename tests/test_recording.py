@@ -152,8 +152,12 @@ def test_topics_switch_off_and_change_rate(scenario, tmp_path):
     assert topics["/ft/wrench"][1] == 50  # every 10th sample, t = 0, 0.01, ..., 0.49
     times = [t for _, t, _ in open_log(path).messages("/ft/wrench")]
     assert times == [10_000_000 * i for i in range(50)]
+    unknown = dataclasses.replace(
+        scenario,
+        recording=load_scenario_string("recording:\n  topics:\n    /camera/rgbd: {enabled: false}\n").recording,
+    )
     with pytest.raises(ValueError, match="recording.topics: unknown topic '/camera/rgbd'"):
-        load_scenario_string("recording:\n  topics:\n    /camera/rgbd: {enabled: false}\n")
+        build_closed_loop(unknown, "heuristic", record=True)
 
 
 def test_several_episodes_in_one_file(scenario, tmp_path):

@@ -51,10 +51,11 @@ def test_a_full_size_step_is_tracked(scenario, start, direction):
 
 
 @pytest.mark.parametrize("start", [FAR, NEAR])
-@pytest.mark.parametrize("direction", [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
-def test_ten_full_steps_move_ten_centimetres_without_overshoot(scenario, start, direction):
-    step = scenario.control.max_action * np.asarray(direction)
-    log = free_space(scenario, start, [step] * 10, 1.0)
+@pytest.mark.parametrize("axis", ["x", "z"])
+def test_ten_full_steps_move_ten_centimetres_without_overshoot(scenario, start, axis):
+    """Along x towards the box's side of the workspace (it ends at x = 0.7 m), or down."""
+    direction = np.array([np.sign(0.6 - start[0]), 0.0, 0.0]) if axis == "x" else np.array([0.0, 0.0, -1.0])
+    log = free_space(scenario, start, [scenario.control.max_action * direction] * 10, 1.0)
     p = log["robot.ee_pose"][:, :3]
     travel = (p - p[0]) @ direction
     assert 0.08 <= travel[-1] <= 0.11
@@ -107,6 +108,18 @@ def test_an_off_centre_press_on_the_rim_is_not_pushed_into_the_hole(scenario):
     _, _, p = press(scenario, 0.002, 1.3)
     assert p[-1, 2] > box_top(scenario) - 0.0005
     assert abs(p[-1, 0] - p[0, 0]) <= 0.0003
+
+
+def test_a_random_walk_down_comes_to_rest_on_the_table(scenario):
+    """Full-size steps down beside the box: the workspace's floor (the table top) stops the target,
+    so the peg lands gently instead of hitting the table at speed (375–580 N in random-policy
+    episodes before the bound)."""
+    policy = ActionSequencePolicy(scenario.control.policy_period, [[0.0, 0.0, -scenario.control.max_action]] * 25)
+    start = [0.6, 0.12, 0.14]
+    ports = ["robot.ee_pose", "task.peak_contact_force"]
+    _, _, log = run_logged(fixed_scenario(scenario, start, (0.55, -0.15)), policy, 2.0, ports)
+    assert abs(log["robot.ee_pose"][-1, 2]) <= 0.0002  # at rest on the table top
+    assert log["task.peak_contact_force"][-1, 0] <= 100.0
 
 
 def test_every_sampled_start_is_reachable(station):

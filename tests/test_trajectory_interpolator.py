@@ -116,3 +116,15 @@ def test_non_finite_action_names_the_port(rig):
     system.GetInputPort("action").FixValue(context, [0.0, np.nan, 0.0])
     with pytest.raises(ValueError, match=r"policy\.action: non-finite action"):
         simulator.AdvanceTo(T + 0.01)
+
+
+def test_the_target_stays_in_the_workspace():
+    system = TrajectoryInterpolator(T, MAX, N, LEAD, workspace=([0.5, -0.02, 0.0], [0.62, 0.1, 0.3]))
+    simulator = Simulator(system)
+    context = simulator.get_mutable_context()
+    x0 = np.array([0.6, 0.0, 0.005])
+    system.GetInputPort("ee_pose").FixValue(context, np.concatenate([x0, [1, 0, 0, 0]]))
+    system.GetInputPort("action").FixValue(context, [MAX, -MAX, -MAX])
+    simulator.Initialize()
+    simulator.AdvanceTo(15 * T + 1e-9)
+    np.testing.assert_allclose(system.target(context), [0.62, -0.02, 0.0], atol=1e-12)  # bounds inside max_lead

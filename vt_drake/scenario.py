@@ -19,7 +19,6 @@ from pydrake.systems.analysis import SimulatorConfig
 from pydrake.systems.sensors import CameraConfig
 
 from vt_drake.geometry import SHAPES
-from vt_drake.recording.topics import TOPIC_BY_NAME
 
 _field = dataclasses.field
 
@@ -79,6 +78,11 @@ class ControlConfig:
     # well inside the arm's torque budget over the start workspace (benchmarks/bench_station.py).
     smoothing_steps: int = 2
     max_lead: float = 0.03  # m; anti-windup: the target stays within this of the measured tip, per axis
+    # m, W: the target stays in this box. Beyond x = 0.7 m the arm's reach leaves less torque than a
+    # full-size reversal needs (about 7 m/s^2 along x at x = 0.72); z = 0 is the table top. It holds
+    # the box (0.49-0.71 x, +-0.14 y) and the start box with margin.
+    workspace_min: list[float] = _field(default_factory=lambda: [0.45, -0.2, 0.0])
+    workspace_max: list[float] = _field(default_factory=lambda: [0.7, 0.2, 0.3])
     # m; an axis whose tracking error exceeds this is held by contact: its spring saturates there
     # (press force about Λ_zz kp * 2 mm ≈ 20 N down) and the OSC decouples it (decoupled_feedback).
     max_position_error: float = 0.002
@@ -140,7 +144,10 @@ class TopicConfig:
 
 @dataclasses.dataclass
 class RecordingConfig:
-    """MCAP recording: per-topic overrides by topic name; unnamed topics keep their defaults."""
+    """MCAP recording: per-topic overrides by topic name; unnamed topics keep their defaults.
+
+    The names and rates are checked against the data contract (recording/topics.py) by the
+    recording layer, when a recorder is built: before anything is simulated."""
 
     topics: dict[str, TopicConfig] = _field(default_factory=dict)
 
@@ -241,17 +248,18 @@ def validate(scenario: Scenario, source: str = "<scenario>") -> Scenario:
         problems.append("control.max_action must be positive")
     if c.smoothing_steps < 1:
         problems.append("control.smoothing_steps must be >= 1")
+    if (
+        len(c.workspace_min) != 3
+        or len(c.workspace_max) != 3
+        or any(lo >= hi for lo, hi in zip(c.workspace_min, c.workspace_max, strict=False))
+    ):
+        problems.append("control.workspace_min/max: need 3 values each, min < max")
     if c.max_lead <= 0 or c.max_position_error <= 0:
         problems.append("control.max_lead and control.max_position_error must be positive")
     if scenario.ft.window < 1 or scenario.ft.period <= 0:
         problems.append("ft.window must be >= 1 and ft.period > 0")
     if scenario.peg.length <= scenario.box.hole_depth:
         problems.append("peg.length must exceed box.hole_depth")
-    for name, topic in scenario.recording.topics.items():
-        if name not in TOPIC_BY_NAME:
-            problems.append(f"recording.topics: unknown topic {name!r}; topics are {sorted(TOPIC_BY_NAME)}")
-        elif topic.rate < 0:
-            problems.append(f"recording.topics[{name!r}].rate must be >= 0")
     if problems:
         raise ValueError(f"scenario {source}: " + "; ".join(problems))
     return scenario

@@ -326,6 +326,7 @@ def build_station(scenario: Scenario, meshcat=None):
             control.max_action,
             control.smoothing_steps,
             control.max_lead,
+            (control.workspace_min, control.workspace_max),
             action_port_name="policy.action",
         ),
     )

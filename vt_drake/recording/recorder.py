@@ -30,7 +30,14 @@ DECISIONS = ("/policy/action", "/policy/features")  # stamped with the policy st
 
 
 def topic_rates(scenario: Scenario) -> dict[str, float]:
-    """Enabled topics and their rates (Hz) after the scenario's ``recording.topics`` overrides."""
+    """Enabled topics and their rates (Hz) after the scenario's ``recording.topics`` overrides.
+
+    Raises ValueError naming the key for an unknown topic or a rate the contract cannot record."""
+    for name, override in scenario.recording.topics.items():
+        if name not in TOPIC_BY_NAME:
+            raise ValueError(f"recording.topics: unknown topic {name!r}; topics are {sorted(TOPIC_BY_NAME)}")
+        if override.rate < 0:
+            raise ValueError(f"recording.topics[{name!r}].rate must be >= 0")
     rates = {}
     for topic in TOPICS:
         override = scenario.recording.topics.get(topic.name)

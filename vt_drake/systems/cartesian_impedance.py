@@ -57,8 +57,12 @@ class CartesianImpedance(LeafSystem):
         self._desired = self.DeclareVectorInputPort("desired_state", 9)
         self._pose = self.DeclareVectorInputPort("ee_pose", 7)
         self._velocity = self.DeclareVectorInputPort("ee_velocity", 6)
-        self.DeclareVectorOutputPort("acceleration", 6, self._calc)
+        self._acceleration = self.DeclareVectorOutputPort("acceleration", 6, self._calc)
         self.DeclareVectorOutputPort("blocked", 6, self._calc_blocked)
+
+    def blocked_axes(self, desired, pose) -> np.ndarray:
+        """(3,) bool: the translational axes whose error exceeds ``max_position_error`` (held by contact)."""
+        return np.abs(pose[:3] - desired[:3]) > self._max_error
 
     def compute(self, desired, pose, velocity) -> np.ndarray:
         """The closed form, on plain arrays (see the class docstring)."""
@@ -66,8 +70,11 @@ class CartesianImpedance(LeafSystem):
         x_des, v_des, a_des = np.reshape(desired, (3, 3))
         x, v, omega = pose[:3], velocity[:3], velocity[3:]
         error = x - x_des
-        free = np.abs(error) <= self._max_error  # axes whose reference the tip can follow
-        a_u = np.where(free, a_des - kp * error - kv * (v - v_des), -kp * np.copysign(self._max_error, error) - kv * v)
+        a_u = np.where(
+            self.blocked_axes(desired, pose),
+            -kp * np.copysign(self._max_error, error) - kv * v,
+            a_des - kp * error - kv * (v - v_des),
+        )
         q_error = self._error_map @ pose[3:]
         if q_error[0] < 0:  # q and −q are one rotation: take the short way round (angle ≤ π)
             q_error = -q_error
@@ -78,9 +85,8 @@ class CartesianImpedance(LeafSystem):
         return np.concatenate([alpha_u, a_u])
 
     def _calc_blocked(self, context, output: BasicVector):
-        pose = self._pose.Eval(context)
-        a_u = self.compute(self._desired.Eval(context), pose, self._velocity.Eval(context))
-        blocked = np.abs(pose[:3] - self._desired.Eval(context)[:3]) > self._max_error
+        blocked = self.blocked_axes(self._desired.Eval(context), self._pose.Eval(context))
+        a_u = self._acceleration.Eval(context)  # cached: the OSC reads both ports
         output.SetFromVector(np.concatenate([np.zeros(3), np.where(blocked, a_u[3:], 0.0)]))
 
     def _calc(self, context, output: BasicVector):

@@ -40,7 +40,11 @@ class TrajectoryInterpolator(LeafSystem):
     paper's x(t_k) + Δx the tip's lag behind a smooth reference would be lost
     at every step). Anti-windup: each component of target_k is kept within
     ±``max_lead`` of x(t_k), so a blocked motion (contact) never builds up an
-    unbounded target. The ideal path moves linearly from target_{k−1} to
+    unbounded target. The target is then kept inside ``workspace`` ((min, max),
+    m, W), the box where the reference's accelerations are within the arm's
+    torque budget and above the table: a random walk of actions can neither
+    stretch the arm out to its singular reach nor drive the peg into the
+    table (it comes to rest on the bound). The ideal path moves linearly from target_{k−1} to
     target_k during [t_k, t_k + T]; the reference (x_des, v_des, a_des) is its
     moving average over the last ``smoothing_steps`` periods
     (``smoothed_reference``). The reference is continuous in position and
@@ -69,6 +73,7 @@ class TrajectoryInterpolator(LeafSystem):
         max_action: float,
         smoothing_steps: int = 2,
         max_lead: float = 0.03,
+        workspace=None,
         action_port_name: str = "action",
     ):
         super().__init__()
@@ -78,6 +83,7 @@ class TrajectoryInterpolator(LeafSystem):
         self._max_action = max_action
         self._n = smoothing_steps
         self._max_lead = max_lead
+        self._workspace = (np.full(3, -np.inf), np.full(3, np.inf)) if workspace is None else np.asarray(workspace)
         self._action_port_name = action_port_name
         self._action = self.DeclareVectorInputPort("action", 3)
         self._ee_pose = self.DeclareVectorInputPort("ee_pose", 7)
@@ -124,7 +130,7 @@ class TrajectoryInterpolator(LeafSystem):
         x = self._ee_pose.Eval(context)[:3]
         state = context.get_discrete_state(self._state).value()
         previous = state[5:8]
-        target = np.clip(previous + delta, x - self._max_lead, x + self._max_lead)
+        target = np.clip(np.clip(previous + delta, x - self._max_lead, x + self._max_lead), *self._workspace)
         velocities = np.vstack([(target - previous) / self._period, state[8:].reshape(-1, 3)[:-1]])
         self._store(discrete_state, t, self.desired(context)[:3], target, velocities)
         return EventStatus.Succeeded()
