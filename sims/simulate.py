@@ -36,8 +36,10 @@ def main(argv=None):
 
         meshcat = Meshcat(MeshcatParams(host="localhost"))
         print(f"Meshcat: {meshcat.web_url()}")
+    if args.duration:  # the log's resolved scenario states the duration that runs
+        scenario = dataclasses.replace(scenario, duration=args.duration)
     loop = build_closed_loop(scenario, args.policy, meshcat=meshcat, record=bool(args.record))
-    duration = args.duration or scenario.duration
+    duration = scenario.duration
     start = time.perf_counter()
     with contextlib.ExitStack() as stack:
         try:

@@ -5,6 +5,8 @@ import shutil
 
 import numpy as np
 import pytest
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 from mcap.writer import Writer
 from pydrake.systems.analysis import Simulator
 
@@ -12,7 +14,7 @@ from vt_drake.closed_loop import build_closed_loop, run_episode
 from vt_drake.policies import make_constant_policy
 from vt_drake.recording.reader import LogError, RecoveredLogWarning, open_log
 from vt_drake.recording.recorder import McapSink
-from vt_drake.recording.topics import TOPICS
+from vt_drake.recording.topics import TOPICS, encode_json
 from vt_drake.scenario import dump_scenario, load_scenario_string
 
 
@@ -172,6 +174,33 @@ def test_several_episodes_in_one_file(scenario, tmp_path):
     assert len(log.load_episode(0)["action"]) == 6 and len(log.load_episode(1)["action"]) == 4
     with pytest.raises(LogError, match="no episode 2"):
         log.load_episode(2)
+    # The stamps inside the Foxglove messages are their log times, in the second episode too.
+    images = [(t, RawImage.FromString(data)) for _, _, t, data in log.raw_messages("/camera/rgb")]
+    transforms = [(t, FrameTransforms.FromString(data)) for _, _, t, data in log.raw_messages("/tf")]
+    assert images[-1][0] >= second.start_ns
+    for t, message in images:
+        assert message.timestamp.seconds * 10**9 + message.timestamp.nanos == t
+    for t, message in transforms:
+        assert {tf.timestamp.seconds * 10**9 + tf.timestamp.nanos for tf in message.transforms} == {t}
+
+
+def test_non_finite_json_values_are_errors_naming_topic_and_field():
+    assert encode_json({"torque": [1.0, 2.0], "saturation": 0.0}, "/control/torque") == (
+        b'{"torque":[1.0,2.0],"saturation":0.0}'
+    )
+    with pytest.raises(ValueError, match=r"/control/torque: field 'torque' is not finite"):
+        encode_json({"torque": [1.0, float("nan")], "saturation": 0.0}, "/control/torque")
+    with pytest.raises(ValueError, match=r"/task/reward: field 'reward' is not finite"):
+        encode_json({"reward": float("inf")}, "/task/reward")
+
+
+def test_the_recorded_scenario_states_the_duration_that_ran(tmp_path):
+    from sims.simulate import main
+
+    path = tmp_path / "short.mcap"
+    main(["--scenario", "square", "--policy", "random", "--duration", "0.2", "--full", "--record", str(path)])
+    recorded = load_scenario_string(open_log(path).metadata["vt_drake"]["scenario"])
+    assert recorded.duration == 0.2
 
 
 def test_ctrl_c_still_finalises_the_file(scenario, tmp_path):

@@ -14,6 +14,7 @@ from vt_drake.dataset.training import (
     build_cache,
     labelled_episode,
     make_loader,
+    seed_epoch,
     split_episodes,
 )
 from vt_drake.dataset.visualize import flow_to_color, sample_figure
@@ -82,6 +83,20 @@ def test_normalisation_comes_from_the_training_split(collection):
 def test_loader_batches(collection):
     batch = next(iter(make_loader(collection, "train", batch_size=8)))
     assert batch["image"].shape == (8, 3, 128, 128) and batch["flow"].shape == (8, 2, 128, 128)
+
+
+def test_a_resumed_run_sees_the_same_samples_in_the_same_order(collection):
+    """Epoch 1 of a run that did epoch 0 first equals epoch 1 of a run resumed at epoch 1."""
+
+    def epoch(loader, index):
+        seed_epoch(loader, index, seed=3)
+        return np.concatenate([batch["proprio"].numpy() for batch in loader])
+
+    uninterrupted = make_loader(collection, "train", batch_size=4, seed=3)
+    first, second = epoch(uninterrupted, 0), epoch(uninterrupted, 1)
+    resumed = epoch(make_loader(collection, "train", batch_size=4, seed=3), 1)
+    np.testing.assert_array_equal(resumed, second)
+    assert not np.array_equal(first, second)  # and the epochs do differ
 
 
 def test_cache_is_rebuilt_when_a_log_changes(collection):

@@ -56,13 +56,15 @@ def record_episode(spec: EpisodeSpec, folder: str) -> dict:
     from vt_drake.recording.recorder import McapSink
     from vt_drake.scenario import load_scenario
 
-    scenario = dataclasses.replace(load_scenario(spec.shape), random_seed=spec.seed)
+    scenario = load_scenario(spec.shape)
+    duration = spec.max_steps * scenario.control.policy_period
+    scenario = dataclasses.replace(scenario, random_seed=spec.seed, duration=duration)  # as recorded: what ran
     policy = HeuristicPolicy(scenario, spec.belief_error) if spec.policy == "heuristic" else "random"
     loop = build_closed_loop(scenario, policy, record=True)
     final, partial = Path(folder) / spec.file, Path(folder) / (spec.file + ".partial")
     start = time.perf_counter()
     with McapSink(partial, scenario, overwrite=True) as sink:
-        result = run_episode(loop, spec.seed, spec.max_steps * scenario.control.policy_period, sink=sink)
+        result = run_episode(loop, spec.seed, duration, sink=sink)
     os.replace(partial, final)
     return {
         "episode": spec.index,

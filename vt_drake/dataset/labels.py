@@ -19,12 +19,12 @@ import numpy as np
 
 # N: |f| above this on any F/T sample of the step counts as contact. Above the peg's own inertia (the
 # sensor removes the peg's weight, not m·a): with the smoothed reference (after 168e432) a free-space
-# step of the random policy peaks at 0.22 N (median) to 0.31 N (90th percentile). Against the plant's
-# contact on 9473 steps of `vt-collect --out logs/square-v3 --episodes 30 --shapes square --seed 1`
-# (1525 in contact; benchmarks/contact_threshold.py): precision / recall 0.910 / 0.998 at 0.5 N,
-# 0.985 / 0.997 at 1 N, 0.990 / 0.997 at 1.5 N, 0.992 / 0.995 at 2 N, 0.997 / 0.995 at 3 N. 1.5 N is
-# about five times the free-space reading, and keeps the recall of the light touches. (Under the old
-# stop-and-go reference free space read 1.5-2.1 N and 3 N had precision 0.860.)
+# step of the random policy peaks at 0.14-0.22 N (median) and 0.25-0.30 N (90th percentile). Against the
+# plant's contact (benchmarks/contact_threshold.py, results/contact_threshold/): on 9473 steps of a
+# square collection, precision / recall 0.998 / 0.997 at 0.5 N, 0.999 / 0.995 at 1.5 N, 0.999 / 0.992
+# at 3 N; on 9580 steps of all five shapes 1.000 / 0.999 from 0.5 to 2 N. 1.5 N is five times the
+# free-space reading and keeps the light touches. (Under the old stop-and-go reference free space read
+# 1.5-2.1 N, and 3 N had precision 0.860.)
 CONTACT_FORCE = 1.5
 STATIC_TOLERANCE = 1e-9  # m (and rad): a body whose pose changes less is static
 

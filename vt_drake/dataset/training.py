@@ -215,8 +215,16 @@ class MultimodalDataset:
         }
 
 
+def seed_epoch(loader, epoch: int, seed: int = 0) -> None:
+    """Prepares ``loader`` (from ``make_loader``) for ``epoch``: its negatives and its shuffle are
+    functions of (seed, epoch) alone, so a run resumed at an epoch sees the same samples in the same
+    order as one that never stopped."""
+    loader.dataset.set_epoch(epoch)
+    loader.generator.manual_seed(seed * 1_000_003 + epoch)
+
+
 def make_loader(collection, split: str = "train", batch_size: int = 64, workers: int = 0, seed: int = 0, **kwargs):
-    """A DataLoader over a split: shuffled (seeded) for train, in order otherwise."""
+    """A DataLoader over a split: shuffled (seeded; see ``seed_epoch``) for train, in order otherwise."""
     import torch
 
     dataset = MultimodalDataset(collection, split, seed=seed, **kwargs)

@@ -138,7 +138,7 @@ def _device(name: str):
 
 def train(config: TrainConfig, progress: bool = True) -> dict:
     """Trains (or resumes) and returns the final validation and test metrics."""
-    from vt_drake.dataset.training import build_cache, make_loader
+    from vt_drake.dataset.training import build_cache, make_loader, seed_epoch
 
     torch.manual_seed(config.seed)
     device = _device(config.device)
@@ -163,7 +163,7 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
         optimizer.load_state_dict(state["optimizer"])
         start_epoch, history = state["epoch"], state["extra"]["history"]
     for epoch in range(start_epoch, config.epochs):
-        loaders["train"].dataset.set_epoch(epoch)
+        seed_epoch(loaders["train"], epoch, config.seed)
         began, seen, running = time.perf_counter(), 0, []
         for i, batch in enumerate(loaders["train"]):
             if config.max_batches and i >= config.max_batches:

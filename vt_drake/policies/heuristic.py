@@ -22,7 +22,9 @@ class HeuristicPolicy(PolicySystem):
     trajectory generator integrates actions (target += Δx, see
     ``TrajectoryInterpolator``), so the policy keeps its own copy of that target,
     T (in H, state), and each step chooses a setpoint and commands
-    Δx = R_WH (setpoint − T), clipped like the station clips it. Its tuning is the
+    Δx = R_WH (setpoint − T), clipped like the station clips actions. (The
+    station's anti-windup and workspace bounds on the target are not modelled:
+    the heuristic's setpoints stay well inside them.) Its tuning is the
     scenario's ``heuristic`` section (``HeuristicConfig``, saved with every log).
 
     - REACH: the setpoint walks to (0, 0, hover) above the believed centre, at

@@ -2,6 +2,7 @@
 
 import contextlib
 import importlib.metadata
+import json
 import platform
 import subprocess
 from pathlib import Path
@@ -88,7 +89,9 @@ class McapSink:
                 )
                 encoding = "protobuf"
             else:
-                schema = self._writer.register_schema(topic.schema_name, "jsonschema", encode_json(topic.json_schema))
+                schema = self._writer.register_schema(
+                    topic.schema_name, "jsonschema", json.dumps(topic.json_schema).encode()
+                )
                 encoding = "json"
             self._channels[name] = self._writer.register_channel(name, encoding, schema)
         return self._channels[name]
@@ -226,14 +229,15 @@ class McapRecorder(LeafSystem):
         if self.sink is None:
             return
         time_ns = round((context.get_time() + stamp_shift) * NS)
+        stamp_ns = self.sink.time_offset_ns + time_ns  # the message's own stamp is its log time
         ports = TOPIC_BY_NAME[topic].ports
         if ports[0] in IMAGE_ENCODINGS:
-            data = encode_image(ports[0], self._value(ports[0], context), time_ns)
+            data = encode_image(ports[0], self._value(ports[0], context), stamp_ns)
         elif topic == "/tf":
-            data = encode_transforms(self._value(ports[0], context), self.body_names, time_ns)
+            data = encode_transforms(self._value(ports[0], context), self.body_names, stamp_ns)
         else:
             values = [self._value(p, context) for p in ports]
-            data = encode_json(json_payload(topic, values))
+            data = encode_json(json_payload(topic, values), topic)
         self.sink.write(topic, time_ns, data)
 
     def _publish_decision(self, topic, context, final: bool = False):
@@ -267,7 +271,7 @@ class McapRecorder(LeafSystem):
                 continue
             row = window[len(window) - (step_now - step)]
             payload = {"force": row[:3].tolist(), "torque": row[3:].tolist()}
-            self.sink.write("/ft/wrench", round(step * period * NS), encode_json(payload))
+            self.sink.write("/ft/wrench", round(step * period * NS), encode_json(payload, "/ft/wrench"))
 
     def flush(self, root_context) -> None:
         """Writes what the periodic events have not yet written; call once when an episode stops.

@@ -16,6 +16,7 @@ messages are JSON with the JSON Schemas below (Foxglove plots them).
 
 import dataclasses
 import json
+import math
 
 import numpy as np
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
@@ -213,8 +214,13 @@ def encode_transforms(poses, names, time_ns: int) -> bytes:
     return message.SerializeToString()
 
 
-def encode_json(payload: dict) -> bytes:
-    return json.dumps(payload, separators=(",", ":")).encode()
+def encode_json(payload: dict, topic: str) -> bytes:
+    """Compact JSON. A non-finite number (which JSON cannot hold) is an error naming the topic and field."""
+    for field, value in payload.items():
+        numbers = value if isinstance(value, list) else [value]
+        if not all(math.isfinite(x) for x in numbers if isinstance(x, float)):
+            raise ValueError(f"{topic}: field {field!r} is not finite ({value}); JSON cannot record NaN or inf")
+    return json.dumps(payload, separators=(",", ":"), allow_nan=False).encode()
 
 
 def json_payload(topic: str, values) -> dict:
