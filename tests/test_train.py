@@ -3,7 +3,17 @@
 import dataclasses
 import json
 
-from vt_drake.learning.train import TRAIN_PRESETS, load_checkpoint, train
+import numpy as np
+import pytest
+
+from vt_drake.learning.train import TRAIN_PRESETS, f1_score, load_checkpoint, train
+
+
+def test_f1_score_closed_form():
+    predicted = np.array([True, True, False, False, True])
+    true = np.array([True, False, True, False, True])
+    assert f1_score(predicted, true) == pytest.approx(2 * 2 / (2 * 2 + 1 + 1))  # tp 2, fp 1, fn 1
+    assert f1_score(np.zeros(3, bool), np.zeros(3, bool)) == 0.0
 
 
 def test_quick_training_runs_writes_outputs_and_resumes(collection, tmp_path):
@@ -19,6 +29,7 @@ def test_quick_training_runs_writes_outputs_and_resumes(collection, tmp_path):
     for split in ("val", "test"):
         metrics = result[split]
         assert 0 <= metrics["contact_accuracy"] <= 1 and metrics["flow_epe_zero_baseline"] > 0
+        assert 0 <= metrics["contact_persistence_accuracy"] <= 1 and 0 <= metrics["contact_persistence_f1"] <= 1
     out = tmp_path / "run"
     assert (out / "curves.png").stat().st_size > 5000 and (out / "curves.csv").exists()
     assert (out / "flow_predictions.png").stat().st_size > 5000

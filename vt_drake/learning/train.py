@@ -67,12 +67,22 @@ def losses(out: dict, batch: dict, weights: LossWeights):
     return total, {k: float(v.detach()) for k, v in parts.items()}
 
 
+def f1_score(predicted: np.ndarray, true: np.ndarray) -> float:
+    """F1 of boolean predictions (0 when there is no positive at all)."""
+    tp = np.sum(predicted & true)
+    return float(2 * tp / max(2 * tp + np.sum(predicted & ~true) + np.sum(~predicted & true), 1))
+
+
 @torch.no_grad()
 def evaluate(model, loader, device) -> dict:
-    """Metrics against trivial baselines (zero flow; the majority contact class; chance alignment)."""
+    """Metrics against trivial baselines: zero flow; for contact the majority class and persistence
+    (contact next if the newest F/T sample of the window is above the label's threshold, the
+    strongest trivial predictor: contact tends to continue); chance alignment."""
+    from vt_drake.dataset.labels import CONTACT_FORCE
+
     model.eval()
     sums = dict.fromkeys(["epe", "epe_moving", "zero_epe", "zero_epe_moving", "pixels", "moving"], 0.0)
-    contact_pred, contact_true, aligned_pred, aligned_true = [], [], [], []
+    contact_pred, contact_true, persist_pred, aligned_pred, aligned_true = [], [], [], [], []
     for batch in loader:
         batch = {k: v.to(device) for k, v in batch.items()}
         out = model(batch["image"], batch["ft"], batch["proprio"], batch["action"])
@@ -89,21 +99,23 @@ def evaluate(model, loader, device) -> dict:
             sums["moving"] += moving.sum().item()
             contact_pred.append((out["contact"][keep] > 0).cpu().numpy())
             contact_true.append((batch["contact"][keep] > 0.5).cpu().numpy())
+            newest = torch.linalg.vector_norm(batch["ft"][keep][:, -1, :3], dim=-1)  # N, SI units
+            persist_pred.append((newest > CONTACT_FORCE).cpu().numpy())
         aligned_pred.append((out["aligned"] > 0).cpu().numpy())
         aligned_true.append((batch["aligned"] > 0.5).cpu().numpy())
     model.train()
-    cp, ct = np.concatenate(contact_pred), np.concatenate(contact_true)
+    cp, ct, pp = (np.concatenate(x) for x in (contact_pred, contact_true, persist_pred))
     ap, at = np.concatenate(aligned_pred), np.concatenate(aligned_true)
-    tp = np.sum(cp & ct)
-    f1 = 2 * tp / max(2 * tp + np.sum(cp & ~ct) + np.sum(~cp & ct), 1)
     return {
         "flow_epe": sums["epe"] / max(sums["pixels"], 1),
         "flow_epe_zero_baseline": sums["zero_epe"] / max(sums["pixels"], 1),
         "flow_epe_moving": sums["epe_moving"] / max(sums["moving"], 1),
         "flow_epe_moving_zero_baseline": sums["zero_epe_moving"] / max(sums["moving"], 1),
         "contact_accuracy": float(np.mean(cp == ct)),
-        "contact_f1": float(f1),
+        "contact_f1": f1_score(cp, ct),
         "contact_majority_baseline": float(max(ct.mean(), 1 - ct.mean())),
+        "contact_persistence_accuracy": float(np.mean(pp == ct)),
+        "contact_persistence_f1": f1_score(pp, ct),
         "alignment_accuracy": float(np.mean(ap == at)),
         "alignment_chance_baseline": float(max(at.mean(), 1 - at.mean())),
     }
