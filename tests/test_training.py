@@ -18,6 +18,7 @@ from vt_drake.dataset.training import (
     split_episodes,
 )
 from vt_drake.dataset.visualize import flow_to_color, sample_figure
+from vt_drake.recording.reader import open_log
 
 
 def test_split_is_by_episode_seeded_and_disjoint():
@@ -109,34 +110,56 @@ def test_cache_is_rebuilt_when_a_log_changes(collection):
     assert (cache / "stamp.json").read_text() != stamp
 
 
-def test_hdf5_export_round_trip(collection, tmp_path):
-    paths = export_hdf5(collection, tmp_path)
-    row = sorted(read_manifest(collection), key=lambda r: r["episode"])[0]
-    labelled = labelled_episode(collection / row["file"])
-    first = tmp_path / f"{row['file'].removesuffix('.mcap')}_000.h5"
-    assert first in paths
-    with h5py.File(first) as f:
-        n = len(labelled["step"])
-        expected = {
-            "image": ((n, 128, 128, 3), np.uint8),
-            "depth_data": ((n, 128, 128, 1), np.float32),
-            "optical_flow": ((n, 128, 128, 2), np.float32),
-            "ee_forces_continuous": ((n, 50, 6), np.float32),
-            "contact": ((n, 50), np.float32),
-            "proprio": ((n, 8), np.float32),
-            "action": ((n, 4), np.float32),
-            "ee_pos": ((n, 3), np.float32),
-            "ee_vel": ((n, 3), np.float32),
-            "joint_pos": ((n, 7), np.float32),
-            "joint_vel": ((n, 7), np.float32),
-        }
-        for key, (shape, dtype) in expected.items():
-            assert f[key].shape == shape and f[key].dtype == dtype, key
-        np.testing.assert_array_equal(f["image"][:], labelled["image"])
-        np.testing.assert_allclose(f["optical_flow"][:], labelled["flow"], rtol=1e-6)
-        np.testing.assert_allclose(f["ee_forces_continuous"][:], labelled["ft_next"], rtol=1e-6)
-        np.testing.assert_allclose(f["action"][:, :3], labelled["action"], rtol=1e-6)
-        np.testing.assert_allclose(f["proprio"][:, :3], labelled["proprio"][:, :3], rtol=1e-6)
+@pytest.fixture(scope="module")
+def long_episode(tmp_path_factory):
+    """A collection of one random-policy episode of 110 policy steps (109 labelled: three 50-row files)."""
+    from vt_drake.dataset.collect import collect
+
+    folder = tmp_path_factory.mktemp("long")
+    collect(folder, episodes=1, workers=1, shapes=["square"], random_share=1.0, max_steps=110, progress=False)
+    return folder
+
+
+def authors_sample(f, t):
+    """What their loader's ``_get_single`` reads for index t of an open file (rows t and t + 1)."""
+    return {
+        "force_history": f["ee_forces_continuous"][t],
+        "flow": f["optical_flow"][t],
+        "action": f["action"][t + 1],
+        "contact_next": f["contact"][t + 1].sum() > 0,
+        "ee_yaw_next": f["proprio"][t + 1][:4],
+    }
+
+
+def test_hdf5_export_has_the_authors_layout_and_timing(long_episode, tmp_path):
+    """Checked against the episode's MCAP log, through their loader's indexing and file naming."""
+    paths = export_hdf5(long_episode, tmp_path)
+    row = read_manifest(long_episode)[0]
+    stem = row["file"].removesuffix(".mcap")
+    assert [p.name for p in paths] == [f"{stem}_{k}_1000.h5" for k in range(3)]
+    log = open_log(long_episode / row["file"]).load_episode(0)
+    labelled = labelled_episode(long_episode / row["file"])
+    names = {p.name for p in paths}
+    for k, start in enumerate([0, 50, 59]):  # the tail file holds the last 50 rows
+        # Their name parsing and "unpaired" lookup: the prefix is ours, the partner file exists.
+        prefix, number = paths[k].name[: -len("_1000.h5")].rsplit("_", 1)
+        assert int(number) == k and any(n.startswith(prefix + "_") for n in names - {paths[k].name})
+        with h5py.File(paths[k]) as f:
+            assert {key: f[key].shape[0] for key in f} == dict.fromkeys(f, 50)  # exactly the rows they read
+            for t in range(49):  # their __len__: 49 samples a file
+                g = start + t  # the episode's step
+                sample = authors_sample(f, t)
+                # The F/T history ends at the image's time: its newest 32 samples are the window seen at g.
+                np.testing.assert_allclose(sample["force_history"][-32:], log["ft"][g], rtol=1e-6, atol=1e-6)
+                # flow[t] pairs with action[t + 1]: the action decided at g, which produced that flow.
+                np.testing.assert_allclose(sample["flow"], labelled["flow"][g], rtol=1e-6)
+                np.testing.assert_allclose(sample["action"][:3], log["action"][g], rtol=1e-6)
+                assert sample["contact_next"] == bool(labelled["contact"][g])  # contact during g -> g + 1
+                np.testing.assert_allclose(sample["ee_yaw_next"][:3], log["proprio"][g + 1][:3], rtol=1e-6)
+
+
+def test_hdf5_export_drops_episodes_shorter_than_a_file(collection, tmp_path):
+    assert export_hdf5(collection, tmp_path) == []  # the shared collection's episodes have < 50 steps
 
 
 def test_colour_wheel_and_figure(collection, tmp_path):
