@@ -11,6 +11,7 @@ import argparse
 import dataclasses
 import json
 
+from vt_drake.dataset.training import NEGATIVES
 from vt_drake.learning.model import PRESETS
 from vt_drake.learning.train import TRAIN_PRESETS, train
 
@@ -25,6 +26,9 @@ def main(argv=None):
     parser.add_argument("--lr", type=float)
     parser.add_argument("--device", default="auto")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--negatives", default="shifted", choices=NEGATIVES, help="alignment negatives (both are evaluated)"
+    )
     args = parser.parse_args(argv)
     preset = TRAIN_PRESETS[args.preset]
     config = dataclasses.replace(
@@ -36,6 +40,7 @@ def main(argv=None):
         lr=args.lr or preset.lr,
         device=args.device,
         seed=args.seed,
+        negatives=args.negatives,
     )
     result = train(config)
     print(json.dumps(result, indent=1))

@@ -68,6 +68,38 @@ def test_samples_are_deterministic_and_half_are_negatives(collection):
     assert not (positive["ft"] == a[negative]["ft"]).all()
 
 
+def negatives_of(dataset):
+    """(index, sample) of every negative of a dataset (seeded)."""
+    return [(n, dataset[n]) for n in range(len(dataset)) if dataset[n]["aligned"].item() == 0]
+
+
+def test_shifted_negatives_move_only_the_ft_window_within_the_episode(collection):
+    dataset = MultimodalDataset(collection, "train", seed=2)
+    aligned = MultimodalDataset(collection, "train", seed=2, negative_share=0.0)
+    arrays = dataset._arrays
+    negatives = negatives_of(dataset)
+    assert negatives
+    for n, sample in negatives:
+        i = int(dataset.indices[n])
+        positive = aligned[n]
+        assert (sample["image"] == positive["image"]).all() and (sample["proprio"] == positive["proprio"]).all()
+        # The F/T window is that of another step of the same episode, 5 to 40 steps away.
+        same = np.flatnonzero((arrays["episode"] == arrays["episode"][i]) & (arrays["step"] != arrays["step"][i]))
+        matches = [j for j in same if np.array_equal(arrays["ft"][j], sample["ft"].numpy())]
+        assert matches and all(5 <= abs(int(arrays["step"][j]) - int(arrays["step"][i])) <= 40 for j in matches)
+
+
+def test_cross_episode_negatives_take_ft_and_proprio_from_another_episode_of_the_split(collection):
+    dataset = MultimodalDataset(collection, "train", seed=2, negatives="cross_episode")
+    arrays = dataset._arrays
+    for n, sample in negatives_of(dataset):
+        i = int(dataset.indices[n])
+        split = dataset.indices[arrays["episode"][dataset.indices] != arrays["episode"][i]]
+        assert any(np.array_equal(arrays["proprio"][j], sample["proprio"].numpy()) for j in split)
+    with pytest.raises(ValueError, match="negatives 'random'"):
+        MultimodalDataset(collection, "train", negatives="random")
+
+
 def test_normalisation_comes_from_the_training_split(collection):
     """Samples stay in SI units; the stamp holds the training split's per-channel mean and floored std."""
     dataset = MultimodalDataset(collection, "train", negative_share=0.0)

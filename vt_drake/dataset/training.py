@@ -12,11 +12,20 @@ N and N·m, proprio (13,) [p_WE, quaternion, v_WE, ω_WE], action (3,) the next
 action (m), all in SI units (the model standardises them with the training
 split's per-channel mean and std, saved in the cache's stamp), flow (2,128,128)
 in pixels and flow_mask (128,128), contact (the F/T heuristic for the next
-step, float 0/1), and aligned (1 for time-aligned streams, 0 for a negative:
-F/T and proprio taken from another episode of the split, or, in a split of one
-episode, from a step at least ``NEGATIVE_SHIFT`` away where the tip moved over
-``NEGATIVE_MOTION`` (failing that, the step where it is farthest away)).
-Half the samples are negatives by default, chosen from (seed, epoch, index).
+step, float 0/1), and aligned (1 for time-aligned streams, 0 for a negative).
+Negatives, half the samples by default, chosen from (seed, epoch, index), always
+inside the sample's own split:
+
+- ``negatives="shifted"`` (default, the paper's "randomly shifted" streams): the F/T
+  window from the same episode, shifted by k policy steps with ``NEGATIVE_SHIFTS``
+  [0] ≤ |k| ≤ [1] (never 0); image and proprio stay aligned. A shift whose window
+  differs from the aligned one by more than ``NEGATIVE_FT_DIFFERENCE`` somewhere is
+  preferred (in free space every window reads the same, and such a negative cannot be
+  told from a positive); failing that, any shift in range, then any other step.
+- ``negatives="cross_episode"`` (the authors' code): F/T and proprio from another
+  episode of the split (in a split of one episode, from a step at least
+  ``NEGATIVE_SHIFT`` away where the tip moved over ``NEGATIVE_MOTION``; failing that,
+  the step where it is farthest away).
 """
 
 import hashlib
@@ -33,6 +42,9 @@ FORMAT = 2
 SPLITS = {"train": 0.8, "val": 0.1, "test": 0.1}
 NEGATIVE_SHIFT = 10  # policy steps
 NEGATIVE_MOTION = 0.01  # m
+NEGATIVES = ("shifted", "cross_episode")
+NEGATIVE_SHIFTS = (5, 40)  # policy steps (0.25-2 s): the range of |k| for shifted negatives
+NEGATIVE_FT_DIFFERENCE = 1.0  # N (or N m): a shifted window this different somewhere is preferred
 STD_FLOOR = 0.01  # per channel, in the channel's SI unit: a near-constant channel is not blown up into noise
 FIELDS = {  # name: (dtype, per-sample shape)
     "image": (np.uint8, (128, 128, 3)),
@@ -159,10 +171,19 @@ class MultimodalDataset:
     """torch-style Dataset over one split of a collection's cache (see the module docstring)."""
 
     def __init__(
-        self, collection, split: str = "train", seed: int = 0, negative_share: float = 0.5, split_seed: int = 0
+        self,
+        collection,
+        split: str = "train",
+        seed: int = 0,
+        negative_share: float = 0.5,
+        split_seed: int = 0,
+        negatives: str = "shifted",
     ):
         if split not in SPLITS:
             raise ValueError(f"split {split!r}: expected one of {sorted(SPLITS)}")
+        if negatives not in NEGATIVES:
+            raise ValueError(f"negatives {negatives!r}: expected one of {NEGATIVES}")
+        self.negatives = negatives
         cache = build_cache(collection, split_seed)
         info = json.loads((cache / "stamp.json").read_text())
         self.split_episodes = info["split"]
@@ -178,7 +199,30 @@ class MultimodalDataset:
         """Negatives are re-drawn per epoch (deterministically)."""
         self.epoch = epoch
 
-    def _negative(self, i: int, rng) -> int:
+    def _shifted(self, i: int, rng) -> int:
+        """A step of i's episode shifted by NEGATIVE_SHIFTS (see the module docstring)."""
+        episode, step = self._arrays["episode"], self._arrays["step"]
+        first = i - int(step[i])  # an episode's samples are contiguous in the cache, step 0 first
+        last = first + int(np.searchsorted(episode[first:], episode[i], side="right")) - 1
+        lo, hi = NEGATIVE_SHIFTS
+        shifts = np.concatenate([np.arange(-hi, -lo + 1), np.arange(lo, hi + 1)])
+        candidates = i + shifts[(i + shifts >= first) & (i + shifts <= last)]
+        if len(candidates):
+            ft = self._arrays["ft"]
+            different = np.abs(ft[candidates] - ft[i]).max(axis=(1, 2)) > NEGATIVE_FT_DIFFERENCE
+            pool = candidates[different] if different.any() else candidates
+            return int(rng.choice(pool))
+        others = np.setdiff1d(np.arange(first, last + 1), [i])
+        return int(rng.choice(others)) if len(others) else self._cross_episode(i, rng)
+
+    def _negative(self, i: int, rng) -> tuple[int, int]:
+        """(the sample whose F/T window, and the one whose proprio, a negative of i takes)."""
+        if self.negatives == "shifted":
+            return self._shifted(i, rng), i
+        j = self._cross_episode(i, rng)
+        return j, j
+
+    def _cross_episode(self, i: int, rng) -> int:
         episode, proprio = self._arrays["episode"], self._arrays["proprio"]
         others = self.indices[episode[self.indices] != episode[i]]
         if len(others):
@@ -202,11 +246,11 @@ class MultimodalDataset:
         a = self._arrays
         rng = np.random.default_rng([self.seed, self.epoch, i])
         aligned = rng.random() >= self.negative_share
-        j = i if aligned else self._negative(i, rng)
+        j, k = (i, i) if aligned else self._negative(i, rng)
         return {
             "image": torch.from_numpy(np.ascontiguousarray(a["image"][i].transpose(2, 0, 1))).float() / 255.0,
             "ft": torch.from_numpy(np.array(a["ft"][j])),
-            "proprio": torch.from_numpy(np.array(a["proprio"][j])),
+            "proprio": torch.from_numpy(np.array(a["proprio"][k])),
             "action": torch.from_numpy(np.array(a["action"][i])),
             "flow": torch.from_numpy(a["flow"][i].astype(np.float32).transpose(2, 0, 1)),
             "flow_mask": torch.from_numpy(np.array(a["flow_mask"][i])),

@@ -41,6 +41,9 @@ class TrainConfig:
     device: str = "auto"  # "auto": CUDA when present, else CPU
     workers: int = 0
     max_batches: int = 0  # per epoch; 0 = the whole training split
+    # Alignment negatives (vt_drake/dataset/training.py): "shifted" F/T within the episode (the
+    # paper), or "cross_episode" F/T and proprio (the authors' code). Both are evaluated.
+    negatives: str = "shifted"
 
 
 TRAIN_PRESETS = {
@@ -150,7 +153,7 @@ def _device(name: str):
 
 def train(config: TrainConfig, progress: bool = True) -> dict:
     """Trains (or resumes) and returns the final validation and test metrics."""
-    from vt_drake.dataset.training import build_cache, make_loader, seed_epoch
+    from vt_drake.dataset.training import NEGATIVES, build_cache, make_loader, seed_epoch
 
     torch.manual_seed(config.seed)
     device = _device(config.device)
@@ -159,7 +162,9 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
     cache_info = json.loads((build_cache(config.collection) / "stamp.json").read_text())
     dataset_version = cache_info["stamp"]
     loaders = {
-        split: make_loader(config.collection, split, config.batch_size, config.workers, config.seed)
+        split: make_loader(
+            config.collection, split, config.batch_size, config.workers, config.seed, negatives=config.negatives
+        )
         for split in ("train", "val", "test")
     }
     model = MultimodalModel(config.model).to(device)
@@ -220,6 +225,12 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
         if progress:
             sys.stderr.write("\n")
     result = {"val": evaluate(model, loaders["val"], device), "test": evaluate(model, loaders["test"], device)}
+    for kind in NEGATIVES:  # alignment against either kind of negative, on the same samples
+        for split in ("val", "test"):
+            loader = make_loader(
+                config.collection, split, config.batch_size, config.workers, config.seed, negatives=kind
+            )
+            result[split][f"alignment_accuracy_{kind}"] = evaluate(model, loader, device)["alignment_accuracy"]
     _write_curves(out, history)
     flow_figure(model, _most_moving(loaders["test"].dataset), FIGURE_ACTIONS, out / "flow_predictions.png", device)
     (out / "metrics.json").write_text(json.dumps({**result, "history": history}, indent=1))
