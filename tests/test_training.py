@@ -9,6 +9,7 @@ import pytest
 from vt_drake.dataset.collect import read_manifest
 from vt_drake.dataset.hdf5 import export_hdf5
 from vt_drake.dataset.training import (
+    NEGATIVE_FT_DIFFERENCE,
     STD_FLOOR,
     MultimodalDataset,
     build_cache,
@@ -54,7 +55,9 @@ def test_samples_have_the_documented_shapes(collection):
 
 
 def test_samples_are_deterministic_and_half_are_negatives(collection):
-    a, b = MultimodalDataset(collection, "train", seed=1), MultimodalDataset(collection, "train", seed=1)
+    """Cross-episode negatives always exist: half the samples (shifted ones need contact, below)."""
+    a = MultimodalDataset(collection, "train", seed=1, negatives="cross_episode")
+    b = MultimodalDataset(collection, "train", seed=1, negatives="cross_episode")
     for n in range(0, len(a), 7):
         for key in a[n]:
             assert (a[n][key] == b[n][key]).all()
@@ -73,9 +76,19 @@ def negatives_of(dataset):
     return [(n, dataset[n]) for n in range(len(dataset)) if dataset[n]["aligned"].item() == 0]
 
 
-def test_shifted_negatives_move_only_the_ft_window_within_the_episode(collection):
-    dataset = MultimodalDataset(collection, "train", seed=2)
-    aligned = MultimodalDataset(collection, "train", seed=2, negative_share=0.0)
+@pytest.fixture(scope="module")
+def contact_episodes(tmp_path_factory):
+    """Two heuristic episodes of at most 60 steps whose believed hole is off: they land on the rim and press."""
+    from vt_drake.dataset.collect import collect
+
+    folder = tmp_path_factory.mktemp("contact")
+    collect(folder, episodes=2, workers=2, shapes=["square"], random_share=0.0, max_steps=60, progress=False)
+    return folder
+
+
+def test_shifted_negatives_move_only_the_ft_window_within_the_episode(contact_episodes):
+    dataset = MultimodalDataset(contact_episodes, "train", seed=2)
+    aligned = MultimodalDataset(contact_episodes, "train", seed=2, negative_share=0.0)
     arrays = dataset._arrays
     negatives = negatives_of(dataset)
     assert negatives
@@ -87,6 +100,9 @@ def test_shifted_negatives_move_only_the_ft_window_within_the_episode(collection
         same = np.flatnonzero((arrays["episode"] == arrays["episode"][i]) & (arrays["step"] != arrays["step"][i]))
         matches = [j for j in same if np.array_equal(arrays["ft"][j], sample["ft"].numpy())]
         assert matches and all(5 <= abs(int(arrays["step"][j]) - int(arrays["step"][i])) <= 40 for j in matches)
+        # ...and it differs from the aligned window: a negative the F/T can reveal.
+        assert np.abs(sample["ft"].numpy() - positive["ft"].numpy()).max() > NEGATIVE_FT_DIFFERENCE
+    assert len(negatives) < 0.5 * len(dataset)  # free-space samples have none and stay aligned
 
 
 def test_cross_episode_negatives_take_ft_and_proprio_from_another_episode_of_the_split(collection):

@@ -18,10 +18,12 @@ inside the sample's own split:
 
 - ``negatives="shifted"`` (default, the paper's "randomly shifted" streams): the F/T
   window from the same episode, shifted by k policy steps with ``NEGATIVE_SHIFTS``
-  [0] ≤ |k| ≤ [1] (never 0); image and proprio stay aligned. A shift whose window
-  differs from the aligned one by more than ``NEGATIVE_FT_DIFFERENCE`` somewhere is
-  preferred (in free space every window reads the same, and such a negative cannot be
-  told from a positive); failing that, any shift in range, then any other step.
+  [0] ≤ |k| ≤ [1] (never 0); image and proprio stay aligned. The shifted window must
+  differ from the aligned one by more than ``NEGATIVE_FT_DIFFERENCE`` somewhere: in free
+  space every window reads the same, and such a "negative" could not be told from a
+  positive. A sample without such a shift (free space all along its episode's reach)
+  stays aligned, so the share of negatives is below ``negative_share`` in collections
+  with much free space (the chance baseline reported is the majority class).
 - ``negatives="cross_episode"`` (the authors' code): F/T and proprio from another
   episode of the split (in a split of one episode, from a step at least
   ``NEGATIVE_SHIFT`` away where the tip moved over ``NEGATIVE_MOTION``; failing that,
@@ -199,26 +201,26 @@ class MultimodalDataset:
         """Negatives are re-drawn per epoch (deterministically)."""
         self.epoch = epoch
 
-    def _shifted(self, i: int, rng) -> int:
-        """A step of i's episode shifted by NEGATIVE_SHIFTS (see the module docstring)."""
+    def _shifted(self, i: int, rng) -> int | None:
+        """A step of i's episode shifted by NEGATIVE_SHIFTS whose F/T window differs from i's (see the
+        module docstring); None when there is none."""
         episode, step = self._arrays["episode"], self._arrays["step"]
         first = i - int(step[i])  # an episode's samples are contiguous in the cache, step 0 first
         last = first + int(np.searchsorted(episode[first:], episode[i], side="right")) - 1
         lo, hi = NEGATIVE_SHIFTS
         shifts = np.concatenate([np.arange(-hi, -lo + 1), np.arange(lo, hi + 1)])
         candidates = i + shifts[(i + shifts >= first) & (i + shifts <= last)]
-        if len(candidates):
-            ft = self._arrays["ft"]
-            different = np.abs(ft[candidates] - ft[i]).max(axis=(1, 2)) > NEGATIVE_FT_DIFFERENCE
-            pool = candidates[different] if different.any() else candidates
-            return int(rng.choice(pool))
-        others = np.setdiff1d(np.arange(first, last + 1), [i])
-        return int(rng.choice(others)) if len(others) else self._cross_episode(i, rng)
+        if not len(candidates):
+            return None
+        ft = self._arrays["ft"]
+        different = candidates[np.abs(ft[candidates] - ft[i]).max(axis=(1, 2)) > NEGATIVE_FT_DIFFERENCE]
+        return int(rng.choice(different)) if len(different) else None
 
-    def _negative(self, i: int, rng) -> tuple[int, int]:
-        """(the sample whose F/T window, and the one whose proprio, a negative of i takes)."""
+    def _negative(self, i: int, rng) -> tuple[int, int] | None:
+        """(the sample whose F/T window, and the one whose proprio, a negative of i takes); None: i has none."""
         if self.negatives == "shifted":
-            return self._shifted(i, rng), i
+            j = self._shifted(i, rng)
+            return None if j is None else (j, i)
         j = self._cross_episode(i, rng)
         return j, j
 
@@ -245,8 +247,9 @@ class MultimodalDataset:
         i = int(self.indices[n])
         a = self._arrays
         rng = np.random.default_rng([self.seed, self.epoch, i])
-        aligned = rng.random() >= self.negative_share
-        j, k = (i, i) if aligned else self._negative(i, rng)
+        negative = None if rng.random() >= self.negative_share else self._negative(i, rng)
+        aligned = negative is None
+        j, k = (i, i) if aligned else negative
         return {
             "image": torch.from_numpy(np.ascontiguousarray(a["image"][i].transpose(2, 0, 1))).float() / 255.0,
             "ft": torch.from_numpy(np.array(a["ft"][j])),
