@@ -193,6 +193,9 @@ class MultimodalDataset:
         self.indices = np.flatnonzero(np.isin(self._arrays["episode"], info["split"][split]))
         self.normalisation = info["normalisation"]
         self.seed, self.negative_share, self.epoch = seed, negative_share, 0
+        episode = np.asarray(self._arrays["episode"])
+        self._episode_last = np.searchsorted(episode, episode, side="right") - 1  # sorted by episode
+        self._ft_in_memory = np.array(self._arrays["ft"]) if negatives == "shifted" else None
 
     def __len__(self):
         return len(self.indices)
@@ -204,16 +207,16 @@ class MultimodalDataset:
     def _shifted(self, i: int, rng) -> int | None:
         """A step of i's episode shifted by NEGATIVE_SHIFTS whose F/T window differs from i's (see the
         module docstring); None when there is none."""
-        episode, step = self._arrays["episode"], self._arrays["step"]
-        first = i - int(step[i])  # an episode's samples are contiguous in the cache, step 0 first
-        last = first + int(np.searchsorted(episode[first:], episode[i], side="right")) - 1
+        first = i - int(self._arrays["step"][i])  # an episode's samples are contiguous, step 0 first
+        last = int(self._episode_last[i])
         lo, hi = NEGATIVE_SHIFTS
         shifts = np.concatenate([np.arange(-hi, -lo + 1), np.arange(lo, hi + 1)])
         candidates = i + shifts[(i + shifts >= first) & (i + shifts <= last)]
         if not len(candidates):
             return None
-        ft = self._arrays["ft"]
-        different = candidates[np.abs(ft[candidates] - ft[i]).max(axis=(1, 2)) > NEGATIVE_FT_DIFFERENCE]
+        window = self._ft_in_memory[first : last + 1]  # the episode's windows, read once into memory
+        distance = np.abs(window[candidates - first] - window[i - first]).max(axis=(1, 2))
+        different = candidates[distance > NEGATIVE_FT_DIFFERENCE]
         return int(rng.choice(different)) if len(different) else None
 
     def _negative(self, i: int, rng) -> tuple[int, int] | None:
