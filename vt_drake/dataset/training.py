@@ -13,8 +13,8 @@ action (m), all in SI units (the model standardises them with the training
 split's per-channel mean and std, saved in the cache's stamp), flow (2,128,128)
 in pixels and flow_mask (128,128), contact (the F/T heuristic for the next
 step, float 0/1), and aligned (1 for time-aligned streams, 0 for a negative).
-Negatives, half the samples by default, chosen from (seed, epoch, index), always
-inside the sample's own split:
+Negatives (``negative_share`` of the samples, half by default; fewer when shifted, below),
+chosen from (seed, epoch, index), always inside the sample's own split:
 
 - ``negatives="shifted"`` (default, the paper's "randomly shifted" streams): the F/T
   window from the same episode, shifted by k policy steps with ``NEGATIVE_SHIFTS``
