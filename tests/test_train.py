@@ -30,6 +30,7 @@ def test_quick_training_runs_writes_outputs_and_resumes(collection, tmp_path):
         metrics = result[split]
         assert 0 <= metrics["contact_accuracy"] <= 1 and metrics["flow_epe_zero_baseline"] > 0
         assert 0 <= metrics["contact_persistence_accuracy"] <= 1 and 0 <= metrics["contact_persistence_f1"] <= 1
+        assert 0 <= metrics["contact_onset_f1"] <= 1 and metrics["contact_onset_positives"] >= 0
     out = tmp_path / "run"
     assert (out / "curves.png").stat().st_size > 5000 and (out / "curves.csv").exists()
     assert (out / "flow_predictions.png").stat().st_size > 5000

@@ -80,7 +80,8 @@ def f1_score(predicted: np.ndarray, true: np.ndarray) -> float:
 def evaluate(model, loader, device) -> dict:
     """Metrics against trivial baselines: zero flow; for contact the majority class and persistence
     (contact next if the newest F/T sample of the window is above the label's threshold, the
-    strongest trivial predictor: contact tends to continue); chance alignment."""
+    strongest trivial predictor: contact tends to continue), and the model's F1 on the onsets
+    alone (samples not in contact now), where persistence cannot help; chance alignment."""
     from vt_drake.dataset.labels import CONTACT_FORCE
 
     model.eval()
@@ -119,6 +120,9 @@ def evaluate(model, loader, device) -> dict:
         "contact_majority_baseline": float(max(ct.mean(), 1 - ct.mean())),
         "contact_persistence_accuracy": float(np.mean(pp == ct)),
         "contact_persistence_f1": f1_score(pp, ct),
+        # Onsets: samples not in contact now (persistence predicts "no contact"; its onset F1 is 0).
+        "contact_onset_f1": f1_score(cp[~pp], ct[~pp]),
+        "contact_onset_positives": int(np.sum(ct[~pp])),
         "alignment_accuracy": float(np.mean(ap == at)),
         "alignment_chance_baseline": float(max(at.mean(), 1 - at.mean())),
     }
