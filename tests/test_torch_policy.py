@@ -49,9 +49,13 @@ def test_deterministic_in_evaluation_and_seeded_when_stochastic(checkpoint, scen
         return run_episode(loop, seed, 0.3).final_state
 
     # Two VTK render contexts can differ by a colour level here and there (see test_recording),
-    # so runs that read the camera agree to rounding, not bit for bit.
-    np.testing.assert_allclose(final(False, 1), final(False, 1), rtol=1e-6, atol=1e-8)
-    np.testing.assert_allclose(final(True, 1), final(True, 1), rtol=1e-6, atol=1e-8)
+    # so runs that read the camera agree to rounding, not bit for bit; the trajectory generator
+    # integrates actions (target += Δx), so those 1e-6-sized action differences add up over the
+    # episode to about 1e-5 in the state (m, rad, m/s): 1e-4 bounds them, while another seed
+    # moves the state by centimetres (below).
+    np.testing.assert_allclose(final(False, 1), final(False, 1), rtol=0, atol=1e-4)
+    np.testing.assert_allclose(final(True, 1), final(True, 1), rtol=0, atol=1e-4)
+    assert np.abs(final(True, 1) - final(True, 2)).max() > 1e-3
     assert not np.array_equal(final(True, 1), final(True, 2))
     assert not np.array_equal(final(True, 1), final(False, 1))
 
