@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-from closed_loop_rig import box_top, fixed_scenario
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RotationMatrix
 from pydrake.multibody.math import SpatialForce
@@ -10,6 +9,7 @@ from pydrake.systems.analysis import Simulator
 
 from vt_drake.closed_loop import build_closed_loop, run_episode
 from vt_drake.policies import make_constant_policy
+from vt_drake.probes import box_top, fixed_scenario
 from vt_drake.systems.episode_statistics import peg_contact_force
 from vt_drake.systems.force_torque_sensor import ForceTorqueSensor
 

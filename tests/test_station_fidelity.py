@@ -10,12 +10,12 @@ import itertools
 
 import numpy as np
 import pytest
-from closed_loop_rig import box_top, fixed_scenario, run_logged
 from pydrake.common import RandomGenerator
 
 from vt_drake.closed_loop import build_closed_loop, run_episode
 from vt_drake.policies.base import ActionSequencePolicy
 from vt_drake.policies.heuristic import HeuristicPolicy
+from vt_drake.probes import box_top, fixed_scenario, run_logged
 from vt_drake.systems.episode_statistics import peg_contact_force
 
 EFFORT = np.array([320, 320, 176, 176, 110, 40, 40], dtype=float)  # iiwa14.md, N·m

@@ -1,4 +1,5 @@
-"""Helpers for closed-loop tests: a scenario with a fixed start, and a run that logs ports at 200 Hz."""
+"""Scripted probes of the closed loop (tests and benchmarks/station_fidelity.py): a scenario with a
+fixed start, and a run that logs ports at 200 Hz."""
 
 import dataclasses
 
