@@ -1,10 +1,15 @@
-"""Environment speed, in one run: steps/s in one process and vectorised, and where a step's time goes.
+"""Environment speed, in one run: steps/s per observation kind, in one process and vectorised.
 
   python benchmarks/bench_env.py [--steps 200] [--envs 2]
 
-The observation is the representation's features (an untrained model of the
-real architecture: the cost is the same), actions are random, the RGB camera
-renders every step. Target: >= 40 policy steps/s per core.
+Observations: ``state`` (the privileged oracle: no render, no encoder), ``full``
+(the Full representation's z: render + encoder) and ``no_vision`` (a No vision
+representation: the env renders nothing, the encoder gets a black image).
+Untrained models of the real architecture (the cost is the same), random
+actions around a small policy's mean. For each kind: steps/s in one process on
+one core (where a step's time goes: physics and control, render, encoder,
+policy), and ``--envs`` worker processes on every core. Target for ``full``:
+>= 40 policy steps/s per core.
 """
 
 import argparse
@@ -16,10 +21,37 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from vt_drake.learning.model import MultimodalModel
+from vt_drake.learning.model import ModelConfig, MultimodalModel
 from vt_drake.learning.train import save_checkpoint
 from vt_drake.policies.torch_policy import PolicyNetwork
 from vt_drake.rl.env import PegInsertionEnv, make_vector_env
+
+KINDS = {  # name: (modalities of the representation, observation)
+    "state": (None, "state"),
+    "full": ("full", "representation"),
+    "no_vision": ("no_vision", "representation"),
+}
+
+
+def one_process(steps: int, **env_args) -> tuple[float, dict]:
+    env = PegInsertionEnv("square", max_steps=100, **env_args)
+    observation, _ = env.reset(seed=0)
+    env.timings.clear()  # the first render starts VTK: not a step's cost
+    policy = PolicyNetwork(env.observation_space.shape[0])
+    rng = np.random.default_rng(0)
+    policy_time, start = 0.0, time.perf_counter()
+    for _ in range(steps):
+        t = time.perf_counter()
+        with torch.no_grad():
+            mean, _ = policy(torch.from_numpy(observation)[None])
+        policy_time += time.perf_counter() - t
+        observation, _, terminated, truncated, _ = env.step(mean[0].numpy() + rng.normal(0, 0.003, 3))
+        if terminated or truncated:
+            observation, _ = env.reset()
+    wall = time.perf_counter() - start
+    shares = {**env.timings, "policy": policy_time}
+    shares["other (python, numpy)"] = wall - sum(shares.values())
+    return steps / wall, {name: seconds / wall for name, seconds in shares.items()}
 
 
 def main():
@@ -28,50 +60,33 @@ def main():
     parser.add_argument("--envs", type=int, default=2)
     args = parser.parse_args()
     torch.manual_seed(0)
-    checkpoint = Path(tempfile.mkdtemp()) / "representation.pt"
-    save_checkpoint(
-        checkpoint,
-        MultimodalModel(),
-        None,
-        0,
-    )
-
+    folder = Path(tempfile.mkdtemp())
     cores = os.sched_getaffinity(0)
-    os.sched_setaffinity(0, {min(cores)})  # the single-process row runs on one core...
-    torch.set_num_threads(1)  # ...and so must torch's thread pool
-    env = PegInsertionEnv("square", checkpoint=str(checkpoint), max_steps=100)
-    policy = PolicyNetwork()
-    observation, _ = env.reset(seed=0)
-    policy_time, start = 0.0, time.perf_counter()
-    for _ in range(args.steps):
-        t = time.perf_counter()
-        with torch.no_grad():
-            mean, _ = policy(torch.from_numpy(observation)[None])
-        policy_time += time.perf_counter() - t
-        observation, _, terminated, truncated, _ = env.step(
-            mean[0].numpy() + np.random.default_rng(0).normal(0, 0.003, 3)
-        )
-        if terminated or truncated:
-            observation, _ = env.reset()
-    wall = time.perf_counter() - start
-    print(f"one process on one core: {args.steps / wall:.1f} steps/s (target >= 40)")
-    shares = {**env.timings, "policy": policy_time}
-    shares["other (python, numpy)"] = wall - sum(shares.values())
-    for name, seconds in shares.items():
-        print(f"  {name:24s} {100 * seconds / wall:5.1f} %")
-
-    os.sched_setaffinity(0, cores)  # the workers may use every core
-    vector = make_vector_env(args.envs, scenario="square", checkpoint=str(checkpoint), max_steps=100)
-    vector.reset()
-    start = time.perf_counter()
-    for _ in range(args.steps // args.envs):
-        vector.step(np.random.default_rng(0).uniform(-0.01, 0.01, (args.envs, 3)).astype(np.float32))
-    wall = time.perf_counter() - start
-    print(
-        f"{args.envs} worker processes on {len(cores)} cores: "
-        f"{args.steps // args.envs * args.envs / wall:.1f} steps/s in all"
-    )
-    vector.close()
+    rows = []
+    for name, (modalities, observation) in KINDS.items():
+        env_args = {"observation": observation}
+        if modalities is not None:
+            checkpoint = folder / f"{modalities}.pt"
+            save_checkpoint(checkpoint, MultimodalModel(ModelConfig(modalities=modalities)), None, 0)
+            env_args["checkpoint"] = str(checkpoint)
+        os.sched_setaffinity(0, {min(cores)})  # the single-process row runs on one core...
+        torch.set_num_threads(1)  # ...and so must torch's thread pool
+        rate, shares = one_process(args.steps, **env_args)
+        os.sched_setaffinity(0, cores)  # the workers may use every core
+        vector = make_vector_env(args.envs, scenario="square", max_steps=100, **env_args)
+        vector.reset()
+        rng = np.random.default_rng(0)
+        start = time.perf_counter()
+        for _ in range(args.steps // args.envs):
+            vector.step(rng.uniform(-0.01, 0.01, (args.envs, 3)).astype(np.float32))
+        vector_rate = args.steps // args.envs * args.envs / (time.perf_counter() - start)
+        vector.close()
+        rows.append((name, rate, vector_rate, shares))
+    print(f"{'observation':<12}{'1 core':>10}{f'{args.envs} workers':>12}   where one core's step time goes")
+    for name, rate, vector_rate, shares in rows:
+        where = ", ".join(f"{k} {100 * v:.0f} %" for k, v in shares.items() if v >= 0.005)
+        print(f"{name:<12}{rate:>10.1f}{vector_rate:>12.1f}   {where}")
+    print(f"steps/s; {len(cores)} cores; target for full: >= 40 per core")
 
 
 if __name__ == "__main__":

@@ -1,20 +1,21 @@
-"""The modality ablation: ``vt-ablation --collection logs/dataset --preset small``.
+"""The modality ablation: ``vt-ablation --collection logs/dataset --preset cpu --max-minutes 110``.
 
 Trains a representation and a TRPO policy for each of Full, No vision, No
-haptics and No vision No haptics under one budget (preset ``small`` fits this
-2-core machine; ``paper`` is spec.md section 5's), evaluates each final policy
-on the same seeded episodes, and writes ``ablation.csv``,
-``training_curves.png`` and ``outcomes.png`` to ``--out``. Rerunning the
-same command resumes; ``--representation-epochs``, ``--policy-episodes``
-and ``--max-steps`` change the budget for every ablation alike.
+haptics and No vision No haptics under one budget, and the privileged-state
+oracle's policy (row ``state``); evaluates each final policy on the same
+seeded episodes, and writes ``ablation.csv``, ``training_curves.png`` and
+``outcomes.png`` to ``--out``. Presets: ``small`` (a smoke run), ``cpu``
+(the shipped results' settings), ``paper`` (spec.md section 5's). Rerunning
+the same command resumes, mid-policy included; ``--max-minutes`` ends a stage
+(about two hours fit a session). ``--representation-epochs``,
+``--policy-episodes`` and ``--max-steps`` change the budget for every row alike.
 """
 
 import argparse
 import dataclasses
 import time
 
-from vt_drake.learning.model import PRESETS
-from vt_drake.rl.ablation import ABLATION_PRESETS, OUTCOMES, run_ablation
+from vt_drake.rl.ablation import ABLATION_PRESETS, OUTCOMES, ROWS, run_ablation
 
 
 def main(argv=None):
@@ -22,12 +23,13 @@ def main(argv=None):
     parser.add_argument("--collection", default="logs/dataset")
     parser.add_argument("--preset", default="small", choices=sorted(ABLATION_PRESETS))
     parser.add_argument("--out", default="logs/ablation")
-    parser.add_argument("--modalities", nargs="+", choices=sorted(PRESETS), help="default: all four")
+    parser.add_argument("--modalities", nargs="+", choices=ROWS, help="default: all four and the oracle")
     parser.add_argument("--representation-epochs", type=int)
     parser.add_argument("--policy-episodes", type=int)
     parser.add_argument("--max-steps", type=int, help="policy steps per episode, training and evaluation")
     parser.add_argument("--evaluation-episodes", type=int)
     parser.add_argument("--envs", type=int, help="TRPO training environments (worker processes)")
+    parser.add_argument("--max-minutes", type=float, help="end this stage once a policy stage has run that long")
     args = parser.parse_args(argv)
     preset = ABLATION_PRESETS[args.preset]
     policy_changes = {
@@ -47,13 +49,16 @@ def main(argv=None):
         evaluation_episodes=args.evaluation_episodes or preset.evaluation_episodes,
     )
     began = time.perf_counter()
-    rows = run_ablation(config)
-    print(f"{'ablation':<22}" + "".join(f"{k:>11}" for k in ["reward", *OUTCOMES]))
+    rows = run_ablation(config, max_minutes=args.max_minutes)
+    print(f"{'ablation':<22}" + "".join(f"{k:>11}" for k in ["reward", *OUTCOMES, "to 50 %", "to 80 %"]))
     for row in rows:
         print(
             f"{row['modalities']:<22}{row['normalized_reward_mean']:>11.3f}"
             + "".join(f"{row[k]:>11.0%}" for k in OUTCOMES)
+            + "".join(f"{'never' if row[k] is None else int(row[k]):>11}" for k in ("episodes_to_50", "episodes_to_80"))
         )
+    if len(rows) < len(config.modalities):
+        print(f"stopped after {len(rows)} of {len(config.modalities)} rows: rerun the same command to continue")
     minutes = (time.perf_counter() - began) / 60
     print(f"-> {args.out}/ablation.csv, training_curves.png, outcomes.png ({minutes:.0f} min)")
 

@@ -1,4 +1,10 @@
-"""Run one episode of the station: ``vt-sim --scenario square --policy heuristic --seed 3``."""
+"""Run one episode of the station: ``vt-sim --scenario square --policy heuristic --seed 3``.
+
+``--policy`` is ``heuristic``, ``random``, ``learned`` (the shipped policy,
+models/pretrained/square-full/policy.pt) or the path of a ``policy.pt``
+(vt-train-policy's output); a learned policy runs its mean action unless
+``--stochastic``.
+"""
 
 import argparse
 import contextlib
@@ -9,7 +15,7 @@ import time
 import cv2
 
 from vt_drake.closed_loop import build_closed_loop, run_episode
-from vt_drake.policies import POLICIES
+from vt_drake.policies import POLICIES, make_policy
 from vt_drake.recording.recorder import McapSink
 from vt_drake.scenario import load_scenario
 
@@ -17,7 +23,8 @@ from vt_drake.scenario import load_scenario
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--scenario", default="square", help="a shipped scenario name or a YAML file")
-    parser.add_argument("--policy", default="heuristic", choices=POLICIES)
+    parser.add_argument("--policy", default="heuristic", help=f"one of {', '.join(POLICIES)}, or a policy.pt")
+    parser.add_argument("--stochastic", action="store_true", help="a learned policy samples its actions")
     parser.add_argument("--seed", type=int, help="episode seed (default: the scenario's random_seed)")
     parser.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's duration)")
     parser.add_argument("--full", action="store_true", help="keep simulating after the insertion completes")
@@ -38,7 +45,11 @@ def main(argv=None):
         print(f"Meshcat: {meshcat.web_url()}")
     if args.duration:  # the log's resolved scenario states the duration that runs
         scenario = dataclasses.replace(scenario, duration=args.duration)
-    loop = build_closed_loop(scenario, args.policy, meshcat=meshcat, record=bool(args.record))
+    try:
+        policy = make_policy(args.policy, scenario, args.stochastic)
+    except (ValueError, FileNotFoundError) as e:
+        raise SystemExit(f"vt-sim: --policy: {e}") from None
+    loop = build_closed_loop(scenario, policy, meshcat=meshcat, record=bool(args.record))
     duration = scenario.duration
     start = time.perf_counter()
     with contextlib.ExitStack() as stack:

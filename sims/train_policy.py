@@ -1,13 +1,16 @@
-"""Train a TRPO policy on the frozen representation: ``vt-train-policy --preset small --representation R.pt``.
+"""Train a TRPO policy: ``vt-train-policy --preset zoo --representation R.pt --out logs/policy``.
 
-A preset sets the budget; ``--episodes``, ``--max-steps``, ``--eval-every``,
-``--eval-trials``, ``--n-steps`` and ``--envs`` override its fields
-(``vt_drake.rl.trpo.TrpoConfig``), and ``config.json`` in ``--out`` records what ran.
+A preset sets the budget and hyperparameters (``vt_drake.rl.trpo.TRPO_PRESETS``);
+the flags below override its fields, and ``config.json`` in ``--out`` records
+what ran. ``--observation state`` trains the privileged-state oracle (no
+representation, no rendering). Rerunning the same command resumes a stopped
+run; ``--max-minutes`` ends a stage after the first evaluation past that time.
 """
 
 import argparse
 import dataclasses
 
+from vt_drake.policies.observation import OBSERVATIONS
 from vt_drake.rl.trpo import TRPO_PRESETS, train_policy
 
 BUDGET_FIELDS = ("episodes", "max_steps", "eval_every", "eval_trials", "n_steps", "envs")
@@ -16,23 +19,31 @@ BUDGET_FIELDS = ("episodes", "max_steps", "eval_every", "eval_trials", "n_steps"
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--preset", default="small", choices=sorted(TRPO_PRESETS))
-    parser.add_argument("--representation", required=True, help="representation checkpoint (vt-train-repr's last.pt)")
+    parser.add_argument("--representation", help="representation checkpoint (vt-train-repr's last.pt)")
+    parser.add_argument("--observation", choices=OBSERVATIONS, default="representation")
+    parser.add_argument("--height-gain", type=float, help="training reward's reward.height_gain (1/m); 0: the paper's")
     parser.add_argument("--scenario", default="square")
     parser.add_argument("--out", default="logs/policy")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--max-minutes", type=float, help="end this stage after the first evaluation past it")
     for name in BUDGET_FIELDS:
         parser.add_argument("--" + name.replace("_", "-"), type=int, help="default: the preset's")
     args = parser.parse_args(argv)
+    if (args.observation == "state") != (args.representation is None):
+        parser.error("--representation is needed for a representation observation, and only for one")
     overrides = {name: getattr(args, name) for name in BUDGET_FIELDS if getattr(args, name) is not None}
+    if args.height_gain is not None:
+        overrides["height_gain"] = args.height_gain
     config = dataclasses.replace(
         TRPO_PRESETS[args.preset],
         representation=args.representation,
+        observation=args.observation,
         scenario=args.scenario,
         out=args.out,
         seed=args.seed,
         **overrides,
     )
-    curve = train_policy(config)
+    curve = train_policy(config, max_minutes=args.max_minutes)
     if curve:
         print(curve[-1])
 

@@ -15,16 +15,18 @@ def test_ablation_trains_evaluates_and_resumes(collection, tmp_path):
     config = AblationConfig(
         collection=str(collection),
         out=str(tmp_path),
-        modalities=["full", "no_vision"],
+        modalities=["full", "no_vision", "state"],
         representation=TrainConfig(epochs=1, max_batches=2, batch_size=8),
         policy=TrpoConfig(episodes=2, max_steps=8, eval_every=1, eval_trials=1, n_steps=16),
         evaluation_episodes=2,
+        evaluation_max_steps=8,
     )
     rows = run_ablation(config, progress=False)
-    assert [row["modalities"] for row in rows] == ["full", "no_vision"]
+    assert [row["modalities"] for row in rows] == ["full", "no_vision", "state"]
     for row in rows:
         assert row["completed"] + row["inserted"] + row["touched"] + row["failed"] == pytest.approx(1)
-    assert [row["modalities"] for row in read_csv_rows(tmp_path / "ablation.csv")] == ["full", "no_vision"]
+    assert [row["modalities"] for row in read_csv_rows(tmp_path / "ablation.csv")] == ["full", "no_vision", "state"]
+    assert not (tmp_path / "state" / "representation").exists()  # the oracle needs none
     for figure in ("training_curves.png", "outcomes.png"):
         assert (tmp_path / figure).stat().st_size > 5000
     model, _ = load_checkpoint(tmp_path / "no_vision" / "representation" / "last.pt")
@@ -48,6 +50,14 @@ def read_csv_rows(path):
 def test_unknown_modalities_are_rejected(tmp_path):
     with pytest.raises(ValueError, match="no_touch"):
         run_ablation(AblationConfig(out=str(tmp_path), modalities=["full", "no_touch"]), progress=False)
+
+
+def test_episodes_to_a_completion_share():
+    from vt_drake.rl.ablation import first_reaching
+
+    curve = [{"episodes": e, "completed": c} for e, c in [(50, 0.2), (100, 0.6), (150, 0.5)]]
+    assert first_reaching(curve, 0.5) == 100 and first_reaching(curve, 0.2) == 50
+    assert first_reaching(curve, 0.8) is None  # never reached
 
 
 def test_figures_from_results(tmp_path):

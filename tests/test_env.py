@@ -47,18 +47,88 @@ def test_reward_truncation_and_stage(scenario):
     assert ends == [(False, False), (False, False), (False, True)]
 
 
-def test_terminates_when_the_insertion_completes(scenario):
-    env = PegInsertionEnv(scenario, max_steps=200)
-    env.reset(seed=2)
-    for _ in range(200):  # a crude scripted policy on the privileged hole pose
+def scripted(env, depth: float, seed: int, steps: int):
+    """A privileged scripted policy: align over the hole, then go to ``depth`` (m, hole frame z) and stay.
+    Returns the rewards, the stage names and the info of the last step."""
+    env.reset(seed=seed)
+    rewards, stages = [], []
+    for _ in range(steps):
         s = env._port("task.peg_in_hole")[:3]
         aligned = np.hypot(*s[:2]) < 0.0005 or s[2] < 0.0
-        dz = -0.003 if aligned else 0.5 * (0.015 - s[2])  # the hole frame's axes are W's (box yaw 0)
-        action = np.clip([-0.5 * s[0], -0.5 * s[1], dz], -0.01, 0.01)
+        dz = np.clip(0.5 * (depth - s[2]), -0.003, 0.003) if aligned else 0.5 * (0.015 - s[2])
+        action = np.clip([-0.5 * s[0], -0.5 * s[1], dz], -0.01, 0.01)  # the hole frame's axes are W's
         _, reward, terminated, truncated, info = env.step(action.astype(np.float32))
+        rewards.append(reward)
+        stages.append(info["stage"])
         if terminated or truncated:
             break
-    assert terminated and info["stage"] == "completed" and reward == scenario.reward.completion
+    return np.array(rewards), stages, info
+
+
+def discounted(rewards, gamma):
+    return float(np.sum(rewards * gamma ** np.arange(len(rewards))))
+
+
+def test_completing_and_staying_is_worth_most(scenario):
+    """The paper's episode semantics: an episode runs its length whatever happens, and completing-and-staying
+    has the highest return, then staying inserted, then hovering aligned, undiscounted and discounted; the
+    alternative (end at completion, valued as staying) keeps the order under the discounted return."""
+    steps, gamma = 90, 0.99
+    env = PegInsertionEnv(scenario, max_steps=steps, observation="state", gamma=gamma)
+    depths = {"completed": -0.04, "inserted": -0.012, "aligned": 0.01}
+    runs = {name: scripted(env, depth, 2, steps) for name, depth in depths.items()}
+    for name, (rewards, stages, _) in runs.items():
+        assert len(rewards) == steps  # never terminated: the episode runs its length
+        assert stages[-1] == {"aligned": "failed"}.get(name, name)
+    completed, inserted, aligned = (runs[n][0] for n in ("completed", "inserted", "aligned"))
+    assert completed[-10:].tolist() == [scenario.reward.completion] * 10  # staying completed keeps paying
+    assert completed.sum() > inserted.sum() > aligned.sum()
+    assert discounted(completed, gamma) > discounted(inserted, gamma) > discounted(aligned, gamma)
+    # The paper's normalised reward: the sum over the highest attainable, steps · completion reward.
+    for rewards, _, info in runs.values():
+        assert info["normalized_reward"] == pytest.approx(rewards.sum() / (steps * scenario.reward.completion))
+    ending = PegInsertionEnv(scenario, max_steps=steps, observation="state", gamma=gamma, end_at_completion=True)
+    rewards, stages, info = scripted(ending, -0.04, 2, steps)
+    k = len(rewards)
+    assert stages[-1] == "completed" and k < steps  # terminated at the completion
+    assert rewards[-1] == pytest.approx(scenario.reward.completion * (1 + gamma / (1 - gamma)))
+    np.testing.assert_allclose(rewards[:-1], completed[: k - 1])  # the same episode until then
+    assert discounted(rewards, gamma) > discounted(inserted, gamma)
+    # Normalised as staying completed: the steps it did not run count at the completion reward.
+    expected = (completed[:k].sum() + (steps - k) * scenario.reward.completion) / (steps * scenario.reward.completion)
+    assert info["normalized_reward"] == pytest.approx(expected)
+    assert info["normalized_reward"] >= runs["completed"][2]["normalized_reward"]
+
+
+def test_state_observation_is_the_ground_truth_and_renders_nothing(scenario):
+    env = PegInsertionEnv(scenario, max_steps=5, observation="state")
+    check_env(env, skip_render_check=True)
+    observation, _ = env.reset(seed=3)
+    for _ in range(3):
+        observation, *_ = env.step(np.array([0.01, 0.0, -0.01], dtype=np.float32))
+    assert observation.shape == (12,) and observation.dtype == np.float32
+    np.testing.assert_allclose(observation[:3], env._port("task.peg_in_hole")[:3], rtol=1e-6)
+    np.testing.assert_allclose(observation[3:6], env._port("robot.ee_velocity")[:3], rtol=1e-5, atol=1e-7)  # H ∥ W
+    np.testing.assert_allclose(observation[6:], env._port("ft.window")[-6:], rtol=1e-6)
+    assert observation[3] > 0.01  # it moves
+    assert env.timings["render"] == 0
+
+
+def test_a_failed_reset_draws_another_seed(scenario, monkeypatch, caplog):
+    env = PegInsertionEnv(scenario, max_steps=5, observation="state")
+    loop_type = type(env._loop)
+    reset, calls = loop_type.reset, []
+
+    def failing_once(loop, context, seed):
+        calls.append(seed)
+        if len(calls) == 1:
+            raise RuntimeError("IK: no start posture")
+        reset(loop, context, seed)
+
+    monkeypatch.setattr(loop_type, "reset", failing_once)
+    _, info = env.reset(seed=0)
+    assert len(calls) == 2 and info["episode_seed"] == calls[1] != calls[0]
+    assert "no start posture" in caplog.text
 
 
 @pytest.mark.slow
@@ -94,7 +164,7 @@ def test_short_trpo_run_writes_its_outputs_and_evaluates(scenario, representatio
         mean = network(torch.from_numpy(z))[0].numpy()
     np.testing.assert_allclose(np.clip(mean, -0.01, 0.01), expected, rtol=1e-5, atol=1e-8)
     evaluate(["--policy", str(tmp_path / "policy.pt"), "--episodes", "2", "--max-steps", "8"])
-    result = json.loads((tmp_path / "policy.evaluation.json").read_text())
+    result = json.loads((tmp_path / "policy.evaluation-mean-2.json").read_text())
     assert result["failed"] + result["touched"] + result["inserted"] + result["completed"] == pytest.approx(1)
 
 

@@ -73,6 +73,7 @@ def test_values_equal_what_the_diagram_produced(recorded, scenario):
         )
         np.testing.assert_array_equal(episode["joints"][k], out["robot.joint_state"])
         np.testing.assert_array_equal(episode["ft"][k], out["ft.window"].reshape(-1, 6))
+        np.testing.assert_array_equal(episode["peg_in_hole"][k], out["task.peg_in_hole"])
         simulator.AdvanceTo(k * 0.05 + 0.001)  # the decision of t_k is now in the state
         np.testing.assert_array_equal(episode["action"][k], loop.diagram.GetOutputPort("policy.action").Eval(context))
         simulator.AdvanceTo((k + 1) * 0.05)

@@ -35,6 +35,8 @@ def test_bad_values_are_named():
         load_scenario_string("peg: {shape: oval}")
     with pytest.raises(ValueError, match="control.policy_period"):
         load_scenario_string("control: {policy_period: 0.052}")
+    with pytest.raises(ValueError, match="reward.height_gain"):
+        load_scenario_string("reward: {height_gain: 11.0}")  # above reward.lam = 10
     with pytest.raises(FileNotFoundError, match="nonexistent.yaml"):
         load_scenario("nonexistent.yaml")
 

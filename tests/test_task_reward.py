@@ -8,7 +8,7 @@ from pydrake.multibody.plant import ContactResults
 
 from vt_drake.scenario import RewardConfig
 from vt_drake.station import R_HE_INSERTED
-from vt_drake.systems.task_reward import Stage, TaskReward, stage_of, staged_reward
+from vt_drake.systems.task_reward import Stage, TaskReward, normalized_return, stage_of, staged_reward
 
 C = RewardConfig()
 H_D = 0.03
@@ -43,6 +43,34 @@ def test_stage_ranges_are_ordered():
     align = [staged_reward([r, 0, z], H_D, C) for r, z in rng.uniform([0, 0], [C.eps_align, 0.2], (500, 2))]
     insert = [staged_reward([0, 0, -z], H_D, C) for z in rng.uniform(1e-6, H_D - C.eps_bottom - 1e-6, 500)]
     assert max(reach) <= C.c_r < min(align) <= max(align) < min(insert) <= max(insert) < C.completion
+
+
+def test_height_shaped_alignment():
+    import dataclasses
+
+    shaped = dataclasses.replace(C, height_gain=10.0)
+    for p in ([0, 0, -0.01], [0, 0, 0.0], [0.003, 0, -0.02], [0.02, 0, 0.05]):  # only alignment changes
+        assert staged_reward(p, H_D, shaped) == staged_reward(p, H_D, C)
+    heights = np.linspace(0, 0.2, 50)
+    aligned = [staged_reward([0.004, 0, z], H_D, shaped) for z in heights]
+    assert aligned[0] == pytest.approx(2 - C.c_a * 0.004)
+    expected = [2 - C.c_a * 0.004 - np.tanh(10 * z) for z in heights]
+    np.testing.assert_allclose(aligned, expected)
+    assert np.all(np.diff(aligned) < 0)  # descending pays
+    # At the largest gain the scenario allows (lam) alignment still pays more than reaching next to it.
+    rng = np.random.default_rng(1)
+    for r, z in rng.uniform([0, 0], [C.eps_align, 0.3], (500, 2)):
+        beside = staged_reward([C.eps_align + 1e-9, 0, z], H_D, shaped)
+        assert staged_reward([r, 0, z], H_D, dataclasses.replace(C, height_gain=C.lam)) > beside
+
+
+def test_normalized_return_is_the_papers():
+    assert normalized_return(5000.0, 500, 500, True, 10.0) == 1.0
+    # 20 steps to complete (reward 30 on the way), stopped there: the 480 steps left count at 10.
+    assert normalized_return(30 + 10, 21, 500, True, 10.0) == pytest.approx((40 + 479 * 10) / 5000)
+    assert normalized_return(400.0, 100, 500, False, 10.0) == pytest.approx(0.08)  # not completed: nothing added
+    with pytest.raises(ValueError, match="horizon"):
+        normalized_return(1.0, 1, 0, False, 10.0)
 
 
 def test_beside_the_box_is_not_inserted():

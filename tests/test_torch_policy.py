@@ -85,3 +85,93 @@ def test_features_are_recorded_with_the_actions(checkpoint, scenario, tmp_path):
         expected = policy.network(torch.from_numpy(episode["features"]).float())[0].numpy()
     np.testing.assert_allclose(np.clip(expected, -0.01, 0.01), episode["action"], rtol=1e-5, atol=1e-7)
     assert episode["features"].shape == (6, 128) and np.ptp(episode["features"], axis=0).max() > 0
+
+
+@pytest.fixture(scope="module")
+def state_checkpoint(tmp_path_factory):
+    """A privileged-state policy with observation statistics (as VecNormalize leaves them)."""
+    torch.manual_seed(1)
+    network = PolicyNetwork(12)
+    with torch.no_grad():
+        network.obs_mean.copy_(torch.linspace(-0.1, 0.1, 12))
+        network.obs_std.copy_(torch.linspace(0.01, 1.0, 12))
+        network.obs_clip.fill_(5.0)
+        network.action_net.weight.mul_(20)
+    path = tmp_path_factory.mktemp("state") / "policy.pt"
+    save_policy(path, None, network, observation="state")
+    return path
+
+
+def test_deployed_state_policy_sees_what_the_env_trained_on(state_checkpoint, scenario):
+    """One observation definition: TorchPolicy's features at step k are PegInsertionEnv's observation of the
+    same station outputs (policies.observation; test_env checks it against the ground truth), and its action
+    is the network's mean on it; the state policy reads no camera."""
+    from vt_drake.rl.env import PegInsertionEnv
+
+    policy = TorchPolicy(state_checkpoint, scenario.control.policy_period)
+    assert not policy.HasInputPort("camera.rgb") and policy.HasInputPort("task.peg_in_hole")
+    loop = build_closed_loop(scenario, make_torch_policy(state_checkpoint, scenario))
+    simulator = Simulator(loop.diagram)
+    context = simulator.get_mutable_context()
+    loop.reset(context, 7)
+    simulator.Initialize()
+    env = PegInsertionEnv(scenario, observation="state")  # its observation, evaluated on the loop's context
+    env._loop, env._context = loop, context
+    for k in range(4):
+        if k:
+            simulator.AdvanceTo(k * 0.05)
+        observation = env._observation()
+        simulator.AdvanceTo(k * 0.05 + 0.001)  # the decision of t_k is in the state
+        np.testing.assert_array_equal(loop.diagram.GetOutputPort("policy.features").Eval(context), observation)
+        with torch.no_grad():
+            mean = policy.network(torch.from_numpy(observation)[None])[0][0].numpy()
+        action = loop.diagram.GetOutputPort("policy.action").Eval(context)
+        np.testing.assert_allclose(action, np.clip(mean, -0.01, 0.01), rtol=1e-6, atol=1e-9)
+    assert np.abs(action).max() > 1e-4
+
+
+def test_exported_actor_applies_vecnormalize_as_sb3_does(tmp_path):
+    """PolicyNetwork.from_sb3 with a VecNormalize: the same mean action as sb3's predict on raw observations."""
+    import gymnasium as gym
+    from sb3_contrib import TRPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    class Toy(gym.Env):  # 4-d observations far from (0, 1), 3-d actions like the station's
+        observation_space = gym.spaces.Box(-np.inf, np.inf, (4,), np.float32)
+        action_space = gym.spaces.Box(-1, 1, (3,), np.float32)
+
+        def reset(self, *, seed=None, options=None):
+            super().reset(seed=seed)
+            return self._observation(), {}
+
+        def _observation(self):
+            return (5 + 3 * self.np_random.standard_normal(4)).astype(np.float32)
+
+        def step(self, action):
+            return self._observation(), -float(np.square(action).sum()), False, False, {}
+
+    env = VecNormalize(DummyVecEnv([Toy]), clip_obs=2.0)
+    model = TRPO("MlpPolicy", env, n_steps=64, batch_size=32, seed=0, policy_kwargs={"net_arch": [8, 8]})
+    model.learn(128)  # the running statistics move away from (0, 1)
+    assert np.abs(env.obs_rms.mean - 5).max() < 1 and np.abs(np.sqrt(env.obs_rms.var) - 3).max() < 1
+    raw = (5 + 4 * np.random.default_rng(0).normal(size=(6, 4))).astype(np.float32)  # some beyond the clip
+    expected = model.predict(env.normalize_obs(raw), deterministic=True)[0]
+    network = PolicyNetwork.from_sb3(model.policy, 1.0, env)
+    with torch.no_grad():
+        mean = network(torch.from_numpy(raw))[0].numpy()
+    np.testing.assert_allclose(np.clip(mean, -1, 1), np.clip(expected, -1, 1), rtol=1e-5, atol=1e-6)
+
+
+def test_vt_sim_runs_and_records_a_policy_checkpoint(state_checkpoint, tmp_path, capsys):
+    from sims.simulate import main as simulate
+    from vt_drake.recording.reader import open_log
+
+    log = tmp_path / "learned.mcap"
+    simulate(["--policy", str(state_checkpoint), "--duration", "0.3", "--record", str(log)])
+    assert "outcome:" in capsys.readouterr().out
+    episode = open_log(log).load_episode(0)
+    assert episode["features"].shape == (6, 12) and np.abs(episode["action"]).max() > 1e-4
+    with pytest.raises(SystemExit, match="no checkpoint"):
+        simulate(["--policy", str(tmp_path / "missing.pt")])
+    with pytest.raises(SystemExit, match="expected one of"):
+        simulate(["--policy", "scripted"])

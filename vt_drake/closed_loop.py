@@ -14,7 +14,7 @@ from vt_drake.policies import make_policy
 from vt_drake.recording.recorder import McapRecorder
 from vt_drake.scenario import Scenario
 from vt_drake.station import build_station
-from vt_drake.systems.task_reward import Stage
+from vt_drake.systems.task_reward import Stage, normalized_return
 
 
 @dataclasses.dataclass(frozen=True)
@@ -90,7 +90,7 @@ class EpisodeResult:
     stage: Stage
     steps: int  # policy steps simulated
     reward_sum: float  # Σ task.reward after each policy step
-    normalized_reward: float  # reward_sum / (steps · highest per-step reward)
+    normalized_reward: float  # the paper's: task_reward.normalized_return over the episode's duration
     peak_contact_force: float  # N: the largest net contact force on the peg (plant's ground truth, every step)
     saturation_share: float  # share of the 200 Hz torque commands scaled at an effort limit
     completion_time: float | None  # s: when the insertion completed (None: it did not, or was not watched)
@@ -112,6 +112,9 @@ def run_episode(
     loop: ClosedLoop, seed: int, duration: float, stop_on_completion: bool = True, sink=None, settle: float = 0.0
 ) -> EpisodeResult:
     """Simulates one episode from ``seed``; stops early once the insertion is complete.
+
+    The normalised reward is the paper's over the whole ``duration``: an episode
+    stopped at its completion counts its remaining steps at the completion reward.
 
     With ``settle`` > 0 it stops that many seconds after the completion instead
     (within ``duration``), so that the statistics (peak contact force, saturation)
@@ -183,7 +186,9 @@ def run_episode(
         stage=stage,
         steps=steps,
         reward_sum=reward_sum,
-        normalized_reward=reward_sum / (best * steps) if steps else 0.0,
+        normalized_reward=normalized_return(
+            reward_sum, steps, round(duration / scenario.control.policy_period), stage == Stage.COMPLETED, best
+        ),
         peak_contact_force=peak_force,
         saturation_share=saturation,
         completion_time=completed_at[0] if completed_at else None,

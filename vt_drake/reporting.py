@@ -13,9 +13,9 @@ def write_csv(path: Path, rows: list[dict]) -> None:
 
 
 def read_csv(path: Path) -> list[dict]:
-    """The rows of a ``write_csv`` file of numbers, as dicts of floats."""
+    """The rows of a ``write_csv`` file of numbers, as dicts of floats (None where a cell is empty)."""
     with open(path, newline="") as f:
-        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+        return [{k: float(v) if v != "" else None for k, v in row.items()} for row in csv.DictReader(f)]
 
 
 def pyplot():

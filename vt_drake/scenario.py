@@ -134,6 +134,9 @@ class RewardConfig:
     eps_bottom: float = 0.003  # m, epsilon_2: distance to the bottom that counts as completed
     insert_depth: float = 0.005  # m below the rim that counts as "inserted" (stage)
     completion: float = 10.0  # reward of the completed stage (the highest attainable)
+    # 1/m. Alignment shaping: 0 is the paper's flat alignment term; > 0 subtracts
+    # tanh(height_gain · max(s_z, 0)), so that descending while aligned pays (docs/policy.md).
+    height_gain: float = 0.0  # at most lam: then alignment still pays more than reaching
 
 
 @dataclasses.dataclass
@@ -258,6 +261,8 @@ def validate(scenario: Scenario, source: str = "<scenario>") -> Scenario:
         problems.append("control.max_lead and control.max_position_error must be positive")
     if scenario.ft.window < 1 or scenario.ft.period <= 0:
         problems.append("ft.window must be >= 1 and ft.period > 0")
+    if not 0 <= scenario.reward.height_gain <= scenario.reward.lam:
+        problems.append("reward.height_gain must lie in [0, reward.lam] (beyond, alignment can pay less than reaching)")
     if scenario.peg.length <= scenario.box.hole_depth:
         problems.append("peg.length must exceed box.hole_depth")
     if problems:

@@ -5,22 +5,34 @@ ports are named after the station outputs they read (``ft.wrench``, ...);
 ``closed_loop.build_closed_loop`` connects them by name.
 """
 
+from pathlib import Path
+
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from vt_drake.policies.heuristic import HeuristicPolicy
 from vt_drake.policies.random_policy import make_random_policy
 
-POLICIES = ("heuristic", "random")
+POLICIES = ("heuristic", "random", "learned")
+# The shipped learned policy (representation + actor), what ``learned`` runs.
+LEARNED = Path(__file__).resolve().parents[2] / "models" / "pretrained" / "square-full" / "policy.pt"
 
 
-def make_policy(name: str, scenario):
-    """The named policy for ``scenario``."""
+def make_policy(name: str, scenario, stochastic: bool = False):
+    """The named policy for ``scenario``, or the learned policy of a checkpoint file (``policy.pt``, the
+    mean action unless ``stochastic``); ``learned`` is the shipped one (``LEARNED``)."""
     if name == "heuristic":
         return HeuristicPolicy(scenario)
     if name == "random":
         return make_random_policy(scenario)
-    raise ValueError(f"policy {name!r}: expected one of {POLICIES}")
+    path = LEARNED if name == "learned" else Path(name)
+    if path.suffix == ".pt":
+        if not path.exists():
+            raise FileNotFoundError(f"policy {name!r}: no checkpoint at {path}")
+        from vt_drake.policies.torch_policy import make_torch_policy
+
+        return make_torch_policy(path, scenario, stochastic)
+    raise ValueError(f"policy {name!r}: expected one of {POLICIES} or a policy checkpoint (.pt)")
 
 
 def make_constant_policy(action):

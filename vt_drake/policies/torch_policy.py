@@ -1,4 +1,4 @@
-"""TorchPolicy: the learned policy, a 2-layer MLP on the frozen representation, at 20 Hz."""
+"""TorchPolicy: the learned policy, a 2-layer MLP on the frozen representation (or the privileged state), at 20 Hz."""
 
 import numpy as np
 import torch
@@ -11,55 +11,94 @@ from torch import nn
 
 from vt_drake.learning.train import load_checkpoint
 from vt_drake.policies.base import PolicySystem
+from vt_drake.policies.observation import observation_ports, observation_size, observe
+
+PORT_SIZES = {"ft.window": 32 * 6, "robot.ee_pose": 7, "robot.ee_velocity": 6, "task.peg_in_hole": 7}
 
 
 class PolicyNetwork(nn.Module):
-    """The Gaussian policy: z (128) -> 2 hidden tanh layers -> mean; a state-independent learned log-std.
+    """The Gaussian policy: observation -> standardised -> 2 hidden tanh layers -> mean; a learned log-std.
 
     It is exactly the actor of sb3's ``MlpPolicy`` that TRPO trains (``from_sb3`` copies its weights),
-    which works in the normalised action space [-1, 1]^3 (see ``rl.env.normalised_actions``):
+    which works in the normalised action space [-1, 1]^3 (see ``rl.env.normalised_actions``), behind
+    sb3's ``VecNormalize`` when training normalised observations: ``obs_mean``, ``obs_std`` and
+    ``obs_clip`` are its statistics (identity by default), applied as it applies them.
     ``forward`` returns mean and std in metres, the normalised values times ``max_action``.
     A sampled or mean action is then clipped to ±max_action, as sb3's ``predict`` clips it.
     """
 
-    def __init__(self, z_dim: int = 128, hidden: int = 64, max_action: float = 0.01):
+    def __init__(self, obs_dim: int = 128, hidden: int = 64, max_action: float = 0.01):
         super().__init__()
         self.max_action = max_action
-        self.policy_net = nn.Sequential(nn.Linear(z_dim, hidden), nn.Tanh(), nn.Linear(hidden, hidden), nn.Tanh())
+        self.policy_net = nn.Sequential(nn.Linear(obs_dim, hidden), nn.Tanh(), nn.Linear(hidden, hidden), nn.Tanh())
         self.action_net = nn.Linear(hidden, 3)
         self.log_std = nn.Parameter(torch.zeros(3))  # sb3's initial value
+        self.register_buffer("obs_mean", torch.zeros(obs_dim))
+        self.register_buffer("obs_std", torch.ones(obs_dim))
+        self.register_buffer("obs_clip", torch.tensor(float("inf")))
 
-    def forward(self, z):
+    def forward(self, observation):
         """(mean, std) in metres."""
-        mean = self.action_net(self.policy_net(z))
-        return self.max_action * mean, self.max_action * self.log_std.exp().expand(len(z), 3)
+        x = ((observation - self.obs_mean) / self.obs_std).clamp(-self.obs_clip, self.obs_clip)
+        mean = self.action_net(self.policy_net(x))
+        return self.max_action * mean, self.max_action * self.log_std.exp().expand(len(observation), 3)
 
     @classmethod
-    def from_sb3(cls, policy, max_action: float) -> "PolicyNetwork":
-        """The actor of a trained sb3 ``ActorCriticPolicy`` (``model.policy``) with net_arch [h, h]."""
+    def from_sb3(cls, policy, max_action: float, normalizer=None) -> "PolicyNetwork":
+        """The actor of a trained sb3 ``ActorCriticPolicy`` (``model.policy``) with net_arch [h, h],
+        with the observation statistics of a ``VecNormalize`` (``normalizer``) if it trained behind one."""
         first = policy.mlp_extractor.policy_net[0]
         network = cls(first.in_features, first.out_features, max_action)
         network.policy_net.load_state_dict(policy.mlp_extractor.policy_net.state_dict())
         network.action_net.load_state_dict(policy.action_net.state_dict())
         with torch.no_grad():
             network.log_std.copy_(policy.log_std)
+            if normalizer is not None and normalizer.norm_obs:
+                statistics = normalizer.obs_rms
+                network.obs_mean.copy_(torch.as_tensor(statistics.mean, dtype=torch.float32))
+                std = np.sqrt(statistics.var + normalizer.epsilon)
+                network.obs_std.copy_(torch.as_tensor(std, dtype=torch.float32))
+                network.obs_clip.fill_(float(normalizer.clip_obs))
         return network.cpu()
 
 
-def save_policy(path, representation_checkpoint, network: PolicyNetwork) -> None:
-    """A policy checkpoint: the representation's checkpoint file contents plus the policy network."""
-    state = torch.load(representation_checkpoint, map_location="cpu", weights_only=False)
-    hidden = network.action_net.in_features
-    state["policy"] = {"state": network.state_dict(), "max_action": network.max_action, "hidden": hidden}
+def save_policy(path, representation_checkpoint, network: PolicyNetwork, observation: str = "representation") -> None:
+    """A policy checkpoint: the representation's checkpoint contents (none for ``state``), the observation
+    kind (``policies.observation``) and the policy network."""
+    state = {}
+    if representation_checkpoint is not None:
+        state = torch.load(representation_checkpoint, map_location="cpu", weights_only=False)
+    state["policy"] = {
+        "state": network.state_dict(),
+        "max_action": network.max_action,
+        "hidden": network.action_net.in_features,
+        "obs_dim": network.policy_net[0].in_features,
+        "observation": observation,
+    }
     torch.save(state, path)
 
 
+def load_policy(path) -> tuple[PolicyNetwork, object, str]:
+    """(network, representation model or None, observation kind) of a ``save_policy`` checkpoint."""
+    state = torch.load(path, map_location="cpu", weights_only=False)
+    if "policy" not in state:
+        raise ValueError(f"{path}: not a policy checkpoint (no 'policy' entry; vt-train-policy writes policy.pt)")
+    policy = state["policy"]
+    model = load_checkpoint(path)[0].eval() if "model" in state else None
+    observation = policy.get("observation", "representation")
+    obs_dim = policy.get("obs_dim", model.config.z_dim if model is not None else 0)
+    network = PolicyNetwork(obs_dim, policy["hidden"], policy["max_action"])
+    network.load_state_dict(policy["state"], strict="obs_mean" in policy["state"])
+    return network.eval(), model, observation
+
+
 class TorchPolicy(PolicySystem):
-    """Every policy period: encode (camera.rgb, ft.window, proprio) with the frozen representation,
-    then Δx = mean + std · noise (``stochastic``) or the mean.
+    """Every policy period: the observation (``policies.observation``: the frozen representation's z,
+    z beside proprio, or the privileged state), then Δx = mean + std · noise (``stochastic``) or the mean.
 
     The noise comes from a Drake RandomSource in ``make_torch_policy``'s diagram, so it
-    is seeded by the Context and runs repeat exactly.
+    is seeded by the Context and runs repeat exactly. Input ports are those the
+    checkpoint's observation reads (no camera for a policy without vision):
 
     | port              | dir | size      | units                        | frame |
     |-------------------|-----|-----------|------------------------------|-------|
@@ -67,9 +106,10 @@ class TorchPolicy(PolicySystem):
     | ft.window         | in  | 32·6      | N, N·m                       | S |
     | robot.ee_pose     | in  | 7         | m, quaternion wxyz           | W     |
     | robot.ee_velocity | in  | 6         | m/s, rad/s                   | W     |
+    | task.peg_in_hole  | in  | 7         | m, quaternion (``state`` only: ground truth) | H |
     | noise             | in  | 3         | standard normal              | —     |
     | action            | out | 3         | m (Δx per step)              | W     |
-    | features          | out | z_dim     | — (the representation z the action came from) | — |
+    | features          | out | obs size  | — (the observation the action came from) | — |
 
     ``features`` is discrete state set with the action at each decision, so
     recording it (``/policy/features``) shows exactly what the policy saw.
@@ -77,28 +117,26 @@ class TorchPolicy(PolicySystem):
 
     def __init__(self, checkpoint, period: float, stochastic: bool = False):
         super().__init__(period)
-        self.model, state = load_checkpoint(checkpoint)
-        self.model.eval()
-        policy = state["policy"]
-        self.network = PolicyNetwork(self.model.config.z_dim, policy["hidden"], policy["max_action"])
-        self.network.load_state_dict(policy["state"])
-        self.network.eval()
+        self.network, self.model, self.observation = load_policy(checkpoint)
         self.stochastic = stochastic
-        self._rgb = self.DeclareAbstractInputPort("camera.rgb", AbstractValue.Make(ImageRgb8U(128, 128)))
-        self._ft = self.DeclareVectorInputPort("ft.window", 32 * 6)
-        self._pose = self.DeclareVectorInputPort("robot.ee_pose", 7)
-        self._velocity = self.DeclareVectorInputPort("robot.ee_velocity", 6)
+        self._inputs = {}
+        for name in observation_ports(self.observation, self.model):
+            if name == "camera.rgb":
+                self._inputs[name] = self.DeclareAbstractInputPort(name, AbstractValue.Make(ImageRgb8U(128, 128)))
+            else:
+                self._inputs[name] = self.DeclareVectorInputPort(name, PORT_SIZES[name])
         self._noise = self.DeclareVectorInputPort("noise", 3)
-        self._features_state = self.DeclareDiscreteState(self.model.config.z_dim)
+        self._features_state = self.DeclareDiscreteState(observation_size(self.observation, self.model))
         self.DeclareStateOutputPort("features", self._features_state)
 
     @torch.no_grad()
     def act(self, context, state):
-        z = self.model.encode_observation(
-            self._rgb.Eval(context).data, self._ft.Eval(context), self._pose.Eval(context), self._velocity.Eval(context)
-        )
-        state.get_mutable_discrete_state(self._features_state).SetFromVector(z.astype(float))
-        mean, std = self.network(torch.from_numpy(z)[None])
+        values = {name: port.Eval(context) for name, port in self._inputs.items()}
+        if "camera.rgb" in values:
+            values["camera.rgb"] = values["camera.rgb"].data
+        features = observe(self.observation, values, self.model)
+        state.get_mutable_discrete_state(self._features_state).SetFromVector(features.astype(float))
+        mean, std = self.network(torch.from_numpy(features)[None])
         action = mean[0].numpy().astype(float)
         if self.stochastic:
             action = action + std[0].numpy() * self._noise.Eval(context)
@@ -112,7 +150,7 @@ def make_torch_policy(checkpoint, scenario, stochastic: bool = False):
     noise = builder.AddNamedSystem("noise", RandomSource(RandomDistribution.kGaussian, 3, period))
     policy = builder.AddNamedSystem("torch_policy", TorchPolicy(checkpoint, period, stochastic))
     builder.Connect(noise.get_output_port(), policy.GetInputPort("noise"))
-    for name in ("camera.rgb", "ft.window", "robot.ee_pose", "robot.ee_velocity"):
+    for name in policy._inputs:
         builder.ExportInput(policy.GetInputPort(name), name)
     builder.ExportOutput(policy.GetOutputPort("action"), "action")
     builder.ExportOutput(policy.GetOutputPort("features"), "features")

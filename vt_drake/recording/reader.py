@@ -211,6 +211,7 @@ class McapLog:
         encoded then, when recorded). reward (N,), stage (N,): after the
         action, at t_k+1. ft_next (N,S,6): the F/T samples during the step, [t_k, t_k+1).
         contact_next (N,) bool: the peg touched anything in (t_k, t_k+1] (ground truth, 200 Hz).
+        peg_in_hole (N,7): p_HE, quaternion R_HE at t_k (ground truth, the hole frame).
         body_poses (N,B,7) with body_names (B,) and body_ids (B,) (their render label ids):
         /tf at t_k. time (N,) s.
         """
@@ -290,6 +291,9 @@ class McapLog:
         out["reward"] = np.array([at("/task/reward", t + period_ns)["reward"] for t in steps])
         if "/task/stage" in by_topic:
             out["stage"] = np.array([at("/task/stage", t + period_ns)["stage"] for t in steps], dtype=np.int64)
+        if "/task/peg_in_hole" in by_topic:
+            poses = [at("/task/peg_in_hole", t) for t in steps]
+            out["peg_in_hole"] = np.array([p["position"] + p["orientation"] for p in poses])
         if "/tf" in by_topic:
             frames = [at("/tf", t) for t in steps]
             names = sorted(frames[0])

@@ -3,13 +3,18 @@
 For each of Full, No vision, No haptics and No vision No haptics (the model's
 ``PRESETS``), the runner trains a representation with the masked model on the
 same collection and budget, trains a TRPO policy on it with the same budget,
-and evaluates the final policy on the same seeded episodes. Every stage
-writes into ``out/<modalities>/`` and is skipped when its output is already
-there, so an interrupted run resumes (the same settings only: a folder that
-holds a run with other settings is an error). At the end it writes the table
-(``ablation.csv``) and the paper's two figures: training curves per ablation
-(``training_curves.png``) and stacked bars of outcome categories
-(``outcomes.png``).
+and evaluates the final policy (its mean action) on the same seeded episodes
+of ``evaluation_max_steps``. The row ``state`` is the privileged-state oracle
+(``policies.observation``): no representation, the same policy budget. Every
+stage writes into ``out/<row>/`` and is skipped when its output is already
+there; a policy stage stopped by ``max_minutes`` continues where it stopped,
+so an interrupted run resumes (the same settings only: a folder that holds a
+run with other settings is an error). At the end it writes the table
+(``ablation.csv``: normalised reward, the four outcome shares, the training
+episodes at which the periodic evaluation first completed 50 % and 80 %,
+peak contact force and saturation) and the paper's two figures: training
+curves per ablation (``training_curves.png``) and stacked bars of outcome
+categories (``outcomes.png``).
 """
 
 import dataclasses
@@ -26,11 +31,14 @@ from vt_drake.rl.trpo import TRPO_PRESETS, TrpoConfig, plot_reward_curve
 from vt_drake.systems.task_reward import Stage
 
 OUTCOMES = [s.name.lower() for s in reversed(Stage)]  # completed, inserted, touched, failed
+ORACLE = "state"
+ROWS = (*PRESETS, ORACLE)
 LABELS = {
     "full": "Full",
     "no_vision": "No vision",
     "no_haptics": "No haptics",
     "no_vision_no_haptics": "No vision No haptics",
+    ORACLE: "Privileged state",
 }
 
 
@@ -38,21 +46,33 @@ LABELS = {
 class AblationConfig:
     collection: str = "logs/dataset"
     out: str = "logs/ablation"
-    modalities: list[str] = dataclasses.field(default_factory=lambda: list(PRESETS))
+    modalities: list[str] = dataclasses.field(default_factory=lambda: list(ROWS))
     representation: TrainConfig = dataclasses.field(default_factory=lambda: TRAIN_PRESETS["quick"])
     policy: TrpoConfig = dataclasses.field(default_factory=lambda: TRPO_PRESETS["small"])
-    evaluation_episodes: int = 20  # final evaluation: the mean action, seeds evaluation_seed + i
+    evaluation_episodes: int = 50  # final evaluation: the mean action, seeds evaluation_seed + i
+    evaluation_max_steps: int = 500  # the paper's episode length, whatever the training episodes' length
     evaluation_seed: int = 2 * 10**6
 
 
 ABLATION_PRESETS = {
     "paper": AblationConfig(representation=TRAIN_PRESETS["paper"], policy=TRPO_PRESETS["paper"]),
-    "small": AblationConfig(),
+    # The shipped results' settings: representations as the shipped one (cpu preset), policies the zoo preset.
+    "cpu": AblationConfig(representation=TRAIN_PRESETS["cpu"], policy=TRPO_PRESETS["zoo"]),
+    "small": AblationConfig(evaluation_episodes=20),
 }
 
 
-def _stage_configs(config: AblationConfig, modalities: str) -> tuple[TrainConfig, TrpoConfig]:
+def first_reaching(curve: list[dict], share: float) -> float:
+    """Training episodes at the first evaluation that completed at least ``share``; None: never."""
+    return next((row["episodes"] for row in curve if row["completed"] >= share), None)
+
+
+def _stage_configs(config: AblationConfig, modalities: str) -> tuple[TrainConfig | None, TrpoConfig]:
     folder = Path(config.out) / modalities
+    if modalities == ORACLE:
+        return None, dataclasses.replace(
+            config.policy, representation=None, observation=ORACLE, out=str(folder / "policy")
+        )
     representation = dataclasses.replace(
         config.representation,
         collection=config.collection,
@@ -65,16 +85,17 @@ def _stage_configs(config: AblationConfig, modalities: str) -> tuple[TrainConfig
     return representation, policy
 
 
-def run_ablation(config: AblationConfig, progress: bool = True) -> list[dict]:
-    """Trains and evaluates every ablation (resuming what is done); returns the table's rows."""
+def run_ablation(config: AblationConfig, progress: bool = True, max_minutes: float | None = None) -> list[dict]:
+    """Trains and evaluates every ablation (resuming what is done); returns the table's rows. With
+    ``max_minutes`` it stops (returning the rows finished so far) once a policy stage has run that long."""
     from vt_drake.learning.train import train
     from vt_drake.rl.evaluation import evaluate_checkpoint
     from vt_drake.rl.trpo import train_policy
     from vt_drake.scenario import load_scenario
 
-    unknown = sorted(set(config.modalities) - set(PRESETS))
+    unknown = sorted(set(config.modalities) - set(ROWS))
     if unknown:
-        raise ValueError(f"ablation modalities {unknown}: expected some of {sorted(PRESETS)}")
+        raise ValueError(f"ablation modalities {unknown}: expected some of {sorted(ROWS)}")
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
     saved, wanted = out / "config.json", json.loads(json.dumps(dataclasses.asdict(config)))
@@ -83,9 +104,10 @@ def run_ablation(config: AblationConfig, progress: bool = True) -> list[dict]:
         raise ValueError(f"{out}: holds an ablation run with other settings ({', '.join(changed)}); use another --out")
     saved.write_text(json.dumps(wanted, indent=1))
     rows, curves = [], {}
+    began_run = time.perf_counter()
     for modalities in config.modalities:
         representation, policy = _stage_configs(config, modalities)
-        if not (Path(representation.out) / "metrics.json").exists():
+        if representation is not None and not (Path(representation.out) / "metrics.json").exists():
             if progress:
                 print(f"[{modalities}] representation -> {representation.out}", flush=True)
             began = time.perf_counter()
@@ -94,34 +116,39 @@ def run_ablation(config: AblationConfig, progress: bool = True) -> list[dict]:
                 print(f"[{modalities}] representation trained in {time.perf_counter() - began:.0f} s", flush=True)
         evaluation_file = Path(policy.out) / "evaluation.json"
         if not evaluation_file.exists():
-            if not (Path(policy.out) / "curve.csv").exists():
-                if progress:
-                    print(f"[{modalities}] policy -> {policy.out}", flush=True)
-                began = time.perf_counter()
-                curve = train_policy(policy, progress)
-                if progress:
-                    seconds = time.perf_counter() - began
-                    steps = policy.episodes * policy.max_steps + len(curve) * policy.eval_trials * policy.max_steps
-                    print(
-                        f"[{modalities}] policy trained in {seconds:.0f} s "
-                        f"(up to {steps} env steps with its evaluations, fewer if episodes complete: "
-                        f"at most {steps / seconds:.0f} steps/s)",
-                        flush=True,
-                    )
+            left = None if max_minutes is None else max_minutes - (time.perf_counter() - began_run) / 60
+            if left is not None and left <= 0:
+                break
+            if progress:
+                print(f"[{modalities}] policy -> {policy.out}", flush=True)
+            curve = train_policy(policy, progress, max_minutes=left)
+            if not curve or curve[-1]["episodes"] < policy.episodes:
+                break  # stopped by max_minutes: the rerun continues this stage
             result = evaluate_checkpoint(
                 Path(policy.out) / "policy.pt",
                 load_scenario(policy.scenario),
                 config.evaluation_episodes,
                 config.evaluation_seed,
-                policy.max_steps,
+                config.evaluation_max_steps,
                 stochastic=False,
             )
             evaluation_file.write_text(json.dumps(result, indent=1))
         result = json.loads(evaluation_file.read_text())
-        rows.append({"modalities": modalities, "episodes": config.evaluation_episodes, **result})
-        curves[modalities] = read_csv(Path(policy.out) / "curve.csv")
+        curve = read_csv(Path(policy.out) / "curve.csv")
+        rows.append(
+            {
+                "modalities": modalities,
+                "episodes": config.evaluation_episodes,
+                **result,
+                "episodes_to_50": first_reaching(curve, 0.5),
+                "episodes_to_80": first_reaching(curve, 0.8),
+            }
+        )
+        curves[modalities] = curve
         if progress:
             print(f"[{modalities}] " + ", ".join(f"{k} {result[k]:.0%}" for k in OUTCOMES), flush=True)
+    if not rows:
+        return rows
     write_csv(out / "ablation.csv", rows)
     training_curves_figure(curves, out / "training_curves.png")
     outcomes_figure(rows, out / "outcomes.png")

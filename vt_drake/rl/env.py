@@ -2,15 +2,34 @@
 
 One ``step`` is one policy period (50 ms): the action Δx (m, W) is held by a
 constant source in the diagram, the simulation advances, and the reward is
-``task.reward`` after the step. ``terminated`` when the insertion completes,
-``truncated`` at ``max_steps``; ``info["stage"]`` is the furthest stage.
-Observations are the raw modalities (a Dict: image uint8 128×128×3, F/T
-window 32×6 N/N·m, proprio 13) or, given a representation checkpoint, the
-frozen encoder's 128-d features. Seeding follows Gymnasium: ``reset(seed=s)``
-draws the episode's Drake seed from the env's generator.
+``task.reward`` after the step (the staged reward of ``scenario.reward``).
+
+Episode semantics (docs/policy.md): by default the paper's. An episode runs
+``max_steps`` steps whatever happens (``truncated`` then, never
+``terminated``), and a completed peg that stays at the bottom keeps earning
+the completion reward, so completing-and-staying is worth more than
+inserting, which is worth more than hovering aligned. With
+``end_at_completion`` the episode ends (``terminated``) at the completion
+instead, and that last reward adds the discounted value of staying completed,
+completion · γ/(1 − γ): the same ordering under the discounted return
+training uses, and fewer simulated steps. Either way ``info`` at the end
+carries the paper's normalised episode reward (``normalized_reward``, post-
+completion steps counted at the completion reward) and ``info["stage"]`` is
+the furthest stage.
+
+Observations: the raw modalities (a Dict: image uint8 128×128×3, F/T window
+32×6 N/N·m, proprio 13) without a checkpoint, else one of
+``policies.observation.OBSERVATIONS`` (the frozen representation's z, z beside
+proprio, or the privileged ``state``, which needs no checkpoint and renders
+nothing). Seeding follows Gymnasium: ``reset(seed=s)`` draws the episode's
+Drake seed from the env's generator. A reset whose start state fails (an IK
+or solver error) is retried with the next seed, and a step whose simulation
+fails ends the episode (truncated, ``info["error"]``), each with a logged
+warning, so that hours of training survive one bad episode.
 """
 
 import collections
+import logging
 import time
 
 import gymnasium as gym
@@ -22,23 +41,36 @@ from pydrake.systems.analysis import Simulator
 from vt_drake.closed_loop import build_closed_loop
 from vt_drake.learning.train import load_checkpoint
 from vt_drake.policies import make_constant_policy
+from vt_drake.policies.observation import observation_ports, observation_size, observe
 from vt_drake.scenario import Scenario, load_scenario
-from vt_drake.systems.task_reward import Stage
+from vt_drake.systems.task_reward import Stage, normalized_return
+
+LOG = logging.getLogger(__name__)
+RESET_ATTEMPTS = 10
 
 
 class PegInsertionEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
 
-    def __init__(self, scenario: Scenario | str = "square", checkpoint=None, max_steps: int = 500, render_mode=None):
+    def __init__(
+        self,
+        scenario: Scenario | str = "square",
+        checkpoint=None,
+        max_steps: int = 500,
+        render_mode=None,
+        observation: str | None = None,
+        end_at_completion: bool = False,
+        gamma: float = 0.99,
+    ):
         self.scenario = load_scenario(scenario) if isinstance(scenario, str) else scenario
         self.max_steps, self.render_mode = max_steps, render_mode
+        self.end_at_completion, self.gamma = end_at_completion, gamma
         bound = self.scenario.control.max_action
         self.action_space = spaces.Box(-bound, bound, shape=(3,), dtype=np.float32)
-        self.encoder = None
-        if checkpoint is not None:
-            self.encoder, _ = load_checkpoint(checkpoint)
-            self.observation_space = spaces.Box(-np.inf, np.inf, shape=(self.encoder.config.z_dim,), dtype=np.float32)
-        else:
+        self.encoder = load_checkpoint(checkpoint)[0] if checkpoint is not None else None
+        self.observation_kind = observation or ("representation" if checkpoint is not None else "raw")
+        if self.observation_kind == "raw":
+            self._ports = ("camera.rgb", "ft.window", "robot.ee_pose", "robot.ee_velocity")
             self.observation_space = spaces.Dict(
                 {
                     "image": spaces.Box(0, 255, shape=(128, 128, 3), dtype=np.uint8),
@@ -46,28 +78,36 @@ class PegInsertionEnv(gym.Env):
                     "proprio": spaces.Box(-np.inf, np.inf, shape=(13,), dtype=np.float32),
                 }
             )
+        else:
+            self._ports = observation_ports(self.observation_kind, self.encoder)
+            size = observation_size(self.observation_kind, self.encoder)
+            self.observation_space = spaces.Box(-np.inf, np.inf, shape=(size,), dtype=np.float32)
         policy = make_constant_policy(np.zeros(3))
         self._loop = build_closed_loop(self.scenario, policy)
         self._source = policy.GetSubsystemByName("constant_action")
         self._simulator = Simulator(self._loop.diagram)
         self._context = self._simulator.get_mutable_context()
         self._source_context = self._source.GetMyMutableContextFromRoot(self._context)
-        self._steps = 0
+        self._steps, self._reward_sum = 0, 0.0
         self.timings = collections.Counter()  # seconds spent in physics, render, encoder (for benchmarks)
 
     def _port(self, name):
         return self._loop.diagram.GetOutputPort(name).Eval(self._context)
 
     def _observation(self):
+        values = {}
+        for name in self._ports:
+            start = time.perf_counter()
+            value = self._port(name)
+            values[name] = np.array(value.data) if name == "camera.rgb" else value
+            if name == "camera.rgb":
+                self.timings["render"] += time.perf_counter() - start
+        if self.observation_kind == "raw":
+            proprio = np.concatenate([values["robot.ee_pose"], values["robot.ee_velocity"]]).astype(np.float32)
+            ft = values["ft.window"].reshape(-1, 6).astype(np.float32)
+            return {"image": values["camera.rgb"], "ft": ft, "proprio": proprio}
         start = time.perf_counter()
-        image = np.array(self._port("camera.rgb").data)
-        self.timings["render"] += time.perf_counter() - start
-        ft = self._port("ft.window").reshape(-1, 6).astype(np.float32)
-        proprio = np.concatenate([self._port("robot.ee_pose"), self._port("robot.ee_velocity")]).astype(np.float32)
-        if self.encoder is None:
-            return {"image": image, "ft": ft, "proprio": proprio}
-        start = time.perf_counter()
-        features = self.encoder.encode_observation(image, ft, proprio[:7], proprio[7:])
+        features = observe(self.observation_kind, values, self.encoder)
         self.timings["encoder"] += time.perf_counter() - start
         return features
 
@@ -76,11 +116,18 @@ class PegInsertionEnv(gym.Env):
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
-        episode_seed = int(self.np_random.integers(2**31 - 1))
-        self._loop.reset(self._context, episode_seed)
-        self._source.get_mutable_source_value(self._source_context).set_value(np.zeros(3))
-        self._simulator.Initialize()
-        self._steps = 0
+        for attempt in range(RESET_ATTEMPTS):
+            episode_seed = int(self.np_random.integers(2**31 - 1))
+            try:
+                self._loop.reset(self._context, episode_seed)
+                self._source.get_mutable_source_value(self._source_context).set_value(np.zeros(3))
+                self._simulator.Initialize()
+                break
+            except RuntimeError as error:  # the start posture's IK, or the first step's solver
+                LOG.warning("reset: episode seed %d failed (%s); drawing another", episode_seed, error)
+                if attempt == RESET_ATTEMPTS - 1:
+                    raise
+        self._steps, self._reward_sum = 0, 0.0
         return self._observation(), {"stage": self._stage().name.lower(), "episode_seed": episode_seed}
 
     def step(self, action):
@@ -88,13 +135,30 @@ class PegInsertionEnv(gym.Env):
         self._source.get_mutable_source_value(self._source_context).set_value(action)
         self._steps += 1
         start = time.perf_counter()
-        self._simulator.AdvanceTo(self._steps * self.scenario.control.policy_period)
+        try:
+            self._simulator.AdvanceTo(self._steps * self.scenario.control.policy_period)
+        except RuntimeError as error:
+            LOG.warning("step %d: the simulation failed (%s); the episode ends here", self._steps, error)
+            info = {"stage": self._stage().name.lower(), "error": str(error)}
+            info["normalized_reward"] = normalized_return(
+                self._reward_sum, self._steps, self.max_steps, False, self.scenario.reward.completion
+            )
+            return self._observation(), 0.0, False, True, info
         self.timings["physics and control"] += time.perf_counter() - start
         reward = float(self._port("task.reward")[0])
+        self._reward_sum += reward
         stage = self._stage()
-        terminated = stage == Stage.COMPLETED
+        completed = stage == Stage.COMPLETED
+        terminated = self.end_at_completion and completed
+        if terminated:
+            reward += self.scenario.reward.completion * self.gamma / (1 - self.gamma)
         truncated = not terminated and self._steps >= self.max_steps
-        return self._observation(), reward, terminated, truncated, {"stage": stage.name.lower()}
+        info = {"stage": stage.name.lower()}
+        if terminated or truncated:
+            info["normalized_reward"] = normalized_return(
+                self._reward_sum, self._steps, self.max_steps, terminated, self.scenario.reward.completion
+            )
+        return self._observation(), reward, terminated, truncated, info
 
     def render(self):
         if self.render_mode == "rgb_array":

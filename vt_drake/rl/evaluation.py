@@ -1,15 +1,21 @@
-"""Evaluation of a policy over seeded episodes: normalised reward (mean, std) and outcome shares.
+"""Evaluation of a policy over seeded episodes: the paper's normalised reward (mean, std), outcome shares,
+and what reaching them took.
 
-``evaluate_checkpoint`` runs a saved policy (``policy.pt``: representation +
-actor) as the ``TorchPolicy`` system in the closed-loop diagram, the way it is
-deployed; ``run_episodes`` runs an sb3 model on a ``PegInsertionEnv`` (what
-training's periodic evaluation uses). The normalised episode reward is
-Σ reward / (steps · the completion reward), as ``EpisodeResult`` defines it.
+``evaluate_checkpoint`` runs a saved policy (``policy.pt``) as the ``TorchPolicy``
+system in the closed loop, the way it is deployed, and also reports the peak
+contact force on the peg (plant ground truth) and the share of saturated
+torque commands; ``evaluate_network`` runs the same network on a
+``PegInsertionEnv`` (what training's periodic evaluation uses). Both stop an
+episode at its completion and count its remaining steps at the completion
+reward (``task_reward.normalized_return``, the paper's convention).
 """
 
 import numpy as np
+import torch
 
 from vt_drake.systems.task_reward import Stage
+
+SETTLE = 1.0  # s simulated after a completion, so that the landing's contact force is measured
 
 
 def summarise(rewards, stages) -> dict:
@@ -22,27 +28,41 @@ def summarise(rewards, stages) -> dict:
     }
 
 
-def run_episodes(model, env, episodes: int, seed: int, deterministic: bool) -> dict:
-    """``summarise`` over seeded episodes of an sb3 model on an env (wrapped or not)."""
+def evaluate_network(network, env, episodes: int, seed: int, deterministic: bool) -> dict:
+    """``summarise`` over seeded episodes of a ``PolicyNetwork`` on an (unwrapped) ``PegInsertionEnv``:
+    the mean action, or mean + std · N(0, 1) drawn from ``seed + i``."""
     rewards, stages = [], []
-    best = env.unwrapped.scenario.reward.completion
     for i in range(episodes):
         observation, info = env.reset(seed=seed + i)
-        total, steps, done = 0.0, 0, False
+        rng = np.random.default_rng(seed + i)
+        done = False
         while not done:
-            action, _ = model.predict(observation, deterministic=deterministic)
-            observation, reward, terminated, truncated, info = env.step(action)
-            total, steps, done = total + reward, steps + 1, terminated or truncated
-        rewards.append(total / (best * steps))
+            with torch.no_grad():
+                mean, std = network(torch.from_numpy(observation)[None])
+            action = mean[0].numpy() + (0 if deterministic else std[0].numpy() * rng.standard_normal(3))
+            observation, _, terminated, truncated, info = env.step(action.astype(np.float32))
+            done = terminated or truncated
+        rewards.append(info["normalized_reward"])
         stages.append(info["stage"])
     return summarise(rewards, stages)
 
 
 def evaluate_checkpoint(checkpoint, scenario, episodes: int, seed: int, max_steps: int, stochastic: bool) -> dict:
-    """``summarise`` over episodes seed, seed+1, ... of a ``policy.pt`` in the closed loop."""
+    """``summarise`` over episodes seed, seed+1, ... of a ``policy.pt`` in the closed loop, with the
+    median and largest peak contact force (N, including 1 s after each completion: the landing counts), the
+    mean saturated share and the mean policy steps to completion (over the completed episodes; None: none)."""
     from vt_drake.closed_loop import build_closed_loop, run_episode
     from vt_drake.policies.torch_policy import make_torch_policy
 
     loop = build_closed_loop(scenario, make_torch_policy(checkpoint, scenario, stochastic))
-    results = [run_episode(loop, seed + i, max_steps * scenario.control.policy_period) for i in range(episodes)]
-    return summarise([r.normalized_reward for r in results], [r.stage.name.lower() for r in results])
+    period = scenario.control.policy_period
+    results = [run_episode(loop, seed + i, max_steps * period, settle=SETTLE) for i in range(episodes)]
+    completion_steps = [r.completion_time / period for r in results if r.completion_time is not None]
+    peaks = [r.peak_contact_force for r in results]
+    return {
+        **summarise([r.normalized_reward for r in results], [r.stage.name.lower() for r in results]),
+        "peak_contact_force_median": float(np.median(peaks)),
+        "peak_contact_force_max": float(np.max(peaks)),
+        "saturation_share": float(np.mean([r.saturation_share for r in results])),
+        "completion_steps_mean": float(np.mean(completion_steps)) if completion_steps else None,
+    }

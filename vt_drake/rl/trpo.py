@@ -1,112 +1,205 @@
 """TRPO on the frozen representation (spec.md section 5), with sb3-contrib's maintained TRPO.
 
-The policy is sb3's MlpPolicy (2 hidden layers) on the 128-d features of
-``PegInsertionEnv(checkpoint=...)``, Gaussian and stochastic while training,
-in the normalised action space of ``normalised_actions``. Training runs on
-``envs`` environments (worker processes when more than one). After every
-``eval_every`` training episodes, ``eval_trials`` stochastic episodes are run
-on a separate env: normalised reward (mean, std) and the share of each outcome
-go to ``curve.csv`` (and ``curve.png`` at the end), and the policy is saved,
-both as sb3's ``trpo.zip`` and as ``policy.pt`` (representation + actor, what
-``TorchPolicy`` and ``vt-evaluate`` load). The paper's protocol is the
-``paper`` preset.
+The policy is sb3's MlpPolicy (2 hidden layers) on an observation of
+``policies.observation`` (the representation's z by default; z beside proprio;
+or the privileged state, the oracle), Gaussian and stochastic while training,
+in the normalised action space of ``normalised_actions``, optionally behind
+sb3's ``VecNormalize`` (observation and reward normalisation, RL-zoo style).
+Training runs on ``envs`` environments (worker processes when more than one),
+on the scenario with ``height_gain`` as its reward shaping (the resolved
+training scenario is saved as ``scenario.yaml``).
+
+Every ``eval_every`` training episodes, ``eval_trials`` stochastic episodes of
+the exported policy (``policy.pt``, exactly what ``TorchPolicy`` runs) are
+evaluated on the evaluation scenario (``scenario`` as given: the paper's reward
+unless it says otherwise), stopping at completion with the remaining steps
+counted at the completion reward (the paper's normalised reward); a row of
+``curve.csv`` each. The run is resumable: every evaluation also saves the sb3
+model, the normaliser and ``progress.json``; rerunning the same config
+continues where it stopped, and ``max_minutes`` ends a stage cleanly.
 """
 
 import dataclasses
 import json
-import sys
+import time
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from vt_drake.policies.torch_policy import PolicyNetwork, save_policy
-from vt_drake.reporting import pyplot, write_csv
+from vt_drake.reporting import pyplot, read_csv, write_csv
 from vt_drake.rl.env import PegInsertionEnv, make_vector_env, normalised_actions
-from vt_drake.rl.evaluation import run_episodes
+from vt_drake.rl.evaluation import evaluate_network
+from vt_drake.scenario import dump_scenario, load_scenario, validate
 
 
 @dataclasses.dataclass
 class TrpoConfig:
-    scenario: str = "square"
-    representation: str = "logs/representation/full-quick/last.pt"
+    scenario: str = "square"  # name or path; the evaluation scenario, and the training one but height_gain
+    representation: str | None = "logs/representation/full-quick/last.pt"  # None for observation "state"
+    observation: str = "representation"  # policies.observation.OBSERVATIONS
     out: str = "logs/policy"
     episodes: int = 1200  # training episodes
-    max_steps: int = 500  # policy steps per episode
+    max_steps: int = 500  # policy steps per training (and periodic evaluation) episode
+    end_at_completion: bool = False  # training episodes end at completion, valued as staying (rl.env)
+    height_gain: float | None = None  # training reward's reward.height_gain (1/m); None: the scenario's
     eval_every: int = 10  # training episodes between evaluations
     eval_trials: int = 10
     n_steps: int = 2048  # environment steps per TRPO update (per env)
+    batch_size: int = 128  # critic minibatch
+    learning_rate: float = 1e-3  # critic
+    n_critic_updates: int = 10
+    gae_lambda: float = 0.95
+    gamma: float = 0.99
+    target_kl: float = 0.01
+    log_std_init: float = 0.0  # of the normalised action: 0 is a std of max_action
+    normalize: bool = False  # VecNormalize observations and rewards
     hidden: int = 64
     envs: int = 1  # training environments; more than one run in worker processes, a core each
     seed: int = 0
 
 
 TRPO_PRESETS = {
+    # The paper's budget at sb3-contrib's defaults: 1200 episodes of 500 steps, the paper's reward.
     "paper": TrpoConfig(),
-    # Fits a session on this 2-core machine: 40 episodes of 100 steps.
+    # The shipped policies' settings (docs/policy.md): the paper's 1200 episodes, of 100 steps, RL-zoo
+    # style hyperparameters, the height-shaped alignment reward; evaluated every 50 episodes.
+    "zoo": TrpoConfig(
+        max_steps=100,
+        height_gain=10.0,
+        eval_every=50,
+        n_steps=1024,
+        n_critic_updates=20,
+        log_std_init=-0.5,
+        normalize=True,
+        envs=2,
+    ),
+    # Fits a test: 40 episodes of 100 steps.
     "small": TrpoConfig(episodes=40, max_steps=100, eval_every=10, eval_trials=3, n_steps=512),
 }
 
 
-def train_policy(config: TrpoConfig, progress: bool = True) -> list[dict]:
+def _training_scenario(config: TrpoConfig, out: Path) -> str:
+    """The training scenario's file (out/scenario.yaml): ``config.scenario`` with its reward shaping."""
+    scenario = load_scenario(config.scenario)
+    if config.height_gain is not None:
+        reward = dataclasses.replace(scenario.reward, height_gain=config.height_gain)
+        scenario = validate(dataclasses.replace(scenario, reward=reward))
+    path = out / "scenario.yaml"
+    path.write_text(dump_scenario(scenario))
+    return str(path)
+
+
+def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float | None = None) -> list[dict]:
+    """Trains (or resumes) the policy; returns the evaluation curve so far. With ``max_minutes`` it stops
+    after the first evaluation past that wall time (a stage); the rerun continues."""
     from sb3_contrib import TRPO
     from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+    from tqdm import tqdm
 
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "config.json").write_text(json.dumps(dataclasses.asdict(config), indent=1))
-    env_args = {"scenario": config.scenario, "checkpoint": config.representation, "max_steps": config.max_steps}
+    wanted = json.loads(json.dumps(dataclasses.asdict(config)))
+    saved = out / "config.json"
+    if saved.exists() and json.loads(saved.read_text()) != wanted:
+        changed = sorted(k for k, v in json.loads(saved.read_text()).items() if wanted.get(k) != v)
+        raise ValueError(f"{out}: holds a policy run with other settings ({', '.join(changed)}); use another --out")
+    saved.write_text(json.dumps(wanted, indent=1))
+    state = out / "progress.json"
+    done = json.loads(state.read_text()) if state.exists() else {"episodes": 0, "seconds": 0.0}
+    if done["episodes"] >= config.episodes:
+        return read_csv(out / "curve.csv") if (out / "curve.csv").exists() else []
+    env_args = {
+        "scenario": _training_scenario(config, out),
+        "checkpoint": config.representation,
+        "max_steps": config.max_steps,
+        "observation": config.observation,
+        "end_at_completion": config.end_at_completion,
+        "gamma": config.gamma,
+    }
     if config.envs > 1:
         env = make_vector_env(config.envs, normalised=True, **env_args)
-        env.seed(config.seed)
-    else:
-        env = normalised_actions(PegInsertionEnv(**env_args))
-        env.reset(seed=config.seed)
-    evaluation_env = normalised_actions(PegInsertionEnv(**env_args))
-    max_action = evaluation_env.unwrapped.scenario.control.max_action
-    model = TRPO(
-        "MlpPolicy",
-        env,
-        n_steps=config.n_steps,
-        batch_size=min(128, config.n_steps * config.envs),
-        seed=config.seed,
-        policy_kwargs={"net_arch": [config.hidden, config.hidden]},
-        verbose=0,
+    else:  # the env runs here, on one core (as each worker does): torch's own threads would fight over it
+        torch.set_num_threads(1)
+        env = DummyVecEnv([lambda: normalised_actions(PegInsertionEnv(**env_args))])
+    env.seed(config.seed + done["episodes"])
+    evaluation_env = PegInsertionEnv(
+        **{**env_args, "scenario": config.scenario, "end_at_completion": True}, render_mode=None
     )
-    curve = []
+    max_action = evaluation_env.scenario.control.max_action
+    resumed = (out / "trpo.zip").exists() and done["episodes"] > 0
+    if config.normalize:
+        if resumed:
+            env = VecNormalize.load(str(out / "vecnormalize.pkl"), env)
+        else:
+            env = VecNormalize(env, norm_obs=True, norm_reward=True, gamma=config.gamma)
+    hyperparameters = {
+        "n_steps": config.n_steps,
+        "batch_size": min(config.batch_size, config.n_steps * config.envs),
+        "learning_rate": config.learning_rate,
+        "n_critic_updates": config.n_critic_updates,
+        "gae_lambda": config.gae_lambda,
+        "gamma": config.gamma,
+        "target_kl": config.target_kl,
+    }
+    if resumed:
+        model = TRPO.load(out / "trpo.zip", env=env, **hyperparameters)
+    else:
+        model = TRPO(
+            "MlpPolicy",
+            env,
+            seed=config.seed,
+            policy_kwargs={"net_arch": [config.hidden, config.hidden], "log_std_init": config.log_std_init},
+            verbose=0,
+            **hyperparameters,
+        )
+    curve = read_csv(out / "curve.csv") if resumed and (out / "curve.csv").exists() else []
+    began, seconds_before = time.perf_counter(), done["seconds"]
 
-    def save():
+    def network():
+        return PolicyNetwork.from_sb3(model.policy, max_action, env if config.normalize else None)
+
+    def save(episodes):
         model.save(out / "trpo.zip")
-        save_policy(out / "policy.pt", config.representation, PolicyNetwork.from_sb3(model.policy, max_action))
+        if config.normalize:
+            env.save(str(out / "vecnormalize.pkl"))
+        save_policy(out / "policy.pt", config.representation, network(), config.observation)
+        if curve:
+            write_csv(out / "curve.csv", curve)
+        seconds = seconds_before + time.perf_counter() - began
+        state.write_text(json.dumps({"episodes": episodes, "seconds": seconds}))
+
+    bar = tqdm(total=config.episodes, initial=done["episodes"], unit="episode", disable=not progress)
 
     class Evaluate(BaseCallback):
         def __init__(self):
             super().__init__()
-            self.episodes, self.next_evaluation = 0, config.eval_every
+            self.episodes = done["episodes"]
+            self.next_evaluation = (self.episodes // config.eval_every + 1) * config.eval_every
 
         def _on_step(self) -> bool:
-            self.episodes += int(sum(self.locals["dones"]))
-            if self.episodes >= self.next_evaluation:
+            finished = int(sum(self.locals["dones"]))
+            self.episodes += finished
+            bar.update(finished)
+            if self.episodes >= self.next_evaluation or self.episodes >= config.episodes:
                 self.next_evaluation += config.eval_every
                 seed = 10**6 + self.episodes * config.eval_trials
                 row = {
                     "episodes": self.episodes,
-                    **run_episodes(self.model, evaluation_env, config.eval_trials, seed, False),
+                    **evaluate_network(network(), evaluation_env, config.eval_trials, seed, False),
                 }
                 curve.append(row)
-                save()
-                if progress:
-                    sys.stderr.write(
-                        f"\r  episodes {self.episodes}/{config.episodes}  eval reward "
-                        f"{row['normalized_reward_mean']:.3f} ± {row['normalized_reward_std']:.3f}  "
-                        f"completed {row['completed']:.0%}   "
-                    )
+                save(self.episodes)
+                bar.set_postfix(reward=f"{row['normalized_reward_mean']:.3f}", completed=f"{row['completed']:.0%}")
+                if max_minutes is not None and time.perf_counter() - began > 60 * max_minutes:
+                    return False
             return self.episodes < config.episodes
 
-    model.learn(total_timesteps=config.episodes * config.max_steps, callback=Evaluate())
-    save()
+    model.learn(total_timesteps=10**9, callback=Evaluate(), reset_num_timesteps=not resumed)
+    bar.close()
     env.close()
-    if progress:
-        sys.stderr.write("\n")
     _write_curve(out, curve)
     return curve
 

@@ -24,12 +24,14 @@ def staged_reward(s, hole_depth: float, config: RewardConfig) -> float:
     With d = |s_xy|, target (0, 0, −h_d):
       completion  ``config.completion`` (10)       if d ≤ ε₁, s_z < 0, h_d − |s_z| ≤ ε₂
       insertion   4 − 2 s_z / (h_d − ε₂)  ∈ [4, 6) if d ≤ ε₁, s_z < 0
-      alignment   2 − c_a d               ∈ [2 − c_a ε₁, 2]  if d ≤ ε₁ (above the rim)
+      alignment   2 − c_a d − tanh(c_h max(s_z, 0))        if d ≤ ε₁ (above the rim)
       reaching    c_r − (c_r/2)(tanh(λ|s|) + tanh(λ d))  ∈ (0, c_r]  otherwise
     The paper's terms, with "inside the hole" (d ≤ ε₁) added to insertion and
     completion so that a tip beside the box is never rewarded as inserted.
     Defaults (c_r=1, c_a=50/m, ε₁=1 cm, λ=10/m, ε₂=3 mm) keep every stage's
     range above the one before: (0,1] < [1.5,2] < [4,6) < 10.
+    c_h = ``config.height_gain`` is 0 in the paper (alignment flat in height, in
+    [1.5, 2]); > 0 makes descending while aligned pay (a documented shaping).
     """
     s = np.asarray(s, dtype=float)
     d = float(np.hypot(s[0], s[1]))
@@ -38,9 +40,23 @@ def staged_reward(s, hole_depth: float, config: RewardConfig) -> float:
             return config.completion
         return 4.0 - 2.0 * s[2] / (hole_depth - config.eps_bottom)
     if d <= config.eps_align:
-        return 2.0 - config.c_a * d
+        return 2.0 - config.c_a * d - np.tanh(config.height_gain * max(s[2], 0.0))
     lam, c_r = config.lam, config.c_r
     return c_r - c_r / 2 * (np.tanh(lam * np.linalg.norm(s)) + np.tanh(lam * d))
+
+
+def normalized_return(reward_sum: float, steps: int, horizon: int, completed: bool, completion: float) -> float:
+    """The paper's normalised episode reward: Σ reward / the highest attainable sum over the horizon.
+
+    An episode of ``horizon`` policy steps can earn at most ``horizon · completion``.
+    An episode stopped at its completion after ``steps`` < ``horizon`` steps is
+    counted as staying completed: each step it did not run earns ``completion``
+    (the paper's convention for post-completion steps).
+    """
+    if horizon <= 0:
+        raise ValueError(f"normalized_return: horizon {horizon} must be positive")
+    remaining = max(horizon - steps, 0) if completed else 0
+    return (reward_sum + remaining * completion) / (horizon * completion)
 
 
 def stage_of(s, touching: bool, hole_depth: float, config: RewardConfig) -> Stage:

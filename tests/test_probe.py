@@ -1,0 +1,46 @@
+"""Representation probes: the fits recover known maps; the targets line up with the cache's samples."""
+
+import numpy as np
+
+from vt_drake.learning.probe import logistic, mlp, ridge, tip_in_hole
+
+
+def test_ridge_and_mlp_recover_a_map_and_beat_the_mean():
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(600, 10))
+    weights = rng.normal(size=(10, 3))
+    y = x @ weights + 0.01 * rng.normal(size=(600, 3))
+    train, val, test = slice(0, 400), slice(400, 500), slice(500, 600)
+    predicted, strength = ridge(x[train], y[train], x[val], y[val], x[test])
+    assert strength <= 1e-2  # little noise: the val split picks weak regularisation
+    assert np.sqrt(np.mean((predicted - y[test]) ** 2)) < 0.05
+    curved = np.tanh(x[:, :3])  # nonlinear: an MLP does better than the mean
+    nonlinear = mlp(x[train], curved[train], x[val], curved[val], x[test])
+    assert np.mean((nonlinear - curved[test]) ** 2) < 0.3 * np.mean((curved[train].mean(0) - curved[test]) ** 2)
+    # Pure noise targets: neither probe beats the train mean by much (the fits do not invent a signal).
+    noise = rng.normal(size=(600, 3))
+    predicted, _ = ridge(x[train], noise[train], x[val], noise[val], x[test])
+    assert np.mean((predicted - noise[test]) ** 2) > 0.9 * np.mean(noise[test] ** 2)
+
+
+def test_logistic_separates_a_linear_boundary():
+    rng = np.random.default_rng(1)
+    x = rng.normal(size=(500, 4))
+    y = x[:, 0] + 0.5 * x[:, 1] > 0
+    probability = logistic(x[:400], y[:400], x[400:])
+    assert np.mean((probability > 0.5) == y[400:]) > 0.95
+
+
+def test_tip_in_hole_follows_the_cache_order(collection):
+    from vt_drake.dataset.collect import read_manifest
+    from vt_drake.dataset.training import build_cache
+    from vt_drake.recording.reader import open_log
+
+    cache = build_cache(collection)
+    episode, step = np.load(cache / "episode.npy"), np.load(cache / "step.npy")
+    target = tip_in_hole(collection)
+    assert target.shape == (len(episode), 3)
+    row = max(read_manifest(collection), key=lambda r: r["episode"])  # the last episode: offsets add up
+    logged = open_log(collection / row["file"]).load_episode(0)["peg_in_hole"][:, :3]
+    mine = episode == row["episode"]
+    np.testing.assert_array_equal(target[mine], logged[step[mine]])

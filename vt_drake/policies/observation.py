@@ -1,0 +1,64 @@
+"""What a learned policy observes: one definition shared by training (``rl.env``) and deployment (``TorchPolicy``).
+
+Kinds (``OBSERVATIONS``), each a float32 vector computed from station outputs:
+
+| kind                    | size     | contents                                                          |
+|-------------------------|----------|-------------------------------------------------------------------|
+| representation          | z_dim    | the frozen encoder's z of (camera.rgb, ft.window, ee pose, ee velocity) |
+| representation_proprio  | z_dim+13 | z, then proprio: p_WE (m), quaternion R_WE (wxyz), v_WE (m/s), ω_WE (rad/s) |
+| state                   | 12       | privileged: p_HE (m, hole H), v_HE (m/s, in H), newest F/T sample (N, N·m, S) |
+
+``state`` is the oracle: it reads the plant's ground truth of where the hole
+is (``task.peg_in_hole``), which no sensor gives; it needs no rendering and
+no representation. A representation whose modalities exclude vision is given
+a black image instead of a render (the encoder zeroes the image code anyway).
+"""
+
+import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.math import RotationMatrix
+
+OBSERVATIONS = ("representation", "representation_proprio", "state")
+STATE_SIZE = 12
+BLACK = np.zeros((128, 128, 3), dtype=np.uint8)
+
+
+def observation_ports(kind: str, encoder=None) -> tuple[str, ...]:
+    """The station outputs ``observe`` reads for ``kind``."""
+    if kind not in OBSERVATIONS:
+        raise ValueError(f"observation {kind!r}: expected one of {OBSERVATIONS}")
+    if kind == "state":
+        return ("task.peg_in_hole", "robot.ee_pose", "robot.ee_velocity", "ft.window")
+    if encoder is None:
+        raise ValueError(f"observation {kind!r} needs a representation checkpoint")
+    vision = ("camera.rgb",) if encoder.use_vision else ()
+    return (*vision, "ft.window", "robot.ee_pose", "robot.ee_velocity")
+
+
+def observation_size(kind: str, encoder=None) -> int:
+    observation_ports(kind, encoder)  # checks kind and encoder
+    if kind == "state":
+        return STATE_SIZE
+    return encoder.config.z_dim + (13 if kind == "representation_proprio" else 0)
+
+
+def state_vector(peg_in_hole, ee_pose, ee_velocity, ft_window) -> np.ndarray:
+    """[p_HE, v_HE, newest F/T sample] (12): v_HE = R_HE R_WEᵀ v_WE."""
+    R_HE = RotationMatrix(Quaternion(np.asarray(peg_in_hole[3:7], dtype=float)))
+    R_WE = RotationMatrix(Quaternion(np.asarray(ee_pose[3:7], dtype=float)))
+    v_HE = (R_HE @ R_WE.inverse()).multiply(np.asarray(ee_velocity[:3], dtype=float))
+    newest = np.asarray(ft_window, dtype=float).reshape(-1, 6)[-1]
+    return np.concatenate([peg_in_hole[:3], v_HE, newest]).astype(np.float32)
+
+
+def observe(kind: str, values: dict, encoder=None) -> np.ndarray:
+    """The observation of ``kind`` from station output values by port name (``observation_ports``)."""
+    if kind == "state":
+        return state_vector(*(values[name] for name in observation_ports("state")))
+    observation_ports(kind, encoder)
+    rgb = values["camera.rgb"] if encoder.use_vision else BLACK
+    z = encoder.encode_observation(rgb, values["ft.window"], values["robot.ee_pose"], values["robot.ee_velocity"])
+    if kind == "representation":
+        return z
+    proprio = np.concatenate([values["robot.ee_pose"], values["robot.ee_velocity"]]).astype(np.float32)
+    return np.concatenate([z, proprio])
