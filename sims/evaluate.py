@@ -30,7 +30,7 @@ def main(argv=None):
     args = parser.parse_args(argv)
     policy = LEARNED if args.policy == "learned" else Path(args.policy)
     result = evaluate_checkpoint(
-        policy, load_scenario(args.scenario), args.episodes, args.seed, args.max_steps, args.stochastic
+        policy, load_scenario(args.scenario), args.episodes, args.seed, args.max_steps, args.stochastic, progress=True
     )
     print(
         f"normalised reward {result['normalized_reward_mean']:.3f} ± {result['normalized_reward_std']:.3f}; "

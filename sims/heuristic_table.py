@@ -16,9 +16,11 @@ import argparse
 import dataclasses
 import json
 import time
+from concurrent.futures import as_completed
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from vt_drake.closed_loop import build_closed_loop, run_episode
 from vt_drake.geometry import SHAPES
@@ -103,13 +105,16 @@ def main(argv=None):
     seeds = list(range(args.episodes))
     start = time.perf_counter()
     with process_pool(args.workers) as pool:
-        futures = [
+        futures = {  # future: the number of episodes it runs
             pool.submit(
                 _run_shape, shape, seeds[i :: args.workers], args.clearance, args.policy, args.belief_error, args.settle
-            )
+            ): len(seeds[i :: args.workers])
             for shape in args.shapes
             for i in range(args.workers)
-        ]
+        }
+        with tqdm(total=len(args.shapes) * args.episodes, unit="episode") as bar:
+            for future in as_completed(futures):
+                bar.update(futures[future])
         rows = [row for future in futures for row in future.result()]
     text = table(rows, args.shapes)
     print(

@@ -13,12 +13,12 @@ never appears in the manifest.
 import dataclasses
 import json
 import os
-import sys
 import time
 from concurrent.futures import FIRST_COMPLETED, wait
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from vt_drake.geometry import SHAPES
 from vt_drake.workers import process_pool
@@ -94,11 +94,6 @@ def read_manifest(folder) -> list[dict]:
     return rows
 
 
-def _progress(done, total_text, states, rate, eta):
-    sys.stderr.write(f"\r  episodes {done}{total_text}  states {states}  {rate:6.1f} states/s  ETA {eta}   ")
-    sys.stderr.flush()
-
-
 def collect(
     folder,
     episodes: int | None = None,
@@ -128,8 +123,13 @@ def collect(
     def enough(rows_count, state_count):
         return rows_count >= episodes if episodes is not None else state_count >= states
 
-    start, new_states = time.perf_counter(), 0
-    with process_pool(workers) as pool, open(folder / MANIFEST, "a") as manifest:
+    bar = tqdm(
+        total=episodes if episodes is not None else states,
+        initial=len(rows) if episodes is not None else total,
+        unit="episode" if episodes is not None else "state",
+        disable=not progress,
+    )
+    with bar, process_pool(workers) as pool, open(folder / MANIFEST, "a") as manifest:
         pending = set()
         while True:
             while (
@@ -147,17 +147,6 @@ def collect(
                 os.fsync(manifest.fileno())
                 rows.append(row)
                 total += row["steps"]
-                new_states += row["steps"]
-            if progress:
-                elapsed = time.perf_counter() - start
-                rate = new_states / elapsed
-                goal = f"/{episodes}" if episodes is not None else ""
-                if states is not None:
-                    left = max(states - total, 0) / rate if rate else 0.0
-                else:  # episodes still to finish at the mean pace of this run
-                    finished_here = len(rows) - len(done)
-                    left = (episodes - len(rows)) * elapsed / finished_here if finished_here else 0.0
-                _progress(len(rows), goal, total, rate, f"{left:.0f} s" if left < 120 else f"{left / 60:.1f} min")
-    if progress:
-        sys.stderr.write("\n")
+                bar.update(1 if episodes is not None else row["steps"])
+                bar.set_postfix(episodes=len(rows), states=total, refresh=False)
     return rows

@@ -9,13 +9,13 @@ after every epoch, so a rerun resumes; curves to CSV and PNG.
 
 import dataclasses
 import json
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
 from torch.nn import functional as F
+from tqdm import tqdm
 
 from vt_drake.learning.model import ModelConfig, MultimodalModel
 from vt_drake.reporting import pyplot, write_csv
@@ -186,8 +186,16 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
     for epoch in range(start_epoch, config.epochs):
         seed_epoch(loaders["train"], epoch, config.seed)
         began, seen, running = time.perf_counter(), 0, []
+        batches = len(loaders["train"]) if not config.max_batches else min(config.max_batches, len(loaders["train"]))
+        bar = tqdm(
+            total=batches,
+            desc=f"epoch {epoch + 1}/{config.epochs}",
+            unit="sample",
+            unit_scale=config.batch_size,
+            disable=not progress,
+        )
         for i, batch in enumerate(loaders["train"]):
-            if config.max_batches and i >= config.max_batches:
+            if i >= batches:
                 break
             batch = {k: v.to(device) for k, v in batch.items()}
             total, parts = losses(
@@ -198,13 +206,16 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
             optimizer.step()
             seen += len(batch["image"])
             running.append({"loss": total.item(), **parts})
-            if progress:
-                mean = {k: np.mean([r[k] for r in running]) for k in running[0]}
-                sys.stderr.write(
-                    f"\r  epoch {epoch + 1}/{config.epochs}  batch {i + 1}  loss {mean['loss']:.3f} "
-                    f"(flow {mean['flow']:.3f} contact {mean['contact']:.3f} align {mean['alignment']:.3f})  "
-                    f"{seen / (time.perf_counter() - began):.0f} samples/s   "
-                )
+            mean = {k: np.mean([r[k] for r in running[-50:]]) for k in running[0]}
+            bar.set_postfix(
+                loss=f"{mean['loss']:.3f}",
+                flow=f"{mean['flow']:.3f}",
+                contact=f"{mean['contact']:.3f}",
+                align=f"{mean['alignment']:.3f}",
+                refresh=False,
+            )
+            bar.update()
+        bar.close()
         metrics = evaluate(model, loaders["val"], device)
         train_means = {f"train_{k}": float(np.mean([r[k] for r in running])) for k in running[0]}
         history.append(
@@ -226,8 +237,6 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
                 "config": json.dumps(dataclasses.asdict(config)),
             },
         )
-        if progress:
-            sys.stderr.write("\n")
     result = {"val": evaluate(model, loaders["val"], device), "test": evaluate(model, loaders["test"], device)}
     for kind in NEGATIVES:  # alignment against either kind of negative, on the same samples
         for split in ("val", "test"):

@@ -131,6 +131,7 @@ def run_ablation(config: AblationConfig, progress: bool = True, max_minutes: flo
                 config.evaluation_seed,
                 config.evaluation_max_steps,
                 stochastic=False,
+                progress=progress,
             )
             evaluation_file.write_text(json.dumps(result, indent=1))
         result = json.loads(evaluation_file.read_text())

@@ -12,6 +12,7 @@ reward (``task_reward.normalized_return``, the paper's convention).
 
 import numpy as np
 import torch
+from tqdm import tqdm
 
 from vt_drake.systems.task_reward import Stage
 
@@ -47,7 +48,9 @@ def evaluate_network(network, env, episodes: int, seed: int, deterministic: bool
     return summarise(rewards, stages)
 
 
-def evaluate_checkpoint(checkpoint, scenario, episodes: int, seed: int, max_steps: int, stochastic: bool) -> dict:
+def evaluate_checkpoint(
+    checkpoint, scenario, episodes: int, seed: int, max_steps: int, stochastic: bool, progress: bool = False
+) -> dict:
     """``summarise`` over episodes seed, seed+1, ... of a ``policy.pt`` in the closed loop, with the
     median and largest peak contact force (N, including 1 s after each completion: the landing counts), the
     mean saturated share and the mean policy steps to completion (over the completed episodes; None: none)."""
@@ -56,7 +59,8 @@ def evaluate_checkpoint(checkpoint, scenario, episodes: int, seed: int, max_step
 
     loop = build_closed_loop(scenario, make_torch_policy(checkpoint, scenario, stochastic))
     period = scenario.control.policy_period
-    results = [run_episode(loop, seed + i, max_steps * period, settle=SETTLE) for i in range(episodes)]
+    bar = tqdm(range(episodes), unit="episode", desc="evaluation", disable=not progress)
+    results = [run_episode(loop, seed + i, max_steps * period, settle=SETTLE) for i in bar]
     completion_steps = [r.completion_time / period for r in results if r.completion_time is not None]
     peaks = [r.peak_contact_force for r in results]
     return {
