@@ -30,6 +30,13 @@ def main(argv=None):
     parser.add_argument("--evaluation-episodes", type=int)
     parser.add_argument("--envs", type=int, help="TRPO training environments (worker processes)")
     parser.add_argument("--max-minutes", type=float, help="end this stage once a policy stage has run that long")
+    parser.add_argument(
+        "--representation",
+        action="append",
+        default=[],
+        metavar="ROW=CHECKPOINT",
+        help="use this trained representation for a row instead of training one (repeatable)",
+    )
     args = parser.parse_args(argv)
     preset = ABLATION_PRESETS[args.preset]
     policy_changes = {
@@ -47,6 +54,7 @@ def main(argv=None):
         ),
         policy=dataclasses.replace(preset.policy, **policy_changes),
         evaluation_episodes=args.evaluation_episodes or preset.evaluation_episodes,
+        representations=dict(item.split("=", 1) for item in args.representation),
     )
     began = time.perf_counter()
     rows = run_ablation(config, max_minutes=args.max_minutes)

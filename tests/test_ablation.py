@@ -1,6 +1,7 @@
 """The ablation runner end to end on a tiny budget: table, figures, masked models, resumption."""
 
 import dataclasses
+import json
 
 import pytest
 
@@ -38,6 +39,18 @@ def test_ablation_trains_evaluates_and_resumes(collection, tmp_path):
     assert all(p.stat().st_mtime_ns == t for p, t in done.items())
     with pytest.raises(ValueError, match="evaluation_episodes"):  # never mixes budgets in one table
         run_ablation(dataclasses.replace(config, evaluation_episodes=3), progress=False)
+    # A row may take a representation trained elsewhere: only its policy is trained.
+    given = str(tmp_path / "no_vision" / "representation" / "last.pt")
+    reuse = dataclasses.replace(
+        config, out=str(tmp_path / "reuse"), modalities=["no_vision"], representations={"no_vision": given}
+    )
+    assert len(run_ablation(reuse, progress=False)) == 1
+    assert not (tmp_path / "reuse" / "no_vision" / "representation").exists()
+    policy_config = json.loads((tmp_path / "reuse" / "no_vision" / "policy" / "config.json").read_text())
+    assert policy_config["representation"] == given
+    wrong = dataclasses.replace(reuse, out=str(tmp_path / "bad"), modalities=["full"], representations={"full": given})
+    with pytest.raises(ValueError, match="is a 'no_vision' representation"):
+        run_ablation(wrong, progress=False)
 
 
 def read_csv_rows(path):

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from vt_drake.learning.model import PRESETS
-from vt_drake.learning.train import TRAIN_PRESETS, TrainConfig
+from vt_drake.learning.train import TRAIN_PRESETS, TrainConfig, load_checkpoint
 from vt_drake.reporting import pyplot, read_csv, write_csv
 from vt_drake.rl.trpo import TRPO_PRESETS, TrpoConfig, plot_reward_curve
 from vt_drake.systems.task_reward import Stage
@@ -52,6 +52,9 @@ class AblationConfig:
     evaluation_episodes: int = 50  # final evaluation: the mean action, seeds evaluation_seed + i
     evaluation_max_steps: int = 500  # the paper's episode length, whatever the training episodes' length
     evaluation_seed: int = 2 * 10**6
+    # Rows whose representation was trained elsewhere (row: checkpoint; its modalities must be the row's),
+    # e.g. the shipped Full one: they are not retrained.
+    representations: dict[str, str] = dataclasses.field(default_factory=dict)
 
 
 ABLATION_PRESETS = {
@@ -73,6 +76,12 @@ def _stage_configs(config: AblationConfig, modalities: str) -> tuple[TrainConfig
         return None, dataclasses.replace(
             config.policy, representation=None, observation=ORACLE, out=str(folder / "policy")
         )
+    if modalities in config.representations:
+        given = config.representations[modalities]
+        trained = load_checkpoint(given)[0].config.modalities
+        if trained != modalities:
+            raise ValueError(f"ablation representations[{modalities!r}]: {given} is a {trained!r} representation")
+        return None, dataclasses.replace(config.policy, representation=given, out=str(folder / "policy"))
     representation = dataclasses.replace(
         config.representation,
         collection=config.collection,
