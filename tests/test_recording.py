@@ -14,14 +14,15 @@ from vt_drake.closed_loop import build_closed_loop, run_episode
 from vt_drake.policies import make_constant_policy
 from vt_drake.recording.reader import LogError, RecoveredLogWarning, open_log
 from vt_drake.recording.recorder import McapSink
-from vt_drake.recording.topics import TOPICS, encode_json
+from vt_drake.recording.topics import PERTURBATION_TOPICS, TOPICS, encode_json
 from vt_drake.scenario import dump_scenario, load_scenario_string
 
 
 def test_topics_schemas_and_counts(recorded):
     log = open_log(recorded[0])
     topics = log.topics()
-    expected = [t for t in TOPICS if not t.optional]  # a heuristic policy has no features to record
+    # A heuristic policy has no features to record; perturbations that are off record nothing.
+    expected = [t for t in TOPICS if not t.optional and t.name not in PERTURBATION_TOPICS]
     assert set(topics) == {t.name for t in expected}
     assert {name: schema for name, (schema, _) in topics.items()} == {t.name: t.schema_name for t in expected}
     counts = {name: count for name, (_, count) in topics.items()}

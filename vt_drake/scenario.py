@@ -140,6 +140,52 @@ class RewardConfig:
 
 
 @dataclasses.dataclass
+class OcclusionConfig:
+    """Camera occlusion, applied to ``camera.rgb`` as the policy and the recorder see it.
+
+    Scheduled intervals [start, start + duration): periodic starts phase + k·period
+    (none when period is 0) and the listed ``times``; off when there are none."""
+
+    period: float = 0.0  # s; 0: not periodic
+    duration: float = 0.5  # s each occlusion lasts
+    phase: float = 0.0  # s, the first periodic start
+    times: list[float] = _field(default_factory=list)  # s, further starts
+    kind: str = "blank"  # "blank": the whole image black; "patch": a black square
+    patch_size: int = 48  # px, the patch's side
+    patch_center: list[float] = _field(default_factory=lambda: [64.0, 64.0])  # px (column, row)
+
+    @property
+    def enabled(self) -> bool:
+        return self.period > 0 or bool(self.times)
+
+
+@dataclasses.dataclass
+class PushConfig:
+    """Force pulses on a body of the arm or the peg (at its origin), scheduled like the occlusion;
+    off when ``force`` is 0 or nothing is scheduled."""
+
+    body: str = "peg"  # a plant body name
+    force: float = 0.0  # N
+    direction: list[float] = _field(default_factory=list)  # W; empty: horizontal, drawn per push (seeded)
+    duration: float = 0.2  # s
+    period: float = 0.0  # s; 0: not periodic
+    phase: float = 1.0  # s
+    times: list[float] = _field(default_factory=list)  # s
+
+    @property
+    def enabled(self) -> bool:
+        return self.force != 0 and (self.period > 0 or bool(self.times))
+
+
+@dataclasses.dataclass
+class PerturbationConfig:
+    """Perturbations of an episode (vt_drake/systems/perturbations.py); all off by default."""
+
+    occlusion: OcclusionConfig = _field(default_factory=OcclusionConfig)
+    push: PushConfig = _field(default_factory=PushConfig)
+
+
+@dataclasses.dataclass
 class TopicConfig:
     enabled: bool = True
     rate: float = 0.0  # Hz; 0 keeps the topic's default (vt_drake/recording/topics.py)
@@ -202,6 +248,7 @@ class Scenario:
     reward: RewardConfig = _field(default_factory=RewardConfig)
     heuristic: HeuristicConfig = _field(default_factory=HeuristicConfig)
     recording: RecordingConfig = _field(default_factory=RecordingConfig)
+    perturbations: PerturbationConfig = _field(default_factory=PerturbationConfig)
 
 
 SCENARIO_DIR = resources.files("vt_drake") / "scenarios"
@@ -261,6 +308,14 @@ def validate(scenario: Scenario, source: str = "<scenario>") -> Scenario:
         problems.append("control.max_lead and control.max_position_error must be positive")
     if scenario.ft.window < 1 or scenario.ft.period <= 0:
         problems.append("ft.window must be >= 1 and ft.period > 0")
+    occlusion, push = scenario.perturbations.occlusion, scenario.perturbations.push
+    if occlusion.kind not in ("blank", "patch"):
+        problems.append(f"perturbations.occlusion.kind: {occlusion.kind!r} is not 'blank' or 'patch'")
+    for name, schedule in (("occlusion", occlusion), ("push", push)):
+        if schedule.duration <= 0 or schedule.period < 0 or (schedule.period and schedule.duration >= schedule.period):
+            problems.append(f"perturbations.{name}: need duration > 0, period >= 0 and duration < period")
+    if len(push.direction) not in (0, 3):
+        problems.append("perturbations.push.direction: 3 values (W), or none for a random horizontal direction")
     if not 0 <= scenario.reward.height_gain <= scenario.reward.lam:
         problems.append("reward.height_gain must lie in [0, reward.lam] (beyond, alignment can pay less than reaching)")
     if scenario.peg.length <= scenario.box.hole_depth:

@@ -11,6 +11,7 @@ import dataclasses
 from pathlib import Path
 
 import numpy as np
+from pydrake.common import RandomDistribution
 from pydrake.geometry import (
     AddCompliantHydroelasticProperties,
     AddContactMaterial,
@@ -34,6 +35,7 @@ from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, Multibod
 from pydrake.multibody.tree import CalcSpatialInertia, FixedOffsetFrame, PlanarJoint, SpatialInertia
 from pydrake.solvers import Solve
 from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, RandomSource
 from pydrake.systems.sensors import RgbdSensor
 
 from vt_drake.geometry import PegHoleGeometry, convex_prism, make_peg_hole, square
@@ -42,6 +44,7 @@ from vt_drake.systems.cartesian_impedance import CartesianImpedance
 from vt_drake.systems.episode_statistics import EpisodeStatistics
 from vt_drake.systems.force_torque_sensor import ForceTorqueSensor
 from vt_drake.systems.operational_space_controller import OperationalSpaceController
+from vt_drake.systems.perturbations import CameraOcclusion, Push
 from vt_drake.systems.proprioception import Proprioception
 from vt_drake.systems.render_poses import RenderPoses
 from vt_drake.systems.rgb_image import RgbImage
@@ -81,6 +84,8 @@ STATION_PORTS = {
         "control.saturation_share",
         "plant.body_poses",
         "plant.contact_results",
+        "perturbation.occluded",
+        "perturbation.push_force",
     ],
 }
 
@@ -299,6 +304,34 @@ def add_camera(builder: DiagramBuilder, world: World, config):
     return camera, rgb
 
 
+def add_perturbations(builder, plant, rgb_port, scenario: Scenario):
+    """The enabled perturbations of ``scenario.perturbations`` (systems/perturbations.py).
+
+    Returns (the camera.rgb port as the policy sees it, the occluded flag, the push force in W); a
+    perturbation that is off adds only a constant zero output, so it costs nothing."""
+    config = scenario.perturbations
+    if config.occlusion.enabled:
+        camera = scenario.camera
+        occlusion = builder.AddNamedSystem("occlusion", CameraOcclusion(camera.width, camera.height, config.occlusion))
+        builder.Connect(rgb_port, occlusion.get_input_port())
+        rgb_port, occluded = occlusion.GetOutputPort("rgb_image"), occlusion.GetOutputPort("occluded")
+    else:
+        occluded = builder.AddNamedSystem("no_occlusion", ConstantVectorSource([0.0])).get_output_port()
+    if config.push.enabled:
+        if not plant.HasBodyNamed(config.push.body):
+            raise ValueError(f"perturbations.push.body {config.push.body!r}: no such body in the plant")
+        body = plant.GetBodyByName(config.push.body).index()
+        push = builder.AddNamedSystem("push", Push(body, config.push))
+        period = config.push.period if config.push.period > 0 else 1.0
+        noise = builder.AddNamedSystem("push_noise", RandomSource(RandomDistribution.kGaussian, 2, period))
+        builder.Connect(noise.get_output_port(), push.GetInputPort("noise"))
+        builder.Connect(push.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port())
+        push_force = push.GetOutputPort("force")
+    else:
+        push_force = builder.AddNamedSystem("no_push", ConstantVectorSource([0.0, 0.0, 0.0])).get_output_port()
+    return rgb_port, occluded, push_force
+
+
 def build_station(scenario: Scenario, meshcat=None):
     """Builds the station Diagram for ``scenario`` (see the module docstring).
 
@@ -398,13 +431,14 @@ def build_station(scenario: Scenario, meshcat=None):
     builder.Connect(osc.GetOutputPort("saturation"), statistics.GetInputPort("saturation"))
 
     camera, rgb = add_camera(builder, world, scenario.camera)
+    rgb_port, occluded, push_force = add_perturbations(builder, plant, rgb.get_output_port(), scenario)
 
     if meshcat is not None:
         MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
 
     builder.ExportInput(interpolator.GetInputPort("action"), "policy.action")
     exports = {
-        "camera.rgb": rgb.get_output_port(),
+        "camera.rgb": rgb_port,
         "camera.depth": camera.depth_image_32F_output_port(),
         "camera.label": camera.label_image_output_port(),
         "ft.wrench": ft.GetOutputPort("wrench"),
@@ -424,6 +458,8 @@ def build_station(scenario: Scenario, meshcat=None):
         "control.saturation_share": statistics.GetOutputPort("saturation_share"),
         "plant.body_poses": plant.get_body_poses_output_port(),
         "plant.contact_results": plant.get_contact_results_output_port(),
+        "perturbation.occluded": occluded,
+        "perturbation.push_force": push_force,
     }
     assert list(exports) == STATION_PORTS["outputs"]
     for name, port in exports.items():

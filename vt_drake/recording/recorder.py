@@ -14,6 +14,7 @@ from pydrake.systems.framework import LeafSystem, PortDataType
 from vt_drake.events import due_but_not_dispatched
 from vt_drake.recording.topics import (
     IMAGE_ENCODINGS,
+    PERTURBATION_TOPICS,
     PROTOBUF_CLASSES,
     TOPIC_BY_NAME,
     TOPICS,
@@ -44,6 +45,9 @@ def topic_rates(scenario: Scenario) -> dict[str, float]:
         override = scenario.recording.topics.get(topic.name)
         if override is not None and not override.enabled:
             continue
+        perturbation = PERTURBATION_TOPICS.get(topic.name)
+        if perturbation is not None and not getattr(scenario.perturbations, perturbation).enabled:
+            continue  # a perturbation that is off records nothing
         rates[topic.name] = override.rate if override is not None and override.rate > 0 else topic.rate
     if "/ft/wrench" in rates and (scenario.ft.period * rates["/ft/wrench"] > 1 + 1e-9):
         raise ValueError("recording.topics['/ft/wrench'].rate: above the F/T rate 1/ft.period")

@@ -161,7 +161,23 @@ TOPICS = (
         _object("Ground truth: the peg touches anything (plant contact results)", contact={"type": "boolean"}),
     ),
     Topic("/tf", ("plant.body_poses",), 20.0, "foxglove.FrameTransforms"),
+    # Recorded only while the scenario enables the perturbation (recorder.topic_rates).
+    Topic(
+        "/perturbation/occlusion",
+        ("perturbation.occluded",),
+        20.0,
+        "vt_drake.Occlusion",
+        _object("The camera image the policy sees is occluded (perturbations.occlusion)", occluded={"type": "boolean"}),
+    ),
+    Topic(
+        "/perturbation/push",
+        ("perturbation.push_force",),
+        200.0,
+        "vt_drake.Push",
+        _object("External force on the pushed body (perturbations.push), 0 between pushes", force=_vector(3, "N, W")),
+    ),
 )
+PERTURBATION_TOPICS = {"/perturbation/occlusion": "occlusion", "/perturbation/push": "push"}
 TOPIC_BY_NAME = {t.name: t for t in TOPICS}
 STAGE_NAMES = ("failed", "touched", "inserted", "completed")
 
@@ -252,6 +268,10 @@ def json_payload(topic: str, values) -> dict:
         return {"stage": stage, "name": STAGE_NAMES[stage]}
     if topic == "/task/contact":
         return {"contact": bool(values[0][0])}
+    if topic == "/perturbation/occlusion":
+        return {"occluded": bool(values[0][0])}
+    if topic == "/perturbation/push":
+        return {"force": values[0].tolist()}
     if topic == "/task/peg_in_hole":
         x = values[0]
         return {"position": x[:3].tolist(), "orientation": x[3:].tolist()}

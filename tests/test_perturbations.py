@@ -1,0 +1,146 @@
+"""Perturbations against closed forms: occlusion blanks exactly the scheduled frames; a push's impulse
+is F·duration on a free body; random directions repeat per seed; off costs nothing."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from pydrake.common import RandomDistribution, RandomGenerator
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.tree import SpatialInertia, UnitInertia
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import RandomSource
+from pydrake.systems.sensors import ImageRgb8U
+
+from vt_drake.scenario import OcclusionConfig, PushConfig, load_scenario, load_scenario_string
+from vt_drake.systems.perturbations import CameraOcclusion, Push, in_schedule
+
+
+def test_schedule_closed_form():
+    assert [in_schedule(t, 2.0, 0.5, 0.5, []) for t in (0.0, 0.49, 0.5, 0.99, 1.0, 2.5, 2.99, 3.0)] == [
+        False, False, True, True, False, True, True, False,
+    ]  # fmt: skip
+    assert in_schedule(7.1, 0.0, 0.0, 0.2, [7.0]) and not in_schedule(7.2, 0.0, 0.0, 0.2, [7.0])
+    assert not in_schedule(1.0, 0.0, 0.0, 0.5, [])  # nothing scheduled
+    assert not in_schedule(0.3, 0.5, 0.2, 0.1, []) and in_schedule(0.7, 0.5, 0.2, 0.1, [])  # rounding at the ends
+
+
+@pytest.mark.parametrize("kind", ["blank", "patch"])
+def test_occlusion_blanks_exactly_the_scheduled_frames(kind):
+    config = OcclusionConfig(period=2.0, duration=0.5, phase=0.25, kind=kind, patch_size=20, patch_center=[30, 40])
+    system = CameraOcclusion(128, 128, config)
+    context = system.CreateDefaultContext()
+    image = ImageRgb8U(128, 128)
+    image.mutable_data[:] = 200
+    system.get_input_port().FixValue(context, image)
+    for k in range(100):  # 20 Hz frames over 5 s
+        t = 0.05 * k
+        context.SetTime(t)
+        out = system.GetOutputPort("rgb_image").Eval(context).data
+        scheduled = 0.25 <= t % 2.0 < 0.75 and t >= 0.25
+        assert system.GetOutputPort("occluded").Eval(context)[0] == float(scheduled)
+        if not scheduled:
+            assert (out == 200).all()
+        elif kind == "blank":
+            assert (out == 0).all()
+        else:  # a 20 px square centred on column 30, row 40
+            assert (out[30:50, 20:40] == 0).all() and (out == 0).sum() == 20 * 20 * 3
+
+
+def free_body_with_push(config: PushConfig):
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlant(MultibodyPlantConfig(time_step=0.001), builder)
+    plant.mutable_gravity_field().set_gravity_vector([0, 0, 0])
+    body = plant.AddRigidBody("ball", SpatialInertia(2.0, np.zeros(3), UnitInertia.SolidSphere(0.1)))
+    plant.Finalize()
+    push = builder.AddSystem(Push(body.index(), config))
+    noise = builder.AddSystem(RandomSource(RandomDistribution.kGaussian, 2, config.period or 1.0))
+    builder.Connect(noise.get_output_port(), push.GetInputPort("noise"))
+    builder.Connect(push.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port())
+    diagram = builder.Build()
+    return diagram, plant, body, push
+
+
+def momentum_after(config, t_end, seed=0):
+    diagram, plant, body, push = free_body_with_push(config)
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    diagram.SetRandomContext(context, RandomGenerator(seed))
+    simulator.Initialize()
+    simulator.AdvanceTo(t_end)
+    plant_context = plant.GetMyContextFromRoot(context)
+    return 2.0 * body.EvalSpatialVelocityInWorld(plant_context).translational()
+
+
+# The plant steps every 1 ms and samples the applied force at each step's start; schedules start half
+# a step off the grid, so that a 0.2 s push covers exactly 200 steps: an impulse of F · 0.2 s.
+
+
+def test_a_push_gives_the_impulse_of_its_force():
+    config = PushConfig(body="ball", force=20.0, direction=[0, 3, 4], duration=0.2, period=1.0, phase=0.3005)
+    p = momentum_after(config, 0.9)  # one push of 0.2 s
+    np.testing.assert_allclose(p, 20.0 * 0.2 * np.array([0, 0.6, 0.8]), rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(momentum_after(config, 1.9), 2 * p, rtol=1e-9)  # two pushes
+
+
+def test_random_directions_are_horizontal_and_repeat_per_seed():
+    config = PushConfig(body="ball", force=10.0, duration=0.1, period=0.5, phase=0.1005)
+    first, again, other = (momentum_after(config, 0.3, seed) for seed in (1, 1, 2))
+    np.testing.assert_array_equal(first, again)
+    assert not np.allclose(first, other)
+    assert first[2] == 0 and np.linalg.norm(first) == pytest.approx(10.0 * 0.1, rel=1e-9)
+
+
+def test_bad_perturbations_are_named():
+    with pytest.raises(ValueError, match="perturbations.occlusion.kind"):
+        load_scenario_string("perturbations: {occlusion: {period: 2.0, kind: smoke}}")
+    with pytest.raises(ValueError, match="perturbations.push"):
+        load_scenario_string("perturbations: {push: {force: 20.0, period: 0.1, duration: 0.2}}")
+    with pytest.raises(ValueError, match=r"\['strength'\]"):
+        load_scenario_string("perturbations: {push: {strength: 20.0}}")
+
+
+def test_off_adds_nothing_but_zero_outputs():
+    from vt_drake.station import build_station
+
+    station = build_station(load_scenario("square"))
+    names = {station.diagram.GetSubsystemByName(n).get_name() for n in ("no_occlusion", "no_push")}
+    assert names == {"no_occlusion", "no_push"}
+    assert not station.diagram.HasSubsystemNamed("push") and not station.diagram.HasSubsystemNamed("occlusion")
+    scenario = load_scenario("square")
+    perturbed = dataclasses.replace(
+        scenario,
+        perturbations=dataclasses.replace(
+            scenario.perturbations, push=PushConfig(force=20.0, period=3.0), occlusion=OcclusionConfig(period=2.0)
+        ),
+    )
+    station = build_station(perturbed)
+    assert station.diagram.HasSubsystemNamed("push") and station.diagram.HasSubsystemNamed("occlusion")
+
+
+def test_a_perturbed_episode_records_its_perturbations(tmp_path):
+    from vt_drake.closed_loop import build_closed_loop, run_episode
+    from vt_drake.recording.reader import open_log
+    from vt_drake.recording.recorder import McapSink
+
+    scenario = load_scenario_string(
+        "perturbations:\n"
+        "  occlusion: {period: 0.4, duration: 0.1, phase: 0.1}\n"
+        "  push: {force: 20.0, direction: [1, 0, 0], period: 0.5, duration: 0.1, phase: 0.2}\n"
+    )
+    loop = build_closed_loop(scenario, "heuristic", record=True)
+    with McapSink(tmp_path / "perturbed.mcap", scenario) as sink:
+        run_episode(loop, 3, 0.5, stop_on_completion=False, sink=sink)
+    log = open_log(tmp_path / "perturbed.mcap")
+    assert log.scenario.perturbations == scenario.perturbations  # saved with the log
+    occluded = [(t / 1e9, m["occluded"]) for _, t, m in log.messages("/perturbation/occlusion")]
+    assert [round(t, 3) for t, o in occluded if o] == [0.1, 0.15, 0.5]  # 20 Hz frames in [0.1, 0.2), [0.5, ...)
+    pushes = [(t / 1e9, m["force"][0]) for _, t, m in log.messages("/perturbation/push")]
+    assert {round(t, 3) for t, f in pushes if f == 20.0} == {round(0.2 + 0.005 * k, 3) for k in range(20)}
+    assert all(f in (0.0, 20.0) for _, f in pushes)
+    plain = load_scenario("square")
+    loop = build_closed_loop(plain, "heuristic", record=True)
+    with McapSink(tmp_path / "plain.mcap", plain) as sink:
+        run_episode(loop, 3, 0.1, sink=sink)
+    assert not {"/perturbation/occlusion", "/perturbation/push"} & set(open_log(tmp_path / "plain.mcap").topics())
