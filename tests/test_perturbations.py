@@ -144,3 +144,21 @@ def test_a_perturbed_episode_records_its_perturbations(tmp_path):
     with McapSink(tmp_path / "plain.mcap", plain) as sink:
         run_episode(loop, 3, 0.1, sink=sink)
     assert not {"/perturbation/occlusion", "/perturbation/push"} & set(open_log(tmp_path / "plain.mcap").topics())
+
+
+def test_vt_evaluate_runs_the_same_seeds_perturbed(tmp_path):
+    import json
+
+    from sims.evaluate import main as evaluate
+    from vt_drake.rl.evaluation import perturbed
+
+    both = perturbed(load_scenario("square"), "all").perturbations
+    assert both.occlusion.enabled and both.push.enabled and both.push.body == "peg"
+    flags = ["--episodes", "1", "--max-steps", "60", "--perturb", "push", "--out", str(tmp_path)]
+    evaluate(["--policy", "heuristic", *flags])
+    result = json.loads((tmp_path / "heuristic.evaluation-mean-1-push.json").read_text())
+    assert set(result["perturbed"]) == {"push"}
+    for row in (result, result["perturbed"]["push"]):
+        assert sum(row[s] for s in ("completed", "inserted", "touched", "failed")) == pytest.approx(1)
+    with pytest.raises(ValueError, match="perturbation 'smoke'"):
+        perturbed(load_scenario("square"), "smoke")

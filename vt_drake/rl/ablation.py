@@ -98,7 +98,7 @@ def run_ablation(config: AblationConfig, progress: bool = True, max_minutes: flo
     """Trains and evaluates every ablation (resuming what is done); returns the table's rows. With
     ``max_minutes`` it stops (returning the rows finished so far) once a policy stage has run that long."""
     from vt_drake.learning.train import train
-    from vt_drake.rl.evaluation import evaluate_checkpoint
+    from vt_drake.rl.evaluation import evaluate_policy
     from vt_drake.rl.trpo import train_policy
     from vt_drake.scenario import load_scenario
 
@@ -133,7 +133,7 @@ def run_ablation(config: AblationConfig, progress: bool = True, max_minutes: flo
             curve = train_policy(policy, progress, max_minutes=left)
             if not curve or curve[-1]["episodes"] < policy.episodes:
                 break  # stopped by max_minutes: the rerun continues this stage
-            result = evaluate_checkpoint(
+            result = evaluate_policy(
                 Path(policy.out) / "policy.pt",
                 load_scenario(policy.scenario),
                 config.evaluation_episodes,

@@ -1,14 +1,16 @@
 """Evaluation of a policy over seeded episodes: the paper's normalised reward (mean, std), outcome shares,
 and what reaching them took.
 
-``evaluate_checkpoint`` runs a saved policy (``policy.pt``) as the ``TorchPolicy``
-system in the closed loop, the way it is deployed, and also reports the peak
+``evaluate_policy`` runs a saved policy (``policy.pt``, as the ``TorchPolicy``
+system) or the heuristic in the closed loop, the way it is deployed, and also reports the peak
 contact force on the peg (plant ground truth) and the share of saturated
 torque commands; ``evaluate_network`` runs the same network on a
 ``PegInsertionEnv`` (what training's periodic evaluation uses). Both stop an
 episode at its completion and count its remaining steps at the completion
 reward (``task_reward.normalized_return``, the paper's convention).
 """
+
+import dataclasses
 
 import numpy as np
 import torch
@@ -17,6 +19,24 @@ from tqdm import tqdm
 from vt_drake.systems.task_reward import Stage
 
 SETTLE = 1.0  # s simulated after a completion, so that the landing's contact force is measured
+# Named perturbations of ``vt-evaluate --perturb`` (scenario.perturbations YAML, merged into the scenario).
+PERTURBATIONS = {
+    "occlusion": "occlusion: {period: 2.0, duration: 0.5, phase: 1.0}",
+    "push": "push: {body: peg, force: 20.0, duration: 0.2, period: 3.0, phase: 1.5}",
+}
+PERTURBATIONS["all"] = "\n".join(PERTURBATIONS.values())
+
+
+def perturbed(scenario, name: str):
+    """``scenario`` with the named perturbations (``PERTURBATIONS``) switched on."""
+    from pydrake.common.yaml import yaml_load_typed
+
+    from vt_drake.scenario import PerturbationConfig, validate
+
+    if name not in PERTURBATIONS:
+        raise ValueError(f"perturbation {name!r}: expected one of {sorted(PERTURBATIONS)}")
+    config = yaml_load_typed(schema=PerturbationConfig, data=PERTURBATIONS[name])
+    return validate(dataclasses.replace(scenario, perturbations=config))
 
 
 def summarise(rewards, stages) -> dict:
@@ -48,16 +68,17 @@ def evaluate_network(network, env, episodes: int, seed: int, deterministic: bool
     return summarise(rewards, stages)
 
 
-def evaluate_checkpoint(
-    checkpoint, scenario, episodes: int, seed: int, max_steps: int, stochastic: bool, progress: bool = False
+def evaluate_policy(
+    policy, scenario, episodes: int, seed: int, max_steps: int, stochastic: bool = False, progress: bool = False
 ) -> dict:
-    """``summarise`` over episodes seed, seed+1, ... of a ``policy.pt`` in the closed loop, with the
+    """``summarise`` over episodes seed, seed+1, ... of a policy in the closed loop (a ``policy.pt``, or a
+    name of ``policies.make_policy``: ``heuristic``, ``random``, ``learned``), with the
     median and largest peak contact force (N, including 1 s after each completion: the landing counts), the
     mean saturated share and the mean policy steps to completion (over the completed episodes; None: none)."""
     from vt_drake.closed_loop import build_closed_loop, run_episode
-    from vt_drake.policies.torch_policy import make_torch_policy
+    from vt_drake.policies import make_policy
 
-    loop = build_closed_loop(scenario, make_torch_policy(checkpoint, scenario, stochastic))
+    loop = build_closed_loop(scenario, make_policy(str(policy), scenario, stochastic))
     period = scenario.control.policy_period
     bar = tqdm(range(episodes), unit="episode", desc="evaluation", disable=not progress)
     results = [run_episode(loop, seed + i, max_steps * period, settle=SETTLE) for i in bar]
