@@ -162,3 +162,40 @@ def test_vt_evaluate_runs_the_same_seeds_perturbed(tmp_path):
         assert sum(row[s] for s in ("completed", "inserted", "touched", "failed")) == pytest.approx(1)
     with pytest.raises(ValueError, match="perturbation 'smoke'"):
         perturbed(load_scenario("square"), "smoke")
+
+
+def test_ft_noise_has_its_std_keeps_each_samples_draw_and_repeats_per_seed():
+    from vt_drake.station import build_station
+
+    std = [0.5, 0.5, 1.0, 0.02, 0.02, 0.01]
+    scenario = load_scenario_string(f"perturbations: {{noise: {{ft_std: {std}}}}}")
+    clean = build_station(load_scenario("square"))
+    noisy = build_station(scenario)
+
+    def windows(station, seed, times):
+        simulator = Simulator(station.diagram)
+        context = simulator.get_mutable_context()
+        station.diagram.SetRandomContext(context, RandomGenerator(seed))
+        station.sample_initial_state(context, RandomGenerator(seed))
+        station.diagram.GetInputPort("policy.action").FixValue(context, np.zeros(3))  # holding still
+        simulator.Initialize()
+        out = []
+        for t in times:
+            simulator.AdvanceTo(t)
+            out.append(station.diagram.GetOutputPort("ft.window").Eval(context).reshape(-1, 6).copy())
+        return out
+
+    # Every 16 samples, half a sample off their times: each window overlaps the last by exactly 16 rows.
+    times = [0.1005 + 0.016 * k for k in range(40)]
+    noise = [n - c for n, c in zip(windows(noisy, 3, times), windows(clean, 3, times), strict=True)]
+    samples = np.concatenate([w[16:] for w in noise])  # each 1 kHz sample once
+    # 640 samples: the std's estimate has a 3 % sampling error, the mean's is std / 25 (bounds are 5 and 4 sigma)
+    np.testing.assert_allclose(samples.std(axis=0), std, rtol=0.15)
+    assert np.all(np.abs(samples.mean(axis=0)) < 4 * np.array(std) / np.sqrt(len(samples)))
+    for earlier, later in zip(noise, noise[1:], strict=False):
+        np.testing.assert_allclose(later[:16], earlier[16:], atol=1e-12)  # a sample keeps its noise
+    again = windows(noisy, 3, times[:3])
+    np.testing.assert_array_equal(again[2], windows(noisy, 3, times[:3])[2])
+    assert not np.allclose(windows(noisy, 4, times[:1])[0], windows(noisy, 3, times[:1])[0])
+    with pytest.raises(ValueError, match="ft_std"):
+        load_scenario_string("perturbations: {noise: {ft_std: [1.0, 2.0]}}")

@@ -178,11 +178,23 @@ class PushConfig:
 
 
 @dataclasses.dataclass
+class NoiseConfig:
+    """Sensor noise, seeded by the Context; off when every std is 0 (or none is given)."""
+
+    ft_std: list[float] = _field(default_factory=list)  # N, N·m: f_x f_y f_z τ_x τ_y τ_z, per 1 kHz sample
+
+    @property
+    def enabled(self) -> bool:
+        return any(v > 0 for v in self.ft_std)
+
+
+@dataclasses.dataclass
 class PerturbationConfig:
     """Perturbations of an episode (vt_drake/systems/perturbations.py); all off by default."""
 
     occlusion: OcclusionConfig = _field(default_factory=OcclusionConfig)
     push: PushConfig = _field(default_factory=PushConfig)
+    noise: NoiseConfig = _field(default_factory=NoiseConfig)
 
 
 @dataclasses.dataclass
@@ -314,6 +326,9 @@ def validate(scenario: Scenario, source: str = "<scenario>") -> Scenario:
     for name, schedule in (("occlusion", occlusion), ("push", push)):
         if schedule.duration <= 0 or schedule.period < 0 or (schedule.period and schedule.duration >= schedule.period):
             problems.append(f"perturbations.{name}: need duration > 0, period >= 0 and duration < period")
+    noise = scenario.perturbations.noise
+    if noise.ft_std and (len(noise.ft_std) != 6 or min(noise.ft_std) < 0):
+        problems.append("perturbations.noise.ft_std: 6 standard deviations >= 0 (f_x f_y f_z τ_x τ_y τ_z)")
     if len(push.direction) not in (0, 3):
         problems.append("perturbations.push.direction: 3 values (W), or none for a random horizontal direction")
     if not 0 <= scenario.reward.height_gain <= scenario.reward.lam:

@@ -44,7 +44,7 @@ from vt_drake.systems.cartesian_impedance import CartesianImpedance
 from vt_drake.systems.episode_statistics import EpisodeStatistics
 from vt_drake.systems.force_torque_sensor import ForceTorqueSensor
 from vt_drake.systems.operational_space_controller import OperationalSpaceController
-from vt_drake.systems.perturbations import CameraOcclusion, Push
+from vt_drake.systems.perturbations import CameraOcclusion, ForceTorqueNoise, Push
 from vt_drake.systems.proprioception import Proprioception
 from vt_drake.systems.render_poses import RenderPoses
 from vt_drake.systems.rgb_image import RgbImage
@@ -398,6 +398,14 @@ def build_station(scenario: Scenario, meshcat=None):
     ft = add("ft_sensor", ForceTorqueSensor(plant, arm.weld, scenario.ft.period, scenario.ft.window))
     builder.Connect(plant.get_reaction_forces_output_port(), ft.GetInputPort("reaction_forces"))
     builder.Connect(plant.get_body_poses_output_port(), ft.GetInputPort("body_poses"))
+    ft_wrench, ft_window = ft.GetOutputPort("wrench"), ft.GetOutputPort("window")
+    if scenario.perturbations.noise.enabled:  # what the policy and the recorder read
+        noisy = add("ft_noise", ForceTorqueNoise(scenario.ft.period, scenario.ft.window, scenario.perturbations.noise))
+        source = add("ft_noise_source", RandomSource(RandomDistribution.kGaussian, 6, scenario.ft.period))
+        builder.Connect(source.get_output_port(), noisy.GetInputPort("noise"))
+        builder.Connect(ft_wrench, noisy.GetInputPort("wrench"))
+        builder.Connect(ft_window, noisy.GetInputPort("window"))
+        ft_wrench, ft_window = noisy.GetOutputPort("wrench"), noisy.GetOutputPort("window")
 
     peg_geometries = plant.GetCollisionGeometriesForBody(arm.peg_body)
     reward = add(
@@ -441,8 +449,8 @@ def build_station(scenario: Scenario, meshcat=None):
         "camera.rgb": rgb_port,
         "camera.depth": camera.depth_image_32F_output_port(),
         "camera.label": camera.label_image_output_port(),
-        "ft.wrench": ft.GetOutputPort("wrench"),
-        "ft.window": ft.GetOutputPort("window"),
+        "ft.wrench": ft_wrench,
+        "ft.window": ft_window,
         "robot.ee_pose": proprio.GetOutputPort("ee_pose"),
         "robot.ee_velocity": proprio.GetOutputPort("ee_velocity"),
         "robot.joint_state": plant.get_state_output_port(arm.instance),

@@ -13,7 +13,7 @@ from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 from pydrake.systems.sensors import ImageRgb8U
 
-from vt_drake.scenario import OcclusionConfig, PushConfig
+from vt_drake.scenario import NoiseConfig, OcclusionConfig, PushConfig
 
 TIME_TOLERANCE = 1e-9  # s: times this close to a boundary are on it (t = 0.3 is 0.2 + 0.1, not 0.2 + 0.0999...)
 
@@ -127,3 +127,45 @@ class Push(LeafSystem):
         applied.p_BoBq_B = np.zeros(3)
         applied.F_Bq_W = SpatialForce(np.zeros(3), self.force(context))
         output.set_value([applied])
+
+
+class ForceTorqueNoise(LeafSystem):
+    """Gaussian noise on the F/T reading, as the policy and the recorder see it: ``wrench`` and
+    ``window`` of the sensor plus, per 1 kHz sample, an independent draw of std ``config.ft_std``
+    (N, N·m per channel). Its ring of W noise samples is taken at the sensor's own times (period,
+    from t = 0), so a sample keeps its noise as it moves through the window.
+
+    | port         | dir | size | units | frame |
+    |--------------|-----|------|-------|-------|
+    | noise        | in  | 6    | standard normal, re-drawn every period | — |
+    | wrench       | in  | 6    | N, N·m (ForceTorqueSensor) | S |
+    | window       | in  | 6·W  | N, N·m, oldest row first | S |
+    | wrench       | out | 6    | the newest noisy reading | S |
+    | window       | out | 6·W  | the noisy window, oldest row first | S |
+    """
+
+    def __init__(self, period: float, window: int, config: NoiseConfig):
+        super().__init__()
+        if len(config.ft_std) != 6 or min(config.ft_std) < 0:
+            raise ValueError("perturbations.noise.ft_std: 6 standard deviations >= 0 (f_x f_y f_z τ_x τ_y τ_z)")
+        self._std, self._size = np.asarray(config.ft_std, dtype=float), window
+        self._noise = self.DeclareVectorInputPort("noise", 6)
+        self._wrench = self.DeclareVectorInputPort("wrench", 6)
+        self._window = self.DeclareVectorInputPort("window", 6 * window)
+        self._ring = self.DeclareDiscreteState(6 * window)  # noise rows, oldest first
+        self.DeclareVectorOutputPort("wrench", 6, self._calc_wrench)
+        self.DeclareVectorOutputPort("window", 6 * window, self._calc_window)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._sample)
+
+    def _sample(self, context, discrete_state):
+        ring = context.get_discrete_state(self._ring).value().reshape(self._size, 6)
+        draw = self._std * np.asarray(self._noise.Eval(context))
+        discrete_state.set_value(self._ring, np.vstack([ring[1:], draw]).ravel())
+        return EventStatus.Succeeded()
+
+    def _calc_wrench(self, context, output):
+        newest = context.get_discrete_state(self._ring).value()[-6:]
+        output.SetFromVector(np.asarray(self._wrench.Eval(context)) + newest)
+
+    def _calc_window(self, context, output):
+        output.SetFromVector(np.asarray(self._window.Eval(context)) + context.get_discrete_state(self._ring).value())
