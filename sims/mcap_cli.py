@@ -3,7 +3,8 @@
 vt-mcap info LOG                         duration, size, topics (schema, count, rate), episodes, metadata
 vt-mcap cat LOG TOPIC [--start S --end S --limit N]   messages as JSON lines (images summarised)
 vt-mcap frames LOG --out DIR [--topic /camera/rgb --start S --end S --mp4]   PNG frames (+ MP4)
-vt-mcap plot LOG --out plot.png [--episode 0]   F/T and end-effector trajectories, stage changes marked
+vt-mcap plot LOG --out plot.png [--episode 0]   F/T and end-effector trajectories, stage changes marked,
+                                                perturbations (occlusion, pushes) shaded
 """
 
 import argparse
@@ -15,7 +16,7 @@ import cv2
 import numpy as np
 
 from vt_drake.recording.reader import NS, LogError, open_log
-from vt_drake.recording.topics import STAGE_NAMES
+from vt_drake.recording.topics import STAGE_NAMES, TOPIC_BY_NAME
 from vt_drake.reporting import pyplot
 
 
@@ -108,6 +109,35 @@ def frames(log, args):
     print(f"{len(written)} frames -> {out}" + (f" (and {out / 'frames.mp4'})" if args.mp4 else ""))
 
 
+PERTURBATION_SHADES = {"/perturbation/occlusion": ("occluded", "0.6"), "/perturbation/push": ("pushed", "tab:orange")}
+
+
+def intervals(times, active, period: float) -> list[tuple[float, float]]:
+    """[start, end) spans where ``active`` holds, from samples every ``period`` s at ``times``."""
+    spans = []
+    for t, on in zip(times, active, strict=True):
+        if on and spans and abs(spans[-1][1] - t) < period / 2:
+            spans[-1] = (spans[-1][0], t + period)
+        elif on:
+            spans.append((t, t + period))
+    return spans
+
+
+def perturbation_intervals(log, episode) -> dict[str, list[tuple[float, float]]]:
+    """Per recorded perturbation topic, the spans (s in the episode) while it acted."""
+    out = {}
+    for topic in PERTURBATION_SHADES:
+        if topic not in log.topics():
+            continue
+        times, active = [], []
+        for _, time_ns, value in log.messages(topic, episode.start_ns, episode.end_ns):
+            times.append((time_ns - episode.start_ns) / NS)
+            active.append(value["occluded"] if "occluded" in value else any(value["force"]))
+        period = 1 / TOPIC_BY_NAME[topic].rate
+        out[topic] = intervals(times, active, period)
+    return out
+
+
 def plot(log, args):
     plt = pyplot()
 
@@ -146,6 +176,11 @@ def plot(log, args):
                 axis.axvline(t, color="k", linestyle="--", linewidth=0.8)
             ax_f.annotate(STAGE_NAMES[stage], (t, 1.0), xycoords=("data", "axes fraction"), rotation=90, va="top")
             previous = stage
+    for topic, spans in perturbation_intervals(log, e).items():
+        label, colour = PERTURBATION_SHADES[topic]
+        for k, (start, end) in enumerate(spans):
+            for axis in (ax_f, ax_t, ax_x):
+                axis.axvspan(start, end, color=colour, alpha=0.25, label=label if k == 0 and axis is ax_x else None)
     for axis in (ax_f, ax_t, ax_x):
         axis.legend(loc="upper right", fontsize=8)
         axis.grid(alpha=0.3)

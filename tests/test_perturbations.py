@@ -139,6 +139,13 @@ def test_a_perturbed_episode_records_its_perturbations(tmp_path):
     pushes = [(t / 1e9, m["force"][0]) for _, t, m in log.messages("/perturbation/push")]
     assert {round(t, 3) for t, f in pushes if f == 20.0} == {round(0.2 + 0.005 * k, 3) for k in range(20)}
     assert all(f in (0.0, 20.0) for _, f in pushes)
+    from sims.mcap_cli import main as mcap
+    from sims.mcap_cli import perturbation_intervals
+
+    spans = perturbation_intervals(log, log.episodes()[0])
+    np.testing.assert_allclose(spans["/perturbation/occlusion"], [(0.1, 0.2), (0.5, 0.55)])  # the last: cut at 0.5 s
+    np.testing.assert_allclose(spans["/perturbation/push"], [(0.2, 0.3)])
+    assert mcap(["plot", str(tmp_path / "perturbed.mcap"), "--out", str(tmp_path / "plot.png")]) == 0
     plain = load_scenario("square")
     loop = build_closed_loop(plain, "heuristic", record=True)
     with McapSink(tmp_path / "plain.mcap", plain) as sink:
