@@ -206,3 +206,39 @@ def test_ft_noise_has_its_std_keeps_each_samples_draw_and_repeats_per_seed():
     assert not np.allclose(windows(noisy, 4, times[:1])[0], windows(noisy, 3, times[:1])[0])
     with pytest.raises(ValueError, match="ft_std"):
         load_scenario_string("perturbations: {noise: {ft_std: [1.0, 2.0]}}")
+
+
+def test_proprio_and_image_noise_reach_the_policy_but_not_the_controllers():
+    from vt_drake.station import build_station
+
+    scenario = load_scenario_string("perturbations: {noise: {position_std: 0.002, velocity_std: 0.01, image_std: 8}}")
+
+    def run(station, seed):
+        simulator = Simulator(station.diagram)
+        context = simulator.get_mutable_context()
+        station.diagram.SetRandomContext(context, RandomGenerator(seed))
+        station.sample_initial_state(context, RandomGenerator(seed))
+        station.diagram.GetInputPort("policy.action").FixValue(context, np.array([0.004, 0.0, -0.004]))
+        simulator.Initialize()
+        rows = []
+        for k in range(60):
+            simulator.AdvanceTo(0.0025 + 0.005 * k)  # one sample per control period
+            port = station.diagram.GetOutputPort
+            rows.append(np.concatenate([port("robot.ee_pose").Eval(context), port("robot.ee_velocity").Eval(context)]))
+        image = station.diagram.GetOutputPort("camera.rgb").Eval(context).data.astype(float)
+        return np.array(rows), station.diagram.GetOutputPort("task.peg_in_hole").Eval(context), image, context
+
+    clean_rows, clean_tip, clean_image, _ = run(build_station(load_scenario("square")), 5)
+    noisy_station = build_station(scenario)
+    rows, tip, image, context = run(noisy_station, 5)
+    np.testing.assert_array_equal(tip, clean_tip)  # the controllers read exact values: the same motion
+    difference = rows - clean_rows
+    np.testing.assert_allclose(difference[:, :3].std(), 0.002, rtol=0.2)  # 180 draws
+    np.testing.assert_allclose(difference[:, 7:10].std(), 0.01, rtol=0.2)
+    np.testing.assert_array_equal(difference[:, 3:7], 0)  # orientation and ω pass unchanged
+    np.testing.assert_array_equal(difference[:, 10:], 0)
+    inside = (clean_image > 40) & (clean_image < 215)  # away from the clip at 0 and 255
+    np.testing.assert_allclose((image - clean_image)[inside].std(), 8, rtol=0.1)
+    again_rows, _, again_image, _ = run(noisy_station, 5)  # the noise repeats with the seed
+    np.testing.assert_array_equal(again_rows, rows)
+    assert np.abs(again_image - image).max() <= 8  # two VTK render contexts: a level or two (test_recording)

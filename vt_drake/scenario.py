@@ -182,10 +182,17 @@ class NoiseConfig:
     """Sensor noise, seeded by the Context; off when every std is 0 (or none is given)."""
 
     ft_std: list[float] = _field(default_factory=list)  # N, N·m: f_x f_y f_z τ_x τ_y τ_z, per 1 kHz sample
+    position_std: float = 0.0  # m, on the p_WE the policy and the recorder see (per control period)
+    velocity_std: float = 0.0  # m/s, on v_WE
+    image_std: float = 0.0  # intensity levels (0-255), per pixel and frame
 
     @property
     def enabled(self) -> bool:
         return any(v > 0 for v in self.ft_std)
+
+    @property
+    def proprio_enabled(self) -> bool:
+        return self.position_std > 0 or self.velocity_std > 0
 
 
 @dataclasses.dataclass
@@ -329,6 +336,8 @@ def validate(scenario: Scenario, source: str = "<scenario>") -> Scenario:
     noise = scenario.perturbations.noise
     if noise.ft_std and (len(noise.ft_std) != 6 or min(noise.ft_std) < 0):
         problems.append("perturbations.noise.ft_std: 6 standard deviations >= 0 (f_x f_y f_z τ_x τ_y τ_z)")
+    if min(noise.position_std, noise.velocity_std, noise.image_std) < 0:
+        problems.append("perturbations.noise: position_std, velocity_std and image_std must be >= 0")
     if len(push.direction) not in (0, 3):
         problems.append("perturbations.push.direction: 3 values (W), or none for a random horizontal direction")
     if not 0 <= scenario.reward.height_gain <= scenario.reward.lam:

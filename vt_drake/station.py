@@ -44,7 +44,13 @@ from vt_drake.systems.cartesian_impedance import CartesianImpedance
 from vt_drake.systems.episode_statistics import EpisodeStatistics
 from vt_drake.systems.force_torque_sensor import ForceTorqueSensor
 from vt_drake.systems.operational_space_controller import OperationalSpaceController
-from vt_drake.systems.perturbations import CameraOcclusion, ForceTorqueNoise, Push
+from vt_drake.systems.perturbations import (
+    CameraOcclusion,
+    ForceTorqueNoise,
+    ImageNoise,
+    ProprioceptionNoise,
+    Push,
+)
 from vt_drake.systems.proprioception import Proprioception
 from vt_drake.systems.render_poses import RenderPoses
 from vt_drake.systems.rgb_image import RgbImage
@@ -305,11 +311,21 @@ def add_camera(builder: DiagramBuilder, world: World, config):
 
 
 def add_perturbations(builder, plant, rgb_port, scenario: Scenario):
-    """The enabled perturbations of ``scenario.perturbations`` (systems/perturbations.py).
+    """The enabled perturbations of ``scenario.perturbations`` (systems/perturbations.py) on the camera
+    and the plant (F/T and proprioception noise: ``add_sensor_noise``).
 
     Returns (the camera.rgb port as the policy sees it, the occluded flag, the push force in W); a
     perturbation that is off adds only a constant zero output, so it costs nothing."""
     config = scenario.perturbations
+    if config.noise.image_std > 0:
+        camera = scenario.camera
+        noise = builder.AddNamedSystem("image_noise", ImageNoise(camera.width, camera.height, config.noise))
+        seed = builder.AddNamedSystem(
+            "image_noise_seed", RandomSource(RandomDistribution.kUniform, 1, scenario.control.policy_period)
+        )
+        builder.Connect(seed.get_output_port(), noise.GetInputPort("seed"))
+        builder.Connect(rgb_port, noise.GetInputPort("rgb_image"))
+        rgb_port = noise.GetOutputPort("rgb_image")
     if config.occlusion.enabled:
         camera = scenario.camera
         occlusion = builder.AddNamedSystem("occlusion", CameraOcclusion(camera.width, camera.height, config.occlusion))
@@ -330,6 +346,34 @@ def add_perturbations(builder, plant, rgb_port, scenario: Scenario):
     else:
         push_force = builder.AddNamedSystem("no_push", ConstantVectorSource([0.0, 0.0, 0.0])).get_output_port()
     return rgb_port, occluded, push_force
+
+
+def add_sensor_noise(builder, scenario: Scenario, ft, proprio) -> dict:
+    """The F/T and proprioception ports the policy and the recorder read: the sensors' own, or with
+    the noise of ``scenario.perturbations.noise`` (the controllers always read the exact values)."""
+    noise, add = scenario.perturbations.noise, builder.AddNamedSystem
+    ports = {
+        "ft.wrench": ft.GetOutputPort("wrench"),
+        "ft.window": ft.GetOutputPort("window"),
+        "robot.ee_pose": proprio.GetOutputPort("ee_pose"),
+        "robot.ee_velocity": proprio.GetOutputPort("ee_velocity"),
+    }
+    if noise.enabled:
+        noisy = add("ft_noise", ForceTorqueNoise(scenario.ft.period, scenario.ft.window, noise))
+        source = add("ft_noise_source", RandomSource(RandomDistribution.kGaussian, 6, scenario.ft.period))
+        builder.Connect(source.get_output_port(), noisy.GetInputPort("noise"))
+        for name in ("wrench", "window"):
+            builder.Connect(ports[f"ft.{name}"], noisy.GetInputPort(name))
+            ports[f"ft.{name}"] = noisy.GetOutputPort(name)
+    if noise.proprio_enabled:
+        noisy = add("proprio_noise", ProprioceptionNoise(noise))
+        period = scenario.control.control_period
+        source = add("proprio_noise_source", RandomSource(RandomDistribution.kGaussian, 6, period))
+        builder.Connect(source.get_output_port(), noisy.GetInputPort("noise"))
+        for name in ("ee_pose", "ee_velocity"):
+            builder.Connect(ports[f"robot.{name}"], noisy.GetInputPort(name))
+            ports[f"robot.{name}"] = noisy.GetOutputPort(name)
+    return ports
 
 
 def build_station(scenario: Scenario, meshcat=None):
@@ -398,14 +442,7 @@ def build_station(scenario: Scenario, meshcat=None):
     ft = add("ft_sensor", ForceTorqueSensor(plant, arm.weld, scenario.ft.period, scenario.ft.window))
     builder.Connect(plant.get_reaction_forces_output_port(), ft.GetInputPort("reaction_forces"))
     builder.Connect(plant.get_body_poses_output_port(), ft.GetInputPort("body_poses"))
-    ft_wrench, ft_window = ft.GetOutputPort("wrench"), ft.GetOutputPort("window")
-    if scenario.perturbations.noise.enabled:  # what the policy and the recorder read
-        noisy = add("ft_noise", ForceTorqueNoise(scenario.ft.period, scenario.ft.window, scenario.perturbations.noise))
-        source = add("ft_noise_source", RandomSource(RandomDistribution.kGaussian, 6, scenario.ft.period))
-        builder.Connect(source.get_output_port(), noisy.GetInputPort("noise"))
-        builder.Connect(ft_wrench, noisy.GetInputPort("wrench"))
-        builder.Connect(ft_window, noisy.GetInputPort("window"))
-        ft_wrench, ft_window = noisy.GetOutputPort("wrench"), noisy.GetOutputPort("window")
+    sensed = add_sensor_noise(builder, scenario, ft, proprio)
 
     peg_geometries = plant.GetCollisionGeometriesForBody(arm.peg_body)
     reward = add(
@@ -449,10 +486,10 @@ def build_station(scenario: Scenario, meshcat=None):
         "camera.rgb": rgb_port,
         "camera.depth": camera.depth_image_32F_output_port(),
         "camera.label": camera.label_image_output_port(),
-        "ft.wrench": ft_wrench,
-        "ft.window": ft_window,
-        "robot.ee_pose": proprio.GetOutputPort("ee_pose"),
-        "robot.ee_velocity": proprio.GetOutputPort("ee_velocity"),
+        "ft.wrench": sensed["ft.wrench"],
+        "ft.window": sensed["ft.window"],
+        "robot.ee_pose": sensed["robot.ee_pose"],
+        "robot.ee_velocity": sensed["robot.ee_velocity"],
         "robot.joint_state": plant.get_state_output_port(arm.instance),
         "task.reward": reward.GetOutputPort("reward"),
         "task.stage": reward.GetOutputPort("stage"),

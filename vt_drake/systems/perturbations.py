@@ -169,3 +169,66 @@ class ForceTorqueNoise(LeafSystem):
 
     def _calc_window(self, context, output):
         output.SetFromVector(np.asarray(self._window.Eval(context)) + context.get_discrete_state(self._ring).value())
+
+
+class ProprioceptionNoise(LeafSystem):
+    """Gaussian noise on the proprioception the policy and the recorder see (the controllers read the
+    exact values): p_WE plus std ``config.position_std`` (m) and v_WE plus ``config.velocity_std``
+    (m/s) per axis, from the ``noise`` input (six standard normals, re-drawn every control period);
+    the orientation and ω_WE pass unchanged.
+
+    | port        | dir | size | units | frame |
+    |-------------|-----|------|-------|-------|
+    | noise       | in  | 6    | standard normal | — |
+    | ee_pose     | in  | 7    | m, quaternion wxyz | W |
+    | ee_velocity | in  | 6    | m/s, rad/s | W |
+    | ee_pose     | out | 7    | the pose with noisy p_WE | W |
+    | ee_velocity | out | 6    | the velocity with noisy v_WE | W |
+    """
+
+    def __init__(self, config: NoiseConfig):
+        super().__init__()
+        self._position_std, self._velocity_std = config.position_std, config.velocity_std
+        self._noise = self.DeclareVectorInputPort("noise", 6)
+        self._pose = self.DeclareVectorInputPort("ee_pose", 7)
+        self._velocity = self.DeclareVectorInputPort("ee_velocity", 6)
+        self.DeclareVectorOutputPort("ee_pose", 7, self._calc_pose)
+        self.DeclareVectorOutputPort("ee_velocity", 6, self._calc_velocity)
+
+    def _calc_pose(self, context, output):
+        pose = np.array(self._pose.Eval(context), dtype=float)
+        pose[:3] += self._position_std * np.asarray(self._noise.Eval(context))[:3]
+        output.SetFromVector(pose)
+
+    def _calc_velocity(self, context, output):
+        velocity = np.array(self._velocity.Eval(context), dtype=float)
+        velocity[:3] += self._velocity_std * np.asarray(self._noise.Eval(context))[3:]
+        output.SetFromVector(velocity)
+
+
+class ImageNoise(LeafSystem):
+    """Gaussian pixel noise on the camera image (std ``config.image_std`` intensity levels, clipped to
+    0-255). Each frame's noise comes from a generator seeded by the ``seed`` input (a uniform draw of
+    the station's seeded RandomSource, re-drawn every policy period) and the frame's time, so a
+    frame's noise is the same however often it is evaluated.
+
+    | port      | dir | size             | units | frame |
+    |-----------|-----|------------------|-------|-------|
+    | seed      | in  | 1                | uniform [0, 1) | — |
+    | rgb_image | in  | ImageRgb8U H×W×3 | 0-255 | camera C |
+    | rgb_image | out | ImageRgb8U H×W×3 | 0-255, noisy | camera C |
+    """
+
+    def __init__(self, width: int, height: int, config: NoiseConfig):
+        super().__init__()
+        self._std = config.image_std
+        self._seed = self.DeclareVectorInputPort("seed", 1)
+        self._input = self.DeclareAbstractInputPort("rgb_image", AbstractValue.Make(ImageRgb8U(width, height)))
+        self.DeclareAbstractOutputPort("rgb_image", lambda: AbstractValue.Make(ImageRgb8U(width, height)), self._calc)
+
+    def _calc(self, context, output):
+        seed = int(self._seed.Eval(context)[0] * 2**31), round(context.get_time() * 1e6)
+        rng = np.random.default_rng(seed)
+        image = self._input.Eval(context).data.astype(float)
+        noisy = image + self._std * rng.standard_normal(image.shape)
+        output.get_mutable_value().mutable_data[:] = np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
