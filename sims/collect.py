@@ -2,7 +2,9 @@
 
 Episodes mix a random policy and the contact-making heuristic over the five
 peg shapes (see vt_drake/dataset/collect.py); one MCAP file per episode and a
-manifest. Rerun the same command to resume an interrupted collection.
+manifest. Rerun the same command to resume an interrupted collection. Episodes
+run as Ray tasks: on this machine's cores, or with ``--address`` on a cluster
+(the driver writes every file; no shared file system needed).
 """
 
 import argparse
@@ -17,7 +19,8 @@ def main(argv=None):
     target = parser.add_mutually_exclusive_group(required=True)
     target.add_argument("--episodes", type=int)
     target.add_argument("--states", type=int, help="policy steps (the paper: 100000)")
-    parser.add_argument("--workers", type=int, help="processes (default: one per core)")
+    parser.add_argument("--workers", type=int, help="CPUs to use (default: all of this machine or the cluster)")
+    parser.add_argument("--address", help="a running Ray cluster (auto or HOST:PORT); default: a local instance")
     parser.add_argument("--seed", type=int, default=0, help="collection seed")
     parser.add_argument("--shapes", nargs="+", default=list(SHAPES), choices=SHAPES)
     parser.add_argument("--random-share", type=float, default=0.5, help="share of random-policy episodes")
@@ -32,6 +35,7 @@ def main(argv=None):
         args.shapes,
         args.random_share,
         max_steps=args.max_steps,
+        address=args.address,
     )
     outcomes = {}
     for row in rows:

@@ -1,6 +1,6 @@
 """Outcome table of the heuristic policy: shapes × seeded episodes (README's tables).
 
-``vt-heuristic-table --episodes 20 --clearance 0.002 --workers 2 [--belief-error 0.0025]``
+``vt-heuristic-table --episodes 20 --clearance 0.002 [--belief-error 0.0025] [--address auto]``
 prints a Markdown table (shape × completed / inserted / touched / failed, mean
 steps, and what it took: the peak net contact force on the peg from the plant's
 contact results, median and max over the episodes, and the share of 200 Hz
@@ -9,25 +9,24 @@ rows to ``--out``. Each episode runs until ``--settle`` s after its completion
 (default 1 s: the press at the bottom counts in the forces; mean steps are the
 steps to completion). ``--belief-error`` offsets the hole centre the heuristic
 believes in by that distance, in a direction drawn from the episode's seed, so
-it lands on the rim and must search.
+it lands on the rim and must search. Each episode is a Ray task (``vt_drake.cluster``).
 """
 
 import argparse
 import dataclasses
 import json
 import time
-from concurrent.futures import as_completed
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
 from vt_drake.closed_loop import build_closed_loop, run_episode
+from vt_drake.cluster import connect, run
 from vt_drake.geometry import SHAPES
 from vt_drake.policies.heuristic import HeuristicPolicy
 from vt_drake.scenario import load_scenario
 from vt_drake.systems.task_reward import Stage
-from vt_drake.workers import process_pool
 
 
 def belief_offset(seed: int, distance: float) -> np.ndarray:
@@ -36,36 +35,31 @@ def belief_offset(seed: int, distance: float) -> np.ndarray:
     return distance * np.array([np.cos(angle), np.sin(angle)])
 
 
-def _run_shape(
-    shape: str, seeds: list[int], clearance: float, policy: str, belief_error: float, settle: float
-) -> list[dict]:
+def _run_episode(item: tuple) -> dict:
+    """One seeded episode (a Ray task): item = (shape, seed, clearance, policy, belief error, settle)."""
+    shape, seed, clearance, policy, belief_error, settle = item
     scenario = load_scenario(shape)
     scenario = dataclasses.replace(scenario, peg=dataclasses.replace(scenario.peg, clearance=clearance))
-    rows = []
-    for seed in seeds:
-        start = time.perf_counter()
-        if policy == "heuristic":  # one loop per episode: the belief is the policy's construction argument
-            loop = build_closed_loop(scenario, HeuristicPolicy(scenario, belief_offset(seed, belief_error)))
-        elif belief_error:
-            raise ValueError(f"--belief-error applies to the heuristic policy, not {policy!r}")
-        else:
-            loop = build_closed_loop(scenario, policy)
-        result = run_episode(loop, seed, scenario.duration, settle=settle)
-        period = scenario.control.policy_period
-        rows.append(
-            {
-                "shape": shape,
-                "seed": seed,
-                "stage": result.stage.name.lower(),
-                "steps": result.steps if result.completion_time is None else round(result.completion_time / period),
-                "normalized_reward": round(result.normalized_reward, 4),
-                "peak_contact_force": round(result.peak_contact_force, 2),
-                "saturation_share": round(result.saturation_share, 5),
-                "simulated_s": round(result.final_time, 3),
-                "wall_s": round(time.perf_counter() - start, 2),
-            }
-        )
-    return rows
+    start = time.perf_counter()
+    if policy == "heuristic":  # one loop per episode: the belief is the policy's construction argument
+        loop = build_closed_loop(scenario, HeuristicPolicy(scenario, belief_offset(seed, belief_error)))
+    elif belief_error:
+        raise ValueError(f"--belief-error applies to the heuristic policy, not {policy!r}")
+    else:
+        loop = build_closed_loop(scenario, policy)
+    result = run_episode(loop, seed, scenario.duration, settle=settle)
+    period = scenario.control.policy_period
+    return {
+        "shape": shape,
+        "seed": seed,
+        "stage": result.stage.name.lower(),
+        "steps": result.steps if result.completion_time is None else round(result.completion_time / period),
+        "normalized_reward": round(result.normalized_reward, 4),
+        "peak_contact_force": round(result.peak_contact_force, 2),
+        "saturation_share": round(result.saturation_share, 5),
+        "simulated_s": round(result.final_time, 3),
+        "wall_s": round(time.perf_counter() - start, 2),
+    }
 
 
 def table(rows: list[dict], shapes) -> str:
@@ -98,24 +92,20 @@ def main(argv=None):
     parser.add_argument(
         "--settle", type=float, default=1.0, help="s simulated after completion (the press at the bottom counts)"
     )
-    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--workers", type=int, help="CPUs to use (default: all of this machine or the cluster)")
+    parser.add_argument("--address", help="a running Ray cluster (auto or HOST:PORT); default: a local instance")
     parser.add_argument("--out", default="logs/heuristic_table.json")
     args = parser.parse_args(argv)
 
-    seeds = list(range(args.episodes))
+    cpus = connect(args.address, args.workers)
     start = time.perf_counter()
-    with process_pool(args.workers) as pool:
-        futures = {  # future: the number of episodes it runs
-            pool.submit(
-                _run_shape, shape, seeds[i :: args.workers], args.clearance, args.policy, args.belief_error, args.settle
-            ): len(seeds[i :: args.workers])
-            for shape in args.shapes
-            for i in range(args.workers)
-        }
-        with tqdm(total=len(args.shapes) * args.episodes, unit="episode") as bar:
-            for future in as_completed(futures):
-                bar.update(futures[future])
-        rows = [row for future in futures for row in future.result()]
+    items = [
+        (shape, seed, args.clearance, args.policy, args.belief_error, args.settle)
+        for shape in args.shapes
+        for seed in range(args.episodes)
+    ]
+    done = {item[:2]: row for item, row in tqdm(run(_run_episode, items, 2 * cpus), total=len(items), unit="episode")}
+    rows = [done[item[:2]] for item in items]
     text = table(rows, args.shapes)
     print(
         f"policy {args.policy}, clearance {args.clearance * 1000:g} mm, belief error {args.belief_error * 1000:g} mm, "

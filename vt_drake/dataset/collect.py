@@ -3,25 +3,27 @@
 Episode i of a collection is fully determined by (collection seed, i): its
 peg shape, seed, and policy (the paper's mix: a random policy, and the
 heuristic, which makes contact; its belief of the hole centre is off by up to
-``belief_error`` so that it also slides and searches). Each episode is written
-to ``ep_NNNNNN.mcap.partial`` and renamed when complete; only then is its row
-appended to ``manifest.jsonl``. An interrupted run therefore resumes by
-skipping the rows already there and redoing the rest, and a half-written file
-never appears in the manifest.
+``belief_error`` so that it also slides and searches). Episodes run as Ray
+tasks (``vt_drake.cluster``: this machine's cores, or a cluster's), each
+recording into its worker's own temporary folder and returning the file's
+bytes with its manifest row; the driver alone writes the collection folder:
+``ep_NNNNNN.mcap.partial``, renamed when complete, and only then the row
+appended to ``manifest.jsonl``. A worker killed mid-episode is retried; an
+interrupted driver resumes by skipping the rows already there and redoing the
+rest; a half-written file never appears in the manifest, and no episode twice.
 """
 
 import dataclasses
 import json
 import os
 import time
-from concurrent.futures import FIRST_COMPLETED, wait
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
+from vt_drake.cluster import connect, run
 from vt_drake.geometry import SHAPES
-from vt_drake.workers import process_pool
 
 MANIFEST = "manifest.jsonl"
 
@@ -80,6 +82,19 @@ def record_episode(spec: EpisodeSpec, folder: str) -> dict:
     }
 
 
+def recorded_episode(spec: EpisodeSpec) -> tuple[dict, bytes]:
+    """``record_episode`` in a temporary folder of the worker: (manifest row, the MCAP file's bytes); the
+    row says on which Ray node it ran (``node``)."""
+    import tempfile
+
+    import ray
+
+    with tempfile.TemporaryDirectory(prefix="vt-episode-") as folder:
+        row = record_episode(spec, folder)
+        row["node"] = ray.get_runtime_context().get_node_id()[:12]
+        return row, (Path(folder) / spec.file).read_bytes()
+
+
 def read_manifest(folder) -> list[dict]:
     path = Path(folder) / MANIFEST
     if not path.exists():
@@ -105,8 +120,10 @@ def collect(
     belief_error: float = 0.004,
     max_steps: int = 500,
     progress: bool = True,
+    address: str | None = None,
 ) -> list[dict]:
-    """Collects until ``episodes`` episodes or ``states`` policy steps are in the manifest."""
+    """Collects until ``episodes`` episodes or ``states`` policy steps are in the manifest, on ``workers``
+    CPUs of this machine or of the Ray cluster at ``address`` (``vt_drake.cluster.connect``)."""
     if (episodes is None) == (states is None):
         raise ValueError("collect: give exactly one of episodes= or states=")
     folder = Path(folder)
@@ -116,12 +133,23 @@ def collect(
     rows = read_manifest(folder)
     done = {row["episode"] for row in rows}
     total = sum(row["steps"] for row in rows)
-    workers = workers or os.cpu_count() or 1
+    cpus = connect(address, workers)
     plan = (episode_spec(i, collection_seed, list(shapes), random_share, belief_error, max_steps) for i in range(10**9))
-    plan = (spec for spec in plan if spec.index not in done)
 
     def enough(rows_count, state_count):
         return rows_count >= episodes if episodes is not None else state_count >= states
+
+    submitted = []
+
+    def specs():  # the next episodes while the finished and running ones are not enough
+        for spec in plan:
+            if spec.index in done:
+                continue
+            running = len(submitted) - (len(rows) - len(done))
+            if enough(len(rows) + running, total + running * max_steps // 2):
+                return
+            submitted.append(spec.index)
+            yield spec
 
     bar = tqdm(
         total=episodes if episodes is not None else states,
@@ -129,24 +157,20 @@ def collect(
         unit="episode" if episodes is not None else "state",
         disable=not progress,
     )
-    with bar, process_pool(workers) as pool, open(folder / MANIFEST, "a") as manifest:
-        pending = set()
-        while True:
-            while (
-                not enough(len(rows) + len(pending), total + len(pending) * max_steps // 2)
-                and len(pending) < 2 * workers
-            ):
-                pending.add(pool.submit(record_episode, next(plan), str(folder)))
-            if not pending:
-                break
-            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for future in finished:
-                row = future.result()
-                manifest.write(json.dumps(row) + "\n")
-                manifest.flush()
-                os.fsync(manifest.fileno())
-                rows.append(row)
-                total += row["steps"]
-                bar.update(1 if episodes is not None else row["steps"])
-                bar.set_postfix(episodes=len(rows), states=total, refresh=False)
+    listed = set(done)
+    with bar, open(folder / MANIFEST, "a") as manifest:
+        for spec, (row, data) in run(recorded_episode, specs(), 2 * cpus):
+            if spec.index in listed:
+                continue  # never twice in the manifest
+            partial = folder / (spec.file + ".partial")
+            partial.write_bytes(data)
+            os.replace(partial, folder / spec.file)
+            manifest.write(json.dumps(row) + "\n")
+            manifest.flush()
+            os.fsync(manifest.fileno())
+            listed.add(spec.index)
+            rows.append(row)
+            total += row["steps"]
+            bar.update(1 if episodes is not None else row["steps"])
+            bar.set_postfix(episodes=len(rows), states=total, refresh=False)
     return rows

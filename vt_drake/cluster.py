@@ -1,0 +1,56 @@
+"""The execution layer: independent units of work (an episode, a seeded evaluation) as Ray tasks.
+
+``connect(address, workers)`` joins a running Ray cluster (``auto`` or
+``HOST:PORT``) or, with no address, starts a local Ray instance on this
+machine (``workers`` CPUs, default all). ``run(fn, items)`` submits ``fn(item)``
+for each item as a task of one CPU, keeps about two per CPU in flight, and
+yields ``(item, result)`` as tasks finish. A task whose worker process dies
+(killed, out of memory, a lost node) is retried by Ray (``RETRIES``); an
+exception raised by ``fn`` itself is not retried and propagates to the
+caller. Results travel back to the driver, which alone writes files: no
+shared file system is assumed.
+
+Ray replaced the project's own process pool: one mechanism for this machine
+and a cluster. Ray sets ``OMP_NUM_THREADS`` to a task's CPUs, so torch in a
+one-CPU task runs one thread, as the env workers do.
+"""
+
+import os
+
+RETRIES = 3  # of a task whose worker process died
+
+
+def connect(address: str | None = None, workers: int | None = None) -> int:
+    """Connects (once per process) and returns the number of CPUs the work may use."""
+    import ray
+
+    if not ray.is_initialized():
+        options = {"include_dashboard": False, "log_to_driver": False, "configure_logging": False}
+        if address:
+            ray.init(address=address, **options)
+        else:
+            # Ray runs workers at niceness 15 by default: beside any other busy process (a training run)
+            # they starve, an episode taking 20x its time. Ours are the work, at normal priority.
+            os.environ.setdefault("RAY_worker_niceness", "0")
+            ray.init(num_cpus=workers or os.cpu_count() or 1, **options)
+    cpus = int(ray.cluster_resources().get("CPU", 1))
+    return min(cpus, workers) if workers else cpus
+
+
+def run(fn, items, in_flight: int):
+    """Yields (item, fn(item)) in completion order, ``in_flight`` tasks at a time at most."""
+    import ray
+
+    remote = ray.remote(num_cpus=1, max_retries=RETRIES)(fn)
+    items, pending = iter(items), {}
+    while True:
+        while len(pending) < in_flight:
+            item = next(items, None)
+            if item is None:
+                break
+            pending[remote.remote(item)] = item
+        if not pending:
+            return
+        (ready,), _ = ray.wait(list(pending), num_returns=1)
+        item = pending.pop(ready)
+        yield item, ray.get(ready)
