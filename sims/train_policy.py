@@ -26,6 +26,8 @@ def main(argv=None):
     parser.add_argument("--out", default="logs/policy")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--max-minutes", type=float, help="end this stage after the first evaluation past it")
+    parser.add_argument("--vec-env", choices=("subprocess", "ray"), default="subprocess", help="where --envs run")
+    parser.add_argument("--address", help="the Ray cluster for --vec-env ray (auto or HOST:PORT)")
     for name in BUDGET_FIELDS:
         parser.add_argument("--" + name.replace("_", "-"), type=int, help="default: the preset's")
     args = parser.parse_args(argv)
@@ -41,6 +43,8 @@ def main(argv=None):
         scenario=args.scenario,
         out=args.out,
         seed=args.seed,
+        vec_env=args.vec_env,
+        address=args.address,
         **overrides,
     )
     curve = train_policy(config, max_minutes=args.max_minutes)

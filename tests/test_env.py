@@ -1,5 +1,6 @@
 """The Gymnasium environment: API checks, seeding, episode ends, and a short TRPO run."""
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch
@@ -181,3 +182,29 @@ def test_vector_env_steps_in_worker_processes(scenario, representation):
         assert not np.array_equal(observations[0], observations[1])  # differently seeded episodes
     finally:
         vector.close()
+
+
+@pytest.mark.slow
+def test_ray_vector_env_matches_subprocess_for_the_same_seeds(scenario):
+    from vt_drake.rl.env import make_vector_env
+
+    actions = np.random.default_rng(0).uniform(-1, 1, (12, 2, 3)).astype(np.float32)
+    runs = {}
+    for backend in ("subprocess", "ray"):
+        vector = make_vector_env(2, normalised=True, backend=backend, observation="state", max_steps=5)
+        try:
+            vector.seed(11)
+            steps = [vector.reset()]
+            for action in actions:  # two episode ends per env: terminal observations and resets
+                observation, reward, done, info = vector.step(action)
+                terminal = [i.get("terminal_observation", np.zeros(12)) for i in info]
+                steps.append((observation, reward, done, np.array(terminal)))
+            runs[backend] = steps
+            assert vector.get_attr("max_steps") == [5, 5] and vector.env_is_wrapped(gym.Wrapper) == [True, True]
+        finally:
+            vector.close()
+    np.testing.assert_array_equal(runs["ray"][0], runs["subprocess"][0])
+    for ray_step, subprocess_step in zip(runs["ray"][1:], runs["subprocess"][1:], strict=True):
+        for a, b in zip(ray_step, subprocess_step, strict=True):
+            np.testing.assert_array_equal(a, b)
+    assert sum(step[2].sum() for step in runs["ray"][1:]) == 4

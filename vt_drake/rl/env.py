@@ -179,12 +179,19 @@ def _single_threaded_env(normalised: bool, **kwargs):
     return normalised_actions(env) if normalised else env
 
 
-def make_vector_env(count: int, normalised: bool = False, **kwargs):
-    """``count`` environments in spawned worker processes (sb3's SubprocVecEnv), one core each;
+def make_vector_env(count: int, normalised: bool = False, backend: str = "subprocess", address=None, **kwargs):
+    """``count`` environments, one core each: in spawned worker processes (sb3's SubprocVecEnv), or with
+    ``backend="ray"`` in Ray actors (``RayVecEnv``, on this machine or the cluster at ``address``);
     ``normalised``: each wrapped by ``normalised_actions``."""
     import functools
 
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
     worker = functools.partial(_single_threaded_env, normalised, **kwargs)
+    if backend == "ray":
+        from vt_drake.rl.ray_vec_env import RayVecEnv
+
+        return RayVecEnv([worker] * count, address)
+    if backend != "subprocess":
+        raise ValueError(f"vector env backend {backend!r}: expected 'subprocess' or 'ray'")
     return SubprocVecEnv([worker] * count, start_method="spawn")

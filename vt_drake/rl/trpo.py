@@ -57,8 +57,12 @@ class TrpoConfig:
     normalize: bool = False  # VecNormalize observations and rewards
     hidden: int = 64
     envs: int = 1  # training environments; more than one run in worker processes, a core each
+    vec_env: str = "subprocess"  # the workers: sb3's SubprocVecEnv, or "ray" (RayVecEnv: any node of a cluster)
+    address: str | None = None  # the Ray cluster for vec_env "ray"; None: a local instance
     seed: int = 0
 
+
+WHERE_IT_RUNS = {"vec_env", "address"}  # settings a resumed run may change: they do not change its results
 
 TRPO_PRESETS = {
     # The paper's budget at sb3-contrib's defaults: 1200 episodes of 500 steps, the paper's reward.
@@ -103,9 +107,11 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
     out.mkdir(parents=True, exist_ok=True)
     wanted = json.loads(json.dumps(dataclasses.asdict(config)))
     saved = out / "config.json"
-    if saved.exists() and json.loads(saved.read_text()) != wanted:
-        changed = sorted(k for k, v in json.loads(saved.read_text()).items() if wanted.get(k) != v)
-        raise ValueError(f"{out}: holds a policy run with other settings ({', '.join(changed)}); use another --out")
+    if saved.exists():  # a resumed stage: the same settings (a key it lacks has its default), anywhere
+        before = {**json.loads(json.dumps(dataclasses.asdict(TrpoConfig()))), **json.loads(saved.read_text())}
+        changed = sorted(k for k, v in before.items() if wanted.get(k) != v and k not in WHERE_IT_RUNS)
+        if changed:
+            raise ValueError(f"{out}: holds a policy run with other settings ({', '.join(changed)}); use another --out")
     saved.write_text(json.dumps(wanted, indent=1))
     state = out / "progress.json"
     done = json.loads(state.read_text()) if state.exists() else {"episodes": 0, "seconds": 0.0}
@@ -120,7 +126,7 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
         "gamma": config.gamma,
     }
     if config.envs > 1:
-        env = make_vector_env(config.envs, normalised=True, **env_args)
+        env = make_vector_env(config.envs, True, config.vec_env, config.address, **env_args)
     else:  # the env runs here, on one core (as each worker does): torch's own threads would fight over it
         torch.set_num_threads(1)
         env = DummyVecEnv([lambda: normalised_actions(PegInsertionEnv(**env_args))])
