@@ -161,7 +161,9 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
             verbose=0,
             **hyperparameters,
         )
-    curve = read_csv(out / "curve.csv") if resumed and (out / "curve.csv").exists() else []
+    curve = []
+    if resumed and (out / "curve.csv").exists():  # the rows so far (episodes read back as floats)
+        curve = [{**row, "episodes": int(row["episodes"])} for row in read_csv(out / "curve.csv")]
     began, seconds_before = time.perf_counter(), done["seconds"]
 
     def network():
