@@ -164,6 +164,16 @@ def test_short_trpo_run_writes_its_outputs_and_evaluates(scenario, representatio
     with torch.no_grad():
         mean = network(torch.from_numpy(z))[0].numpy()
     np.testing.assert_allclose(np.clip(mean, -0.01, 0.01), expected, rtol=1e-5, atol=1e-8)
+    # A finished run moved elsewhere (into an ablation's folder) is recognised: nothing is retrained.
+    import shutil
+
+    moved = tmp_path / "moved"
+    shutil.copytree(tmp_path, moved, ignore=shutil.ignore_patterns("moved"))
+    before = (moved / "trpo.zip").stat().st_mtime_ns
+    train(["--representation", str(representation), "--out", str(moved), *flags])
+    assert (moved / "trpo.zip").stat().st_mtime_ns == before
+    with pytest.raises(ValueError, match="n_steps"):  # but other settings are another run
+        train(["--representation", str(representation), "--out", str(moved), *flags[:-1], "--n-steps=64"])
     evaluate(["--policy", str(tmp_path / "policy.pt"), "--episodes", "2", "--max-steps", "8"])
     result = json.loads((tmp_path / "policy.evaluation-mean-2.json").read_text())
     assert result["failed"] + result["touched"] + result["inserted"] + result["completed"] == pytest.approx(1)

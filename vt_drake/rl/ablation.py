@@ -108,9 +108,12 @@ def run_ablation(config: AblationConfig, progress: bool = True, max_minutes: flo
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
     saved, wanted = out / "config.json", json.loads(json.dumps(dataclasses.asdict(config)))
-    if saved.exists() and json.loads(saved.read_text()) != wanted:
-        changed = sorted(k for k, v in json.loads(saved.read_text()).items() if wanted.get(k) != v)
-        raise ValueError(f"{out}: holds an ablation run with other settings ({', '.join(changed)}); use another --out")
+    if saved.exists():  # the same settings; rows (modalities) may be added or left out, they are independent
+        before = json.loads(saved.read_text())
+        changed = sorted(k for k, v in before.items() if wanted.get(k) != v and k not in ("modalities", "out"))
+        if changed:
+            settings = ", ".join(changed)
+            raise ValueError(f"{out}: holds an ablation run with other settings ({settings}); use another --out")
     saved.write_text(json.dumps(wanted, indent=1))
     rows, curves = [], {}
     began_run = time.perf_counter()

@@ -62,7 +62,9 @@ class TrpoConfig:
     seed: int = 0
 
 
-WHERE_IT_RUNS = {"vec_env", "address"}  # settings a resumed run may change: they do not change its results
+# Settings a resumed run may change, since they do not change its results: where it runs, and where its
+# folder is (a run moved into an ablation's folder continues there).
+WHERE_IT_RUNS = {"vec_env", "address", "out"}
 
 TRPO_PRESETS = {
     # The paper's budget at sb3-contrib's defaults: 1200 episodes of 500 steps, the paper's reward.
