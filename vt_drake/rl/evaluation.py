@@ -68,26 +68,56 @@ def evaluate_network(network, env, episodes: int, seed: int, deterministic: bool
     return summarise(rewards, stages)
 
 
+def _episode(item) -> dict:
+    """One seeded evaluation episode (a Ray task): item = (policy, scenario YAML, seed, max steps, stochastic)."""
+    from vt_drake.closed_loop import build_closed_loop, run_episode
+    from vt_drake.policies import make_policy
+    from vt_drake.scenario import load_scenario_string
+
+    policy, text, seed, max_steps, stochastic = item
+    scenario = load_scenario_string(text)
+    loop = build_closed_loop(scenario, make_policy(str(policy), scenario, stochastic))
+    result = run_episode(loop, seed, max_steps * scenario.control.policy_period, settle=SETTLE)
+    return {
+        "stage": result.stage.name.lower(),
+        "normalized_reward": result.normalized_reward,
+        "peak_contact_force": result.peak_contact_force,
+        "saturation_share": result.saturation_share,
+        "completion_steps": None
+        if result.completion_time is None
+        else result.completion_time / scenario.control.policy_period,
+    }
+
+
 def evaluate_policy(
-    policy, scenario, episodes: int, seed: int, max_steps: int, stochastic: bool = False, progress: bool = False
+    policy,
+    scenario,
+    episodes: int,
+    seed: int,
+    max_steps: int,
+    stochastic: bool = False,
+    progress: bool = False,
+    address: str | None = None,
 ) -> dict:
     """``summarise`` over episodes seed, seed+1, ... of a policy in the closed loop (a ``policy.pt``, or a
     name of ``policies.make_policy``: ``heuristic``, ``random``, ``learned``), with the
     median and largest peak contact force (N, including 1 s after each completion: the landing counts), the
-    mean saturated share and the mean policy steps to completion (over the completed episodes; None: none)."""
-    from vt_drake.closed_loop import build_closed_loop, run_episode
-    from vt_drake.policies import make_policy
+    mean saturated share and the mean policy steps to completion (over the completed episodes; None: none).
+    Each episode is a Ray task (``vt_drake.cluster``: this machine's cores, or the cluster at ``address``)."""
+    from vt_drake.cluster import connect, run
+    from vt_drake.scenario import dump_scenario
 
-    loop = build_closed_loop(scenario, make_policy(str(policy), scenario, stochastic))
-    period = scenario.control.policy_period
-    bar = tqdm(range(episodes), unit="episode", desc="evaluation", disable=not progress)
-    results = [run_episode(loop, seed + i, max_steps * period, settle=SETTLE) for i in bar]
-    completion_steps = [r.completion_time / period for r in results if r.completion_time is not None]
-    peaks = [r.peak_contact_force for r in results]
+    cpus = connect(address)
+    text = dump_scenario(scenario)
+    items = [(str(policy), text, seed + i, max_steps, stochastic) for i in range(episodes)]
+    done = dict(tqdm(run(_episode, items, 2 * cpus), total=episodes, unit="episode", disable=not progress))
+    results = [done[item] for item in items]  # in seed order
+    peaks = [r["peak_contact_force"] for r in results]
+    completion_steps = [r["completion_steps"] for r in results if r["completion_steps"] is not None]
     return {
-        **summarise([r.normalized_reward for r in results], [r.stage.name.lower() for r in results]),
+        **summarise([r["normalized_reward"] for r in results], [r["stage"] for r in results]),
         "peak_contact_force_median": float(np.median(peaks)),
         "peak_contact_force_max": float(np.max(peaks)),
-        "saturation_share": float(np.mean([r.saturation_share for r in results])),
+        "saturation_share": float(np.mean([r["saturation_share"] for r in results])),
         "completion_steps_mean": float(np.mean(completion_steps)) if completion_steps else None,
     }
