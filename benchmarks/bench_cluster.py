@@ -8,8 +8,9 @@
    side by side: states/s and the ratio (target: Ray at most 5 % slower).
 3. Scaling: a two-node cluster on this machine (``ray.cluster_utils.Cluster``), 1 and 2 CPUs per
    node: states/s (on a 2-core machine, 2 per node oversubscribes it: the row shows the cost).
-4. Soak: ``--soak`` consecutive episodes in one worker process (a Ray actor), its resident memory
-   every 10 episodes (target: growth at most 5 % after the first 20).
+4. Soak: ``--soak`` consecutive episodes in one worker process (a Ray actor, never replaced), its
+   resident memory every 10 episodes (target: growth at most 5 % after the first 20). Task workers
+   are replaced every ``cluster.MAX_CALLS`` tasks because this grows.
 """
 
 import argparse

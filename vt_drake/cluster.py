@@ -7,7 +7,8 @@ for each item as a task of one CPU, keeps about two per CPU in flight, and
 yields ``(item, result)`` as tasks finish. A task whose worker process dies
 (killed, out of memory, a lost node) is retried by Ray (``RETRIES``); an
 exception raised by ``fn`` itself is not retried and propagates to the
-caller. Results travel back to the driver, which alone writes files: no
+caller. A worker process is replaced after ``MAX_CALLS`` tasks (memory, below).
+Results travel back to the driver, which alone writes files: no
 shared file system is assumed.
 
 Ray replaced the project's own process pool: one mechanism for this machine
@@ -18,6 +19,11 @@ one-CPU task runs one thread, as the env workers do.
 import os
 
 RETRIES = 3  # of a task whose worker process died
+# Tasks a worker process runs before Ray replaces it. Building a closed loop leaks memory (pydrake
+# cannot free diagrams holding Python systems): about 30 MB per recorded episode, measured by
+# benchmarks/bench_cluster.py's soak; a fresh process every 20 episodes bounds a worker to about
+# 1.2 GB, for a restart (imports, about 3 s) per 20 episodes.
+MAX_CALLS = 20
 
 
 def connect(address: str | None = None, workers: int | None = None) -> int:
@@ -41,7 +47,7 @@ def run(fn, items, in_flight: int):
     """Yields (item, fn(item)) in completion order, ``in_flight`` tasks at a time at most."""
     import ray
 
-    remote = ray.remote(num_cpus=1, max_retries=RETRIES)(fn)
+    remote = ray.remote(num_cpus=1, max_retries=RETRIES, max_calls=MAX_CALLS)(fn)
     items, pending = iter(items), {}
     while True:
         while len(pending) < in_flight:
