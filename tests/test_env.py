@@ -115,6 +115,26 @@ def test_state_observation_is_the_ground_truth_and_renders_nothing(scenario):
     assert env.timings["render"] == 0
 
 
+def test_a_failed_step_ends_the_episode_with_a_warning(scenario, caplog):
+    env = PegInsertionEnv(scenario, max_steps=5, observation="state")
+    env.reset(seed=0)
+    env.step(np.zeros(3, dtype=np.float32))
+    simulator = env._simulator
+
+    class Failing:  # the simulator whose next advance fails, as a solver error would
+        def AdvanceTo(self, t):
+            raise RuntimeError("discrete solver failed")
+
+    env._simulator = Failing()
+    observation, reward, terminated, truncated, info = env.step(np.zeros(3, dtype=np.float32))
+    assert (reward, terminated, truncated) == (0.0, False, True) and "solver failed" in info["error"]
+    assert observation.shape == (12,) and 0 < info["normalized_reward"] < 0.1  # 2 of 5 steps, the first paid
+    assert "the episode ends here" in caplog.text
+    env._simulator = simulator
+    env.reset(seed=1)  # the env goes on with the next episode
+    assert env.step(np.zeros(3, dtype=np.float32))[3] is False
+
+
 def test_a_failed_reset_draws_another_seed(scenario, monkeypatch, caplog):
     env = PegInsertionEnv(scenario, max_steps=5, observation="state")
     loop_type = type(env._loop)

@@ -167,6 +167,8 @@ def test_vt_evaluate_runs_the_same_seeds_perturbed(tmp_path):
     assert set(result["perturbed"]) == {"push"}
     for row in (result, result["perturbed"]["push"]):
         assert sum(row[s] for s in ("completed", "inserted", "touched", "failed")) == pytest.approx(1)
+    pushed = result["perturbed"]["push"]  # the same seed, pushed 20 N at 1.5 s: a different episode
+    assert pushed["normalized_reward_mean"] != result["normalized_reward_mean"]
     with pytest.raises(ValueError, match="perturbation 'smoke'"):
         perturbed(load_scenario("square"), "smoke")
 

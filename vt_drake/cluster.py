@@ -48,11 +48,11 @@ def run(fn, items, in_flight: int):
     import ray
 
     remote = ray.remote(num_cpus=1, max_retries=RETRIES, max_calls=MAX_CALLS)(fn)
-    items, pending = iter(items), {}
+    items, pending, end = iter(items), {}, object()
     while True:
         while len(pending) < in_flight:
-            item = next(items, None)
-            if item is None:
+            item = next(items, end)
+            if item is end:
                 break
             pending[remote.remote(item)] = item
         if not pending:

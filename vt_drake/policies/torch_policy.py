@@ -85,11 +85,9 @@ def load_policy(path) -> tuple[PolicyNetwork, object, str]:
         raise ValueError(f"{path}: not a policy checkpoint (no 'policy' entry; vt-train-policy writes policy.pt)")
     policy = state["policy"]
     model = load_checkpoint(path)[0].eval() if "model" in state else None
-    observation = policy.get("observation", "representation")
-    obs_dim = policy.get("obs_dim", model.config.z_dim if model is not None else 0)
-    network = PolicyNetwork(obs_dim, policy["hidden"], policy["max_action"])
-    network.load_state_dict(policy["state"], strict="obs_mean" in policy["state"])
-    return network.eval(), model, observation
+    network = PolicyNetwork(policy["obs_dim"], policy["hidden"], policy["max_action"])
+    network.load_state_dict(policy["state"])
+    return network.eval(), model, policy["observation"]
 
 
 class TorchPolicy(PolicySystem):

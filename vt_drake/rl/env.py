@@ -139,10 +139,8 @@ class PegInsertionEnv(gym.Env):
             self._simulator.AdvanceTo(self._steps * self.scenario.control.policy_period)
         except RuntimeError as error:
             LOG.warning("step %d: the simulation failed (%s); the episode ends here", self._steps, error)
-            info = {"stage": self._stage().name.lower(), "error": str(error)}
-            info["normalized_reward"] = normalized_return(
-                self._reward_sum, self._steps, self.max_steps, False, self.scenario.reward.completion
-            )
+            stage, normalized = self._stage().name.lower(), self._normalized(False)
+            info = {"stage": stage, "error": str(error), "normalized_reward": normalized}
             return self._observation(), 0.0, False, True, info
         self.timings["physics and control"] += time.perf_counter() - start
         reward = float(self._port("task.reward")[0])
@@ -155,10 +153,14 @@ class PegInsertionEnv(gym.Env):
         truncated = not terminated and self._steps >= self.max_steps
         info = {"stage": stage.name.lower()}
         if terminated or truncated:
-            info["normalized_reward"] = normalized_return(
-                self._reward_sum, self._steps, self.max_steps, terminated, self.scenario.reward.completion
-            )
+            info["normalized_reward"] = self._normalized(terminated)
         return self._observation(), reward, terminated, truncated, info
+
+    def _normalized(self, stopped_completed: bool) -> float:
+        """The paper's normalised reward of the episode so far, over ``max_steps``."""
+        return normalized_return(
+            self._reward_sum, self._steps, self.max_steps, stopped_completed, self.scenario.reward.completion
+        )
 
     def render(self):
         if self.render_mode == "rgb_array":
