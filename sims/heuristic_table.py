@@ -21,11 +21,10 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from vt_drake.closed_loop import build_closed_loop, run_episode
+from vt_drake.closed_loop import run_episode, shared_loop
 from vt_drake.cluster import connect, run
 from vt_drake.geometry import SHAPES
-from vt_drake.policies.heuristic import HeuristicPolicy
-from vt_drake.scenario import load_scenario
+from vt_drake.scenario import dump_scenario, load_scenario
 from vt_drake.systems.task_reward import Stage
 
 
@@ -41,13 +40,15 @@ def _run_episode(item: tuple) -> dict:
     scenario = load_scenario(shape)
     scenario = dataclasses.replace(scenario, peg=dataclasses.replace(scenario.peg, clearance=clearance))
     start = time.perf_counter()
-    if policy == "heuristic":  # one loop per episode: the belief is the policy's construction argument
-        loop = build_closed_loop(scenario, HeuristicPolicy(scenario, belief_offset(seed, belief_error)))
-    elif belief_error:
+    if belief_error and policy != "heuristic":
         raise ValueError(f"--belief-error applies to the heuristic policy, not {policy!r}")
-    else:
-        loop = build_closed_loop(scenario, policy)
-    result = run_episode(loop, seed, scenario.duration, settle=settle)
+    loop = shared_loop(dump_scenario(scenario), policy)  # built once per worker, shape and policy
+
+    def configure(root_context):
+        if policy == "heuristic":
+            loop.policy.set_belief_error(root_context, belief_offset(seed, belief_error))
+
+    result = run_episode(loop, seed, scenario.duration, settle=settle, configure=configure)
     period = scenario.control.policy_period
     return {
         "shape": shape,

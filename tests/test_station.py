@@ -48,13 +48,32 @@ def test_camera_images(scenario):
 
 
 def test_same_seed_same_final_state(scenario):
+    """The loop's one Simulator is reused: an episode is the same whatever ran on the loop before it."""
     loop = build_closed_loop(scenario, "random")
     a = run_episode(loop, seed=7, duration=0.3)
+    a_state, a_reward = a.final_state, a.reward_sum
+    c = run_episode(loop, seed=8, duration=0.3).final_state
     b = run_episode(loop, seed=7, duration=0.3)
-    c = run_episode(loop, seed=8, duration=0.3)
-    np.testing.assert_array_equal(a.final_state, b.final_state)
-    assert a.reward_sum == b.reward_sum
-    assert not np.array_equal(a.final_state, c.final_state)
+    np.testing.assert_array_equal(a_state, b.final_state)
+    assert a_reward == b.reward_sum and b.steps == 6
+    assert not np.array_equal(a_state, c)
+    fresh = run_episode(build_closed_loop(scenario, "random"), seed=8, duration=0.3)
+    np.testing.assert_array_equal(c, fresh.final_state)
+
+
+def test_belief_error_is_an_episode_parameter(scenario):
+    """One heuristic loop serves any belief: set per episode, it acts as a policy built with that belief."""
+    built = build_closed_loop(scenario, HeuristicPolicy(scenario, belief_error=(0.004, -0.002)))
+    expected = run_episode(built, seed=3, duration=0.5).final_state
+    shared = build_closed_loop(scenario, "heuristic")
+    exact = run_episode(shared, seed=3, duration=0.5).final_state.copy()
+    result = run_episode(
+        shared, seed=3, duration=0.5, configure=lambda c: shared.policy.set_belief_error(c, (0.004, -0.002))
+    )
+    np.testing.assert_array_equal(result.final_state, expected)
+    assert not np.array_equal(exact, expected)
+    again = run_episode(shared, seed=3, duration=0.5).final_state  # reset restores the constructor's belief
+    np.testing.assert_array_equal(again, exact)
 
 
 def test_nan_action_is_an_error_naming_the_port(scenario):

@@ -1,6 +1,7 @@
 """One function wires the full closed loop; one runs an episode."""
 
 import dataclasses
+import functools
 
 import numpy as np
 from pydrake.common import RandomGenerator
@@ -12,7 +13,7 @@ from pydrake.systems.primitives import LogVectorOutput
 from vt_drake.events import due_but_not_dispatched
 from vt_drake.policies import make_policy
 from vt_drake.recording.recorder import McapRecorder
-from vt_drake.scenario import Scenario
+from vt_drake.scenario import Scenario, load_scenario_string
 from vt_drake.station import build_station
 from vt_drake.systems.task_reward import Stage, normalized_return
 
@@ -23,6 +24,7 @@ class ClosedLoop:
     station: object  # station.Station
     policy: object
     reward_log: object  # VectorLogSink of task.reward at the policy rate
+    simulator: object  # the loop's one Simulator: every episode reuses it and its Context (below)
     recorder: object = None  # McapRecorder, when built with record=True
 
     def reset(self, root_context, seed: int) -> None:
@@ -31,6 +33,7 @@ class ClosedLoop:
         ``root_context`` is the root Context of whatever diagram holds this loop.
         """
         root_context.SetTime(0.0)
+        self.reward_log.FindMutableLog(root_context).Clear()
         generator = RandomGenerator(seed)
         self.diagram.SetRandomContext(self.diagram.GetMyMutableContextFromRoot(root_context), generator)
         self.station.sample_initial_state(root_context, generator)
@@ -81,7 +84,22 @@ def build_closed_loop(scenario: Scenario, policy="heuristic", meshcat=None, reco
     )
     diagram = builder.Build()
     diagram.set_name("closed_loop")
-    return ClosedLoop(diagram, station, policy_system, reward_log, recorder)
+    # One Simulator (and Context) for all of the loop's episodes: a Context that has run an episode is
+    # never freed by pydrake (Python systems' values keep it), about 2 MB per episode, 20 with rendering
+    # and recording; reset in place, the loop runs any number of episodes in constant memory.
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(scenario.simulator_config, simulator)
+    return ClosedLoop(diagram, station, policy_system, reward_log, simulator, recorder)
+
+
+@functools.lru_cache(maxsize=10)  # every shape with two policies; an evicted loop is not freed (above)
+def shared_loop(scenario_yaml: str, policy: str, stochastic: bool = False, record: bool = False) -> ClosedLoop:
+    """This process's loop for a scenario (as ``dump_scenario`` YAML) and a policy name of
+    ``policies.make_policy``: built on first use, then reused by every episode that asks for the same,
+    so that a worker running many episodes (a Ray task worker) builds each loop once and stays in
+    constant memory. Per-episode values go through ``run_episode``'s seed and ``configure``."""
+    scenario = load_scenario_string(scenario_yaml)
+    return build_closed_loop(scenario, make_policy(policy, scenario, stochastic), record=record)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -96,7 +114,8 @@ class EpisodeResult:
     completion_time: float | None  # s: when the insertion completed (None: it did not, or was not watched)
     final_time: float
     final_state: np.ndarray  # the whole diagram's discrete state vector at the end
-    context: object = dataclasses.field(repr=False, compare=False, default=None)  # final root Context
+    # The loop's root Context at the end: valid until the loop's next episode, which reuses it.
+    context: object = dataclasses.field(repr=False, compare=False, default=None)
 
     def station_output(self, loop: "ClosedLoop", name: str):
         """Value of a station output port (exported by the loop) in the final state."""
@@ -109,9 +128,20 @@ def _discrete_state(context) -> np.ndarray:
 
 
 def run_episode(
-    loop: ClosedLoop, seed: int, duration: float, stop_on_completion: bool = True, sink=None, settle: float = 0.0
+    loop: ClosedLoop,
+    seed: int,
+    duration: float,
+    stop_on_completion: bool = True,
+    sink=None,
+    settle: float = 0.0,
+    configure=None,
 ) -> EpisodeResult:
     """Simulates one episode from ``seed``; stops early once the insertion is complete.
+
+    The episode runs on the loop's Simulator, its Context reset to time 0 and the
+    seed's random state: one episode is the same whatever ran before it on the
+    loop. ``configure(root_context)``, when given, runs after that reset: per
+    episode parameters (``HeuristicPolicy.set_belief_error``).
 
     The normalised reward is the paper's over the whole ``duration``: an episode
     stopped at its completion counts its remaining steps at the completion reward.
@@ -128,10 +158,11 @@ def run_episode(
     propagates, so nothing recorded is lost.
     """
     scenario = loop.station.scenario
-    simulator = Simulator(loop.diagram)
-    ApplySimulatorConfig(scenario.simulator_config, simulator)
+    simulator = loop.simulator
     context = simulator.get_mutable_context()
     loop.reset(context, seed)
+    if configure is not None:
+        configure(context)
     stage_port = loop.diagram.GetOutputPort("task.stage")
     completed_at = []  # simulation time of the first step that ended completed
     if stop_on_completion:
@@ -144,6 +175,8 @@ def run_episode(
             return EventStatus.DidNothing()
 
         simulator.set_monitor(monitor)
+    else:
+        simulator.clear_monitor()
     if sink is not None:
         if loop.recorder is None:
             raise ValueError("run_episode: a sink needs a loop built with record=True")

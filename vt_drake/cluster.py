@@ -3,12 +3,14 @@
 ``connect(address, workers)`` joins a running Ray cluster (``auto`` or
 ``HOST:PORT``) or, with no address, starts a local Ray instance on this
 machine (``workers`` CPUs, default all). ``run(fn, items)`` submits ``fn(item)``
-for each item as a task of one CPU, keeps about two per CPU in flight, and
+for each item as a task (of one CPU unless asked), keeps about two per CPU in flight, and
 yields ``(item, result)`` as tasks finish. A task whose worker process dies
 (killed, out of memory, a lost node) is retried by Ray (``RETRIES``); an
 exception raised by ``fn`` itself is not retried and propagates to the
-caller. A worker process is replaced after ``MAX_CALLS`` tasks (memory, below).
-Results travel back to the driver, which alone writes files: no
+caller. Worker processes live as long as the Ray instance: a task that runs
+episodes reuses its process's loops (``closed_loop.shared_loop``), so a worker's
+memory stays flat over any number of episodes (``benchmarks/bench_cluster.py``'s
+soak). Results travel back to the driver, which alone writes files: no
 shared file system is assumed.
 
 Ray replaced the project's own process pool: one mechanism for this machine
@@ -19,11 +21,6 @@ one-CPU task runs one thread, as the env workers do.
 import os
 
 RETRIES = 3  # of a task whose worker process died
-# Tasks a worker process runs before Ray replaces it. Building a closed loop leaks memory (pydrake
-# cannot free diagrams holding Python systems): about 30 MB per recorded episode, measured by
-# benchmarks/bench_cluster.py's soak; a fresh process every 20 episodes bounds a worker to about
-# 1.2 GB, for a restart (imports, about 3 s) per 20 episodes.
-MAX_CALLS = 20
 
 
 def connect(address: str | None = None, workers: int | None = None) -> int:
@@ -43,11 +40,11 @@ def connect(address: str | None = None, workers: int | None = None) -> int:
     return min(cpus, workers) if workers else cpus
 
 
-def run(fn, items, in_flight: int):
-    """Yields (item, fn(item)) in completion order, ``in_flight`` tasks at a time at most."""
+def run(fn, items, in_flight: int, cpus: int = 1):
+    """Yields (item, fn(item)) in completion order, ``in_flight`` tasks of ``cpus`` CPUs at a time at most."""
     import ray
 
-    remote = ray.remote(num_cpus=1, max_retries=RETRIES, max_calls=MAX_CALLS)(fn)
+    remote = ray.remote(num_cpus=cpus, max_retries=RETRIES)(fn)
     items, pending, end = iter(items), {}, object()
     while True:
         while len(pending) < in_flight:

@@ -53,20 +53,23 @@ def episode_spec(index: int, collection_seed: int, shapes, random_share: float, 
 
 def record_episode(spec: EpisodeSpec, folder: str) -> dict:
     """Simulates and records one episode; returns its manifest row."""
-    from vt_drake.closed_loop import build_closed_loop, run_episode
-    from vt_drake.policies.heuristic import HeuristicPolicy
+    from vt_drake.closed_loop import run_episode, shared_loop
     from vt_drake.recording.recorder import McapSink
-    from vt_drake.scenario import load_scenario
+    from vt_drake.scenario import dump_scenario, load_scenario
 
-    scenario = load_scenario(spec.shape)
-    duration = spec.max_steps * scenario.control.policy_period
-    scenario = dataclasses.replace(scenario, random_seed=spec.seed, duration=duration)  # as recorded: what ran
-    policy = HeuristicPolicy(scenario, spec.belief_error) if spec.policy == "heuristic" else "random"
-    loop = build_closed_loop(scenario, policy, record=True)
+    shipped = load_scenario(spec.shape)
+    loop = shared_loop(dump_scenario(shipped), spec.policy, record=True)  # built once per worker and shape
+    duration = spec.max_steps * shipped.control.policy_period
+    scenario = dataclasses.replace(shipped, random_seed=spec.seed, duration=duration)  # as recorded: what ran
+
+    def configure(root_context):
+        if spec.policy == "heuristic":
+            loop.policy.set_belief_error(root_context, spec.belief_error)
+
     final, partial = Path(folder) / spec.file, Path(folder) / (spec.file + ".partial")
     start = time.perf_counter()
     with McapSink(partial, scenario, overwrite=True) as sink:
-        result = run_episode(loop, spec.seed, duration, sink=sink)
+        result = run_episode(loop, spec.seed, duration, sink=sink, configure=configure)
     os.replace(partial, final)
     return {
         "episode": spec.index,
@@ -91,7 +94,8 @@ def recorded_episode(spec: EpisodeSpec) -> tuple[dict, bytes]:
 
     with tempfile.TemporaryDirectory(prefix="vt-episode-") as folder:
         row = record_episode(spec, folder)
-        row["node"] = ray.get_runtime_context().get_node_id()[:12]
+        # A Ray task's node; outside Ray (a plain process pool) asking would start a Ray instance.
+        row["node"] = ray.get_runtime_context().get_node_id()[:12] if ray.is_initialized() else "local"
         return row, (Path(folder) / spec.file).read_bytes()
 
 

@@ -5,6 +5,7 @@ import enum
 import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RotationMatrix
+from pydrake.systems.framework import BasicVector
 
 from vt_drake.policies.base import PolicySystem
 
@@ -54,7 +55,7 @@ class HeuristicPolicy(PolicySystem):
     | ft.wrench        | in  | 6    | N, N·m                          | S     |
     | action           | out | 3    | m (Δx per step)                 | W     |
 
-    State: [phase, search step count, started, T (3, m, H)].
+    State: [phase, search step count, started, T (3, m, H)]. Parameter: the belief error (2, m, H).
     """
 
     def __init__(self, scenario, belief_error=(0.0, 0.0)):
@@ -63,12 +64,18 @@ class HeuristicPolicy(PolicySystem):
         super().__init__(scenario.control.policy_period)
         self._config = scenario.heuristic
         self._depth = scenario.box.hole_depth
-        self._belief = np.asarray(belief_error, dtype=float)
+        self._belief = self.DeclareNumericParameter(BasicVector(np.asarray(belief_error, dtype=float)))
         self._max = scenario.control.max_action
         self._s = self.DeclareVectorInputPort("task.peg_in_hole", 7)
         self._pose = self.DeclareVectorInputPort("robot.ee_pose", 7)
         self._wrench = self.DeclareVectorInputPort("ft.wrench", 6)
         self._memory = self.DeclareDiscreteState(6)
+
+    def set_belief_error(self, root_context, belief_error) -> None:
+        """Sets the believed centre's offset (m, H's xy) of one episode (after ``ClosedLoop.reset``, which
+        restores the constructor's): one loop serves episodes of any belief."""
+        context = self.GetMyMutableContextFromRoot(root_context)
+        context.get_mutable_numeric_parameter(self._belief).SetFromVector(np.asarray(belief_error, dtype=float))
 
     def memory(self, context) -> tuple[Phase, int]:
         """(phase, search step count) in this policy's part of ``context``."""
@@ -106,7 +113,7 @@ class HeuristicPolicy(PolicySystem):
         memory = context.get_discrete_state(self._memory).value()
         phase, steps = Phase(int(memory[0])), int(memory[1])
         target = memory[3:].copy() if memory[2] else s.copy()  # the generator starts at the tip
-        centre = np.array([*self._belief, 0.0])
+        centre = np.array([*context.get_numeric_parameter(self._belief).value(), 0.0])
 
         if phase == Phase.REACH:
             goal = centre + [0.0, 0.0, c.hover]

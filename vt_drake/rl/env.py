@@ -36,7 +36,6 @@ import gymnasium as gym
 import numpy as np
 import torch
 from gymnasium import spaces
-from pydrake.systems.analysis import Simulator
 
 from vt_drake.closed_loop import build_closed_loop
 from vt_drake.learning.train import load_checkpoint
@@ -85,7 +84,7 @@ class PegInsertionEnv(gym.Env):
         policy = make_constant_policy(np.zeros(3))
         self._loop = build_closed_loop(self.scenario, policy)
         self._source = policy.GetSubsystemByName("constant_action")
-        self._simulator = Simulator(self._loop.diagram)
+        self._simulator = self._loop.simulator
         self._context = self._simulator.get_mutable_context()
         self._source_context = self._source.GetMyMutableContextFromRoot(self._context)
         self._steps, self._reward_sum = 0, 0.0

@@ -11,6 +11,10 @@ reward (``task_reward.normalized_return``, the paper's convention).
 """
 
 import dataclasses
+import hashlib
+import os
+import tempfile
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -68,15 +72,40 @@ def evaluate_network(network, env, episodes: int, seed: int, deterministic: bool
     return summarise(rewards, stages)
 
 
+def _shipped(policy):
+    """What a task needs of ``policy``: a name, or a checkpoint's bytes (through Ray's object store, so
+    that workers on any node have it, with no shared file system) under their digest."""
+    if not str(policy).endswith(".pt"):
+        return str(policy)
+    import ray
+
+    data = Path(policy).read_bytes()
+    return hashlib.sha256(data).hexdigest()[:16], ray.put(data)
+
+
+def _local(policy) -> str:
+    """A worker's name or file for a ``_shipped`` policy: the checkpoint written once per node."""
+    if isinstance(policy, str):
+        return policy
+    import ray
+
+    digest, data = policy
+    path = Path(tempfile.gettempdir()) / f"vt-policy-{digest}.pt"
+    if not path.exists():
+        partial = path.with_name(f"{path.name}.{os.getpid()}.partial")
+        partial.write_bytes(ray.get(data))
+        os.replace(partial, path)
+    return str(path)
+
+
 def _episode(item) -> dict:
-    """One seeded evaluation episode (a Ray task): item = (policy, scenario YAML, seed, max steps, stochastic)."""
-    from vt_drake.closed_loop import build_closed_loop, run_episode
-    from vt_drake.policies import make_policy
-    from vt_drake.scenario import load_scenario_string
+    """One seeded evaluation episode (a Ray task): item = (``_shipped`` policy, scenario YAML, seed, max
+    steps, stochastic)."""
+    from vt_drake.closed_loop import run_episode, shared_loop
 
     policy, text, seed, max_steps, stochastic = item
-    scenario = load_scenario_string(text)
-    loop = build_closed_loop(scenario, make_policy(str(policy), scenario, stochastic))
+    loop = shared_loop(text, _local(policy), stochastic)  # built once per worker
+    scenario = loop.station.scenario
     result = run_episode(loop, seed, max_steps * scenario.control.policy_period, settle=SETTLE)
     return {
         "stage": result.stage.name.lower(),
@@ -103,13 +132,15 @@ def evaluate_policy(
     name of ``policies.make_policy``: ``heuristic``, ``random``, ``learned``), with the
     median and largest peak contact force (N, including 1 s after each completion: the landing counts), the
     mean saturated share and the mean policy steps to completion (over the completed episodes; None: none).
-    Each episode is a Ray task (``vt_drake.cluster``: this machine's cores, or the cluster at ``address``)."""
+    Each episode is a Ray task (``vt_drake.cluster``: this machine's cores, or the cluster at ``address``); a
+    checkpoint travels to the workers with the tasks."""
     from vt_drake.cluster import connect, run
     from vt_drake.scenario import dump_scenario
 
     cpus = connect(address)
     text = dump_scenario(scenario)
-    items = [(str(policy), text, seed + i, max_steps, stochastic) for i in range(episodes)]
+    shipped = _shipped(policy)
+    items = [(shipped, text, seed + i, max_steps, stochastic) for i in range(episodes)]
     done = dict(tqdm(run(_episode, items, 2 * cpus), total=episodes, unit="episode", disable=not progress))
     results = [done[item] for item in items]  # in seed order
     peaks = [r["peak_contact_force"] for r in results]
