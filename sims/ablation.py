@@ -9,6 +9,9 @@ seeded episodes, and writes ``ablation.csv``, ``training_curves.png`` and
 the same command resumes, mid-policy included; ``--max-minutes`` ends a stage
 (about two hours fit a session). ``--representation-epochs``,
 ``--policy-episodes`` and ``--max-steps`` change the budget for every row alike.
+Each row is a Ray task of ``--envs`` CPUs, all rows at once as far as the CPUs
+(of this machine, or of the cluster at ``--address``) go; ``stages.csv`` says
+how long each stage took, on which node, and the worker's peak memory.
 """
 
 import argparse
@@ -29,7 +32,10 @@ def main(argv=None):
     parser.add_argument("--max-steps", type=int, help="policy steps per episode, training and evaluation")
     parser.add_argument("--evaluation-episodes", type=int)
     parser.add_argument("--envs", type=int, help="TRPO training environments (worker processes)")
-    parser.add_argument("--max-minutes", type=float, help="end this stage once a policy stage has run that long")
+    parser.add_argument(
+        "--max-minutes", type=float, help="end this stage: each row's policy stops that long after the start"
+    )
+    parser.add_argument("--address", help="a running Ray cluster (auto or HOST:PORT); default: a local instance")
     parser.add_argument(
         "--representation",
         action="append",
@@ -57,7 +63,7 @@ def main(argv=None):
         representations=dict(item.split("=", 1) for item in args.representation),
     )
     began = time.perf_counter()
-    rows = run_ablation(config, max_minutes=args.max_minutes)
+    rows = run_ablation(config, max_minutes=args.max_minutes, address=args.address)
     print(f"{'ablation':<22}" + "".join(f"{k:>11}" for k in ["reward", *OUTCOMES, "to 50 %", "to 80 %"]))
     for row in rows:
         print(

@@ -5,6 +5,7 @@ import json
 
 import pytest
 
+from vt_drake.cluster import connect
 from vt_drake.learning.train import TrainConfig, load_checkpoint
 from vt_drake.reporting import read_csv
 from vt_drake.rl.ablation import AblationConfig, outcomes_figure, run_ablation, training_curves_figure
@@ -24,6 +25,25 @@ def test_ablation_trains_evaluates_and_resumes(collection, tmp_path):
     )
     rows = run_ablation(config, progress=False)
     assert [row["modalities"] for row in rows] == ["full", "no_vision", "state"]
+    stages = read_csv_rows(tmp_path / "stages.csv")  # a line per stage run, each row one task
+    assert [(s["row"], s["stage"]) for s in sorted(stages, key=lambda s: (s["row"], float(s["began_s"])))] == [
+        ("full", "representation"),
+        ("full", "policy"),
+        ("full", "evaluation"),
+        ("no_vision", "representation"),
+        ("no_vision", "policy"),
+        ("no_vision", "evaluation"),
+        ("state", "policy"),
+        ("state", "evaluation"),
+    ]
+    assert all(float(s["wall_s"]) > 0 and s["node"] and int(s["cpus"]) == 1 for s in stages)
+    spans = {}
+    for s in stages:
+        began, wall = float(s["began_s"]), float(s["wall_s"])
+        low, high = spans.get(s["row"], (began, began + wall))
+        spans[s["row"]] = (min(low, began), max(high, began + wall))
+    if connect() >= 2:  # two CPUs: the first two rows ran at once
+        assert spans["no_vision"][0] < spans["full"][1] and spans["full"][0] < spans["no_vision"][1]
     for row in rows:
         assert row["completed"] + row["inserted"] + row["touched"] + row["failed"] == pytest.approx(1)
     assert [row["modalities"] for row in read_csv_rows(tmp_path / "ablation.csv")] == ["full", "no_vision", "state"]
@@ -36,6 +56,7 @@ def test_ablation_trains_evaluates_and_resumes(collection, tmp_path):
     done = {p: p.stat().st_mtime_ns for p in tmp_path.rglob("*") if p.suffix in (".pt", ".zip", ".json")}
     done.pop(tmp_path / "config.json")
     assert run_ablation(config, progress=False) == rows  # resumed: nothing retrained or re-evaluated
+    assert len(read_csv_rows(tmp_path / "stages.csv")) == len(stages)  # no task ran
     assert all(p.stat().st_mtime_ns == t for p, t in done.items())
     only = run_ablation(dataclasses.replace(config, modalities=["state"]), progress=False)  # rows are independent
     assert only == rows[2:] and all(p.stat().st_mtime_ns == t for p, t in done.items())

@@ -12,6 +12,16 @@ def write_csv(path: Path, rows: list[dict]) -> None:
         writer.writerows(rows)
 
 
+def append_csv(path: Path, rows: list[dict]) -> None:
+    """Rows appended to a ``write_csv`` file of the same columns (created with its header if new)."""
+    new = not Path(path).exists()
+    with open(path, "a", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        if new:
+            writer.writeheader()
+        writer.writerows(rows)
+
+
 def read_csv(path: Path) -> list[dict]:
     """The rows of a ``write_csv`` file of numbers, as dicts of floats (None where a cell is empty)."""
     with open(path, newline="") as f:

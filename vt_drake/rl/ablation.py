@@ -19,6 +19,7 @@ categories (``outcomes.png``).
 
 import dataclasses
 import json
+import os
 import time
 from pathlib import Path
 
@@ -26,7 +27,7 @@ import numpy as np
 
 from vt_drake.learning.model import PRESETS
 from vt_drake.learning.train import TRAIN_PRESETS, TrainConfig, load_checkpoint
-from vt_drake.reporting import pyplot, read_csv, write_csv
+from vt_drake.reporting import append_csv, pyplot, read_csv, write_csv
 from vt_drake.rl.trpo import TRPO_PRESETS, TrpoConfig, plot_reward_curve
 from vt_drake.systems.task_reward import Stage
 
@@ -71,17 +72,16 @@ def first_reaching(curve: list[dict], share: float) -> float:
 
 
 def _stage_configs(config: AblationConfig, modalities: str) -> tuple[TrainConfig | None, TrpoConfig]:
-    folder = Path(config.out) / modalities
+    """A row's stage settings, with paths relative to the ablation folder (what a row task runs in)."""
+    folder = Path(modalities)
     if modalities == ORACLE:
         return None, dataclasses.replace(
             config.policy, representation=None, observation=ORACLE, out=str(folder / "policy")
         )
     if modalities in config.representations:
-        given = config.representations[modalities]
-        trained = load_checkpoint(given)[0].config.modalities
-        if trained != modalities:
-            raise ValueError(f"ablation representations[{modalities!r}]: {given} is a {trained!r} representation")
-        return None, dataclasses.replace(config.policy, representation=given, out=str(folder / "policy"))
+        return None, dataclasses.replace(
+            config.policy, representation=config.representations[modalities], out=str(folder / "policy")
+        )
     representation = dataclasses.replace(
         config.representation,
         collection=config.collection,
@@ -94,13 +94,104 @@ def _stage_configs(config: AblationConfig, modalities: str) -> tuple[TrainConfig
     return representation, policy
 
 
-def run_ablation(config: AblationConfig, progress: bool = True, max_minutes: float | None = None) -> list[dict]:
-    """Trains and evaluates every ablation (resuming what is done); returns the table's rows. With
-    ``max_minutes`` it stops (returning the rows finished so far) once a policy stage has run that long."""
+def _resolved(config: AblationConfig) -> AblationConfig:
+    """The run's inputs as absolute paths (row tasks run in another folder, maybe on another node: there
+    the collection and given representations must be at the same paths), checked before anything runs."""
+    for modalities, given in config.representations.items():
+        trained = load_checkpoint(given)[0].config.modalities
+        if trained != modalities:
+            raise ValueError(f"ablation representations[{modalities!r}]: {given} is a {trained!r} representation")
+    return dataclasses.replace(
+        config,
+        collection=str(Path(config.collection).resolve()),
+        representations={k: str(Path(v).resolve()) for k, v in config.representations.items()},
+    )
+
+
+def _files(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def _row(item) -> tuple[dict[str, bytes], list[dict]]:
+    """One row of the ablation, a Ray task: its stages not yet done (representation, policy, evaluation)
+    in a temporary copy of the row's folder, which travels both ways with the task (no shared file
+    system). Returns the row folder's files and a record per stage run (wall time, node, memory)."""
+    import platform
+    import resource
+    import tempfile
+
+    import ray
+
     from vt_drake.learning.train import train
     from vt_drake.rl.evaluation import evaluate_policy
     from vt_drake.rl.trpo import train_policy
     from vt_drake.scenario import load_scenario
+
+    config, modalities, files, began_run, deadline = item
+    representation, policy = _stage_configs(config, modalities)
+    node = ray.get_runtime_context().get_node_id()[:12] if ray.is_initialized() else "local"
+    stages, previous = [], os.getcwd()
+
+    def record(stage, began):
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # of the worker process, so far
+        stages.append(
+            {
+                "row": modalities,
+                "stage": stage,
+                "began_s": round(time.time() - began_run - (time.perf_counter() - began), 1),  # the node's clock
+                "wall_s": round(time.perf_counter() - began, 1),
+                "node": node,
+                "host": platform.node(),
+                "cpus": max(1, config.policy.envs),
+                "worker_peak_rss_mb": round(peak),
+            }
+        )
+
+    with tempfile.TemporaryDirectory(prefix="vt-ablation-") as root:
+        for name, data in files.items():
+            path = Path(root, modalities, name)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_bytes(data)
+        os.chdir(root)
+        try:
+            if representation is not None and not (Path(representation.out) / "metrics.json").exists():
+                began = time.perf_counter()
+                train(representation, progress=False)
+                record("representation", began)
+            evaluation_file = Path(policy.out) / "evaluation.json"
+            left = None if deadline is None else (deadline - time.time()) / 60
+            if left is None or left > 0:
+                began = time.perf_counter()
+                curve = train_policy(policy, progress=False, max_minutes=left)
+                record("policy", began)
+                if curve and curve[-1]["episodes"] >= policy.episodes:  # else stopped by the deadline
+                    began = time.perf_counter()
+                    result = evaluate_policy(
+                        Path(policy.out).resolve() / "policy.pt",
+                        load_scenario(policy.scenario),
+                        config.evaluation_episodes,
+                        config.evaluation_seed,
+                        config.evaluation_max_steps,
+                    )
+                    evaluation_file.write_text(json.dumps(result, indent=1))
+                    record("evaluation", began)
+            return _files(Path(root, modalities)), stages
+        finally:
+            os.chdir(previous)
+
+
+def run_ablation(
+    config: AblationConfig, progress: bool = True, max_minutes: float | None = None, address: str | None = None
+) -> list[dict]:
+    """Trains and evaluates every ablation (resuming what is done); returns the table's rows, those done.
+
+    Each row not yet evaluated is one Ray task of ``policy.envs`` CPUs (``vt_drake.cluster``: this
+    machine, or the cluster at ``address``), all rows at once as far as the CPUs go; the driver alone
+    writes the folder: each row's files as its task returns them, and ``stages.csv``, a line per stage
+    run (when it began, s after the run's start; its wall time; node and host; CPUs; the worker's peak
+    memory). With ``max_minutes`` a row's policy stage stops
+    that long after the run began (the rerun continues it); rows not finished are left out of the table."""
+    from vt_drake.cluster import connect, run
 
     unknown = sorted(set(config.modalities) - set(ROWS))
     if unknown:
@@ -114,40 +205,39 @@ def run_ablation(config: AblationConfig, progress: bool = True, max_minutes: flo
         if changed:
             settings = ", ".join(changed)
             raise ValueError(f"{out}: holds an ablation run with other settings ({settings}); use another --out")
+    resolved = _resolved(config)
     saved.write_text(json.dumps(wanted, indent=1))
+
+    def evaluated(modalities):
+        return out / _stage_configs(config, modalities)[1].out / "evaluation.json"
+
+    todo = [m for m in config.modalities if not evaluated(m).exists()]
+    if todo:
+        cpus = max(1, config.policy.envs)
+        connect(address)
+        began = time.time()
+        deadline = None if max_minutes is None else began + 60 * max_minutes
+        items = [(resolved, m, _files(out / m) if (out / m).exists() else {}, began, deadline) for m in todo]
+        if progress:
+            print(f"rows {', '.join(todo)}: one task each ({cpus} CPU)", flush=True)
+        for (_, modalities, before, _, _), (files, stages) in run(_row, items, len(items), cpus):
+            for name, data in files.items():  # only what changed: a finished stage's files keep their times
+                if before.get(name) != data:
+                    path = out / modalities / name
+                    path.parent.mkdir(parents=True, exist_ok=True)
+                    path.with_name(path.name + ".partial").write_bytes(data)
+                    os.replace(path.with_name(path.name + ".partial"), path)
+            if stages:
+                append_csv(out / "stages.csv", stages)
+            if progress:
+                for stage in stages:
+                    print(f"[{modalities}] {stage['stage']}: {stage['wall_s']:.0f} s on {stage['node']}", flush=True)
     rows, curves = [], {}
-    began_run = time.perf_counter()
     for modalities in config.modalities:
-        representation, policy = _stage_configs(config, modalities)
-        if representation is not None and not (Path(representation.out) / "metrics.json").exists():
-            if progress:
-                print(f"[{modalities}] representation -> {representation.out}", flush=True)
-            began = time.perf_counter()
-            train(representation, progress)
-            if progress:
-                print(f"[{modalities}] representation trained in {time.perf_counter() - began:.0f} s", flush=True)
-        evaluation_file = Path(policy.out) / "evaluation.json"
-        if not evaluation_file.exists():
-            left = None if max_minutes is None else max_minutes - (time.perf_counter() - began_run) / 60
-            if left is not None and left <= 0:
-                break
-            if progress:
-                print(f"[{modalities}] policy -> {policy.out}", flush=True)
-            curve = train_policy(policy, progress, max_minutes=left)
-            if not curve or curve[-1]["episodes"] < policy.episodes:
-                break  # stopped by max_minutes: the rerun continues this stage
-            result = evaluate_policy(
-                Path(policy.out) / "policy.pt",
-                load_scenario(policy.scenario),
-                config.evaluation_episodes,
-                config.evaluation_seed,
-                config.evaluation_max_steps,
-                stochastic=False,
-                progress=progress,
-            )
-            evaluation_file.write_text(json.dumps(result, indent=1))
-        result = json.loads(evaluation_file.read_text())
-        curve = read_csv(Path(policy.out) / "curve.csv")
+        if not evaluated(modalities).exists():
+            continue
+        result = json.loads(evaluated(modalities).read_text())
+        curve = read_csv(evaluated(modalities).parent / "curve.csv")
         rows.append(
             {
                 "modalities": modalities,

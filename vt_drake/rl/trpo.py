@@ -119,9 +119,9 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
     done = json.loads(state.read_text()) if state.exists() else {"episodes": 0, "seconds": 0.0}
     if done["episodes"] >= config.episodes:
         return read_csv(out / "curve.csv") if (out / "curve.csv").exists() else []
-    env_args = {
-        "scenario": _training_scenario(config, out),
-        "checkpoint": config.representation,
+    env_args = {  # absolute: environments may run in other processes, with another working directory
+        "scenario": str(Path(_training_scenario(config, out)).resolve()),
+        "checkpoint": None if config.representation is None else str(Path(config.representation).resolve()),
         "max_steps": config.max_steps,
         "observation": config.observation,
         "end_at_completion": config.end_at_completion,
