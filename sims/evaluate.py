@@ -8,7 +8,7 @@ whatever the policy trained on); prints and saves (JSON next to the policy,
 or in ``--out``) the paper's normalised episode reward (mean ± std), the
 share of each outcome (completed / inserted / touched / failed), and what they
 took: peak contact force (plant ground truth) and the share of saturated
-torque commands. ``--perturb occlusion|push|all`` runs the same seeds again
+torque commands. ``--perturb occlusion|push|noise|all`` runs the same seeds again
 with the named perturbations (``vt_drake.rl.evaluation.PERTURBATIONS``) and
 prints both rows.
 """

@@ -161,6 +161,7 @@ def test_vt_evaluate_runs_the_same_seeds_perturbed(tmp_path):
 
     both = perturbed(load_scenario("square"), "all").perturbations
     assert both.occlusion.enabled and both.push.enabled and both.push.body == "peg"
+    assert both.noise.enabled and both.noise.proprio_enabled and both.noise.image_std > 0 and both.noise.ft_drift
     flags = ["--episodes", "1", "--max-steps", "60", "--perturb", "push", "--out", str(tmp_path)]
     evaluate(["--policy", "heuristic", *flags])
     result = json.loads((tmp_path / "heuristic.evaluation-mean-1-push.json").read_text())
@@ -208,6 +209,55 @@ def test_ft_noise_has_its_std_keeps_each_samples_draw_and_repeats_per_seed():
     assert not np.allclose(windows(noisy, 4, times[:1])[0], windows(noisy, 3, times[:1])[0])
     with pytest.raises(ValueError, match="ft_std"):
         load_scenario_string("perturbations: {noise: {ft_std: [1.0, 2.0]}}")
+
+
+def _ft_noise_offsets(config, noise_source, seconds: float, period: float = 0.001, window: int = 4):
+    """The newest offset (wrench out - wrench in) of a ForceTorqueNoise after every sample, and the last window."""
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from vt_drake.systems.perturbations import ForceTorqueNoise
+
+    builder = DiagramBuilder()
+    system = builder.AddSystem(ForceTorqueNoise(period, window, config))
+    builder.Connect(builder.AddSystem(noise_source).get_output_port(), system.GetInputPort("noise"))
+    wrench = np.arange(6.0)
+    builder.Connect(builder.AddSystem(ConstantVectorSource(wrench)).get_output_port(), system.GetInputPort("wrench"))
+    frame = np.tile(wrench, window)
+    builder.Connect(builder.AddSystem(ConstantVectorSource(frame)).get_output_port(), system.GetInputPort("window"))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    diagram.SetRandomContext(context, RandomGenerator(5))
+    offsets = []
+    for k in range(1, round(seconds / period) + 1):
+        simulator.AdvanceTo((k - 0.5) * period)  # after sample k-1 (the first at t = 0)
+        offsets.append(system.GetOutputPort("wrench").Eval(system.GetMyContextFromRoot(context)) - wrench)
+    window_offsets = system.GetOutputPort("window").Eval(system.GetMyContextFromRoot(context)) - frame
+    return np.array(offsets), window_offsets.reshape(window, 6)
+
+
+def test_ft_bias_drifts_as_a_random_walk():
+    from pydrake.common import RandomDistribution
+    from pydrake.systems.primitives import ConstantVectorSource, RandomSource
+
+    from vt_drake.scenario import NoiseConfig
+
+    drift = [0.2, 0.2, 0.4, 0.01, 0.01, 0.02]  # N/√s, N·m/√s
+    # Closed form: bias steps of exactly +1 standard normal each sample add drift·√period per sample.
+    ones = ConstantVectorSource(np.r_[np.zeros(6), np.ones(6)])
+    offsets, window = _ft_noise_offsets(NoiseConfig(ft_drift=drift), ones, 0.01)
+    step = np.array(drift) * np.sqrt(0.001)
+    np.testing.assert_allclose(offsets, np.arange(1, 11)[:, None] * step, rtol=1e-9, atol=1e-14)
+    np.testing.assert_allclose(window, np.arange(7, 11)[:, None] * step, rtol=1e-9, atol=1e-14)  # each sample's bias
+    # Random: the increments are independent with std drift·√period, so the bias' std grows as √t.
+    source = RandomSource(RandomDistribution.kGaussian, 12, 0.001)
+    offsets, _ = _ft_noise_offsets(NoiseConfig(ft_drift=drift), source, 2.0)
+    increments = np.diff(offsets, axis=0)  # 1999 per channel: the std's estimate has a 1.6 % error
+    np.testing.assert_allclose(increments.std(axis=0), step, rtol=0.08)
+    assert np.all(np.abs(increments.mean(axis=0)) < 5 * step / np.sqrt(len(increments)))
+    with pytest.raises(ValueError, match="ft_drift"):
+        load_scenario_string("perturbations: {noise: {ft_drift: [1.0]}}")
 
 
 def test_proprio_and_image_noise_reach_the_policy_but_not_the_controllers():

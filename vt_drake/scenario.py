@@ -182,13 +182,15 @@ class NoiseConfig:
     """Sensor noise, seeded by the Context; off when every std is 0 (or none is given)."""
 
     ft_std: list[float] = _field(default_factory=list)  # N, N·m: f_x f_y f_z τ_x τ_y τ_z, per 1 kHz sample
+    # N/√s, N·m/√s: a bias that drifts as a random walk from 0 at t = 0 (std ft_drift·√t), per channel
+    ft_drift: list[float] = _field(default_factory=list)
     position_std: float = 0.0  # m, on the p_WE the policy and the recorder see (per control period)
     velocity_std: float = 0.0  # m/s, on v_WE
     image_std: float = 0.0  # intensity levels (0-255), per pixel and frame
 
     @property
     def enabled(self) -> bool:
-        return any(v > 0 for v in self.ft_std)
+        return any(v > 0 for v in self.ft_std) or any(v > 0 for v in self.ft_drift)
 
     @property
     def proprio_enabled(self) -> bool:
@@ -336,6 +338,8 @@ def validate(scenario: Scenario, source: str = "<scenario>") -> Scenario:
     noise = scenario.perturbations.noise
     if noise.ft_std and (len(noise.ft_std) != 6 or min(noise.ft_std) < 0):
         problems.append("perturbations.noise.ft_std: 6 standard deviations >= 0 (f_x f_y f_z τ_x τ_y τ_z)")
+    if noise.ft_drift and (len(noise.ft_drift) != 6 or min(noise.ft_drift) < 0):
+        problems.append("perturbations.noise.ft_drift: 6 drift rates >= 0 (N/√s, N·m/√s; f_x f_y f_z τ_x τ_y τ_z)")
     if min(noise.position_std, noise.velocity_std, noise.image_std) < 0:
         problems.append("perturbations.noise: position_std, velocity_std and image_std must be >= 0")
     if len(push.direction) not in (0, 3):

@@ -360,7 +360,7 @@ def add_sensor_noise(builder, scenario: Scenario, ft, proprio) -> dict:
     }
     if noise.enabled:
         noisy = add("ft_noise", ForceTorqueNoise(scenario.ft.period, scenario.ft.window, noise))
-        source = add("ft_noise_source", RandomSource(RandomDistribution.kGaussian, 6, scenario.ft.period))
+        source = add("ft_noise_source", RandomSource(RandomDistribution.kGaussian, 12, scenario.ft.period))
         builder.Connect(source.get_output_port(), noisy.GetInputPort("noise"))
         for name in ("wrench", "window"):
             builder.Connect(ports[f"ft.{name}"], noisy.GetInputPort(name))

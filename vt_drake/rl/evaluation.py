@@ -27,6 +27,10 @@ SETTLE = 1.0  # s simulated after a completion, so that the landing's contact fo
 PERTURBATIONS = {
     "occlusion": "occlusion: {period: 2.0, duration: 0.5, phase: 1.0}",
     "push": "push: {body: peg, force: 20.0, duration: 0.2, period: 3.0, phase: 1.5}",
+    # F/T noise about a 6-axis sensor's (and a bias drifting about 1 N over an episode), 0.2 mm of
+    # position noise, 4 intensity levels on the image.
+    "noise": "noise: {ft_std: [0.5, 0.5, 0.5, 0.02, 0.02, 0.02], ft_drift: [0.2, 0.2, 0.2, 0.005, 0.005, 0.005], "
+    "position_std: 0.0002, velocity_std: 0.002, image_std: 4.0}",
 }
 PERTURBATIONS["all"] = "\n".join(PERTURBATIONS.values())
 

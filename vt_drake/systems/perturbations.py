@@ -130,37 +130,48 @@ class Push(LeafSystem):
 
 
 class ForceTorqueNoise(LeafSystem):
-    """Gaussian noise on the F/T reading, as the policy and the recorder see it: ``wrench`` and
-    ``window`` of the sensor plus, per 1 kHz sample, an independent draw of std ``config.ft_std``
-    (N, N·m per channel). Its ring of W noise samples is taken at the sensor's own times (period,
-    from t = 0), so a sample keeps its noise as it moves through the window.
+    """Noise on the F/T reading, as the policy and the recorder see it: ``wrench`` and ``window`` of
+    the sensor plus, per 1 kHz sample, an independent Gaussian draw of std ``config.ft_std`` and a
+    bias that drifts as a random walk from zero at t = 0 (each period it steps by a Gaussian of std
+    ``config.ft_drift``·√period, so at time t its std is ``ft_drift``·√t), per channel (N, N·m).
+    Its ring of W offsets (draw + bias) is taken at the sensor's own times (period, from t = 0), so
+    a sample keeps its noise as it moves through the window. Either part may be left out (empty).
 
     | port         | dir | size | units | frame |
     |--------------|-----|------|-------|-------|
-    | noise        | in  | 6    | standard normal, re-drawn every period | — |
+    | noise        | in  | 12   | standard normal, re-drawn every period (6 draw, 6 bias step) | — |
     | wrench       | in  | 6    | N, N·m (ForceTorqueSensor) | S |
     | window       | in  | 6·W  | N, N·m, oldest row first | S |
     | wrench       | out | 6    | the newest noisy reading | S |
     | window       | out | 6·W  | the noisy window, oldest row first | S |
+
+    State: the ring (6·W offsets, oldest first) and the bias (6).
     """
 
     def __init__(self, period: float, window: int, config: NoiseConfig):
         super().__init__()
-        if len(config.ft_std) != 6 or min(config.ft_std) < 0:
-            raise ValueError("perturbations.noise.ft_std: 6 standard deviations >= 0 (f_x f_y f_z τ_x τ_y τ_z)")
-        self._std, self._size = np.asarray(config.ft_std, dtype=float), window
-        self._noise = self.DeclareVectorInputPort("noise", 6)
+        for name in ("ft_std", "ft_drift"):
+            values = getattr(config, name)
+            if values and (len(values) != 6 or min(values) < 0):
+                raise ValueError(f"perturbations.noise.{name}: 6 values >= 0 (f_x f_y f_z τ_x τ_y τ_z)")
+        self._std = np.asarray(config.ft_std or [0.0] * 6, dtype=float)
+        self._step = np.asarray(config.ft_drift or [0.0] * 6, dtype=float) * np.sqrt(period)
+        self._size = window
+        self._noise = self.DeclareVectorInputPort("noise", 12)
         self._wrench = self.DeclareVectorInputPort("wrench", 6)
         self._window = self.DeclareVectorInputPort("window", 6 * window)
-        self._ring = self.DeclareDiscreteState(6 * window)  # noise rows, oldest first
+        self._ring = self.DeclareDiscreteState(6 * window)  # offsets, oldest first
+        self._bias = self.DeclareDiscreteState(6)
         self.DeclareVectorOutputPort("wrench", 6, self._calc_wrench)
         self.DeclareVectorOutputPort("window", 6 * window, self._calc_window)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._sample)
 
     def _sample(self, context, discrete_state):
         ring = context.get_discrete_state(self._ring).value().reshape(self._size, 6)
-        draw = self._std * np.asarray(self._noise.Eval(context))
-        discrete_state.set_value(self._ring, np.vstack([ring[1:], draw]).ravel())
+        noise = np.asarray(self._noise.Eval(context))
+        bias = context.get_discrete_state(self._bias).value() + self._step * noise[6:]
+        discrete_state.set_value(self._bias, bias)
+        discrete_state.set_value(self._ring, np.vstack([ring[1:], self._std * noise[:6] + bias]).ravel())
         return EventStatus.Succeeded()
 
     def _calc_wrench(self, context, output):
