@@ -22,6 +22,9 @@ def main(argv=None):
     parser.add_argument("--representation", help="representation checkpoint (vt-train-repr's last.pt)")
     parser.add_argument("--observation", choices=OBSERVATIONS, default="representation")
     parser.add_argument("--height-gain", type=float, help="training reward's reward.height_gain (1/m); 0: the paper's")
+    parser.add_argument(
+        "--hole-error", type=float, default=0.0, help="m: per-episode error of the hole in the state observation"
+    )
     parser.add_argument("--scenario", default="square")
     parser.add_argument("--out", default="logs/policy")
     parser.add_argument("--seed", type=int, default=0)
@@ -43,6 +46,7 @@ def main(argv=None):
         scenario=args.scenario,
         out=args.out,
         seed=args.seed,
+        hole_error=args.hole_error,
         vec_env=args.vec_env,
         address=args.address,
         **overrides,

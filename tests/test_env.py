@@ -115,6 +115,28 @@ def test_state_observation_is_the_ground_truth_and_renders_nothing(scenario):
     assert env.timings["render"] == 0
 
 
+def test_hole_error_offsets_the_state_observation_per_episode(scenario):
+    """The believed hole centre is off by one seeded xy error per episode; the reward still reads the truth."""
+    env = PegInsertionEnv(scenario, max_steps=5, observation="state", hole_error=0.005)
+    offsets = []
+    for episode in range(2):
+        observation, _ = env.reset(seed=11 if episode == 0 else None)
+        seen = []
+        for _ in range(3):
+            truth = env._port("task.peg_in_hole")[:3]
+            seen.append(truth - observation[:3])
+            observation, *_ = env.step(np.array([0.005, 0.0, 0.0], dtype=np.float32))
+        np.testing.assert_allclose(seen, [seen[0]] * 3, atol=1e-7)  # constant within an episode
+        assert abs(seen[0][2]) < 1e-7 and 0 < np.hypot(*seen[0][:2]) < 0.03
+        offsets.append(seen[0])
+    assert not np.allclose(offsets[0], offsets[1])  # drawn anew each episode
+    again = PegInsertionEnv(scenario, max_steps=5, observation="state", hole_error=0.005)
+    first, _ = again.reset(seed=11)
+    np.testing.assert_allclose(again._port("task.peg_in_hole")[:3] - first[:3], offsets[0], atol=1e-7)  # seeded
+    with pytest.raises(ValueError, match="state observation only"):
+        PegInsertionEnv(scenario, hole_error=0.005)
+
+
 def test_a_failed_step_ends_the_episode_with_a_warning(scenario, caplog):
     env = PegInsertionEnv(scenario, max_steps=5, observation="state")
     env.reset(seed=0)

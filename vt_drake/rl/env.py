@@ -60,10 +60,16 @@ class PegInsertionEnv(gym.Env):
         observation: str | None = None,
         end_at_completion: bool = False,
         gamma: float = 0.99,
+        hole_error: float = 0.0,
     ):
         self.scenario = load_scenario(scenario) if isinstance(scenario, str) else scenario
         self.max_steps, self.render_mode = max_steps, render_mode
         self.end_at_completion, self.gamma = end_at_completion, gamma
+        # m: std (x and y, H) of a per-episode error of the hole's position in the ``state`` observation,
+        # drawn at reset from the env's seed: how well must a policy know where the hole is?
+        if hole_error and observation != "state":
+            raise ValueError("hole_error applies to the state observation only")
+        self.hole_error, self._believed_offset = hole_error, np.zeros(3)
         bound = self.scenario.control.max_action
         self.action_space = spaces.Box(-bound, bound, shape=(3,), dtype=np.float32)
         self.encoder = load_checkpoint(checkpoint)[0] if checkpoint is not None else None
@@ -106,6 +112,8 @@ class PegInsertionEnv(gym.Env):
             ft = values["ft.window"].reshape(-1, 6).astype(np.float32)
             return {"image": values["camera.rgb"], "ft": ft, "proprio": proprio}
         start = time.perf_counter()
+        if self.hole_error:  # the believed hole centre is off by the episode's error: p_HE as believed
+            values["task.peg_in_hole"] = values["task.peg_in_hole"] - np.concatenate([self._believed_offset, [0] * 4])
         features = observe(self.observation_kind, values, self.encoder)
         self.timings["encoder"] += time.perf_counter() - start
         return features
@@ -127,6 +135,8 @@ class PegInsertionEnv(gym.Env):
                 if attempt == RESET_ATTEMPTS - 1:
                     raise
         self._steps, self._reward_sum = 0, 0.0
+        if self.hole_error:
+            self._believed_offset = np.array([*self.np_random.normal(0.0, self.hole_error, 2), 0.0])
         return self._observation(), {"stage": self._stage().name.lower(), "episode_seed": episode_seed}
 
     def step(self, action):

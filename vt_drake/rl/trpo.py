@@ -60,6 +60,7 @@ class TrpoConfig:
     vec_env: str = "subprocess"  # the workers: sb3's SubprocVecEnv, or "ray" (RayVecEnv: any node of a cluster)
     address: str | None = None  # the Ray cluster for vec_env "ray"; None: a local instance
     seed: int = 0
+    hole_error: float = 0.0  # m: the state observation's per-episode error of the hole position (rl.env)
 
 
 # Settings a resumed run may change, since they do not change its results: where it runs, and where its
@@ -126,6 +127,7 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
         "observation": config.observation,
         "end_at_completion": config.end_at_completion,
         "gamma": config.gamma,
+        "hole_error": config.hole_error,
     }
     if config.envs > 1:
         env = make_vector_env(config.envs, True, config.vec_env, config.address, **env_args)
