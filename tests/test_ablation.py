@@ -76,6 +76,24 @@ def test_ablation_trains_evaluates_and_resumes(collection, tmp_path):
         run_ablation(wrong, progress=False)
 
 
+@pytest.mark.slow
+def test_a_failed_row_keeps_the_other_rows_work(tmp_path):
+    """The rows needing a representation fail (no collection); the oracle's row still trains, is written, and
+    the failure names the row after every row has returned."""
+    config = AblationConfig(
+        collection=str(tmp_path / "no-such-collection"),
+        out=str(tmp_path / "run"),
+        modalities=["full", "state"],
+        policy=TrpoConfig(episodes=1, max_steps=8, eval_every=1, eval_trials=1, n_steps=16),
+        evaluation_episodes=1,
+        evaluation_max_steps=8,
+    )
+    with pytest.raises(RuntimeError, match="ablation rows failed: full: "):
+        run_ablation(config, progress=False)
+    assert (tmp_path / "run" / "state" / "policy" / "evaluation.json").exists()
+    assert [row["modalities"] for row in run_ablation(dataclasses.replace(config, modalities=["state"]))] == ["state"]
+
+
 def read_csv_rows(path):
     import csv
 

@@ -112,10 +112,11 @@ def _files(folder: Path) -> dict[str, bytes]:
     return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
-def _row(item) -> tuple[dict[str, bytes], list[dict]]:
+def _row(item) -> tuple[dict[str, bytes], list[dict], str | None]:
     """One row of the ablation, a Ray task: its stages not yet done (representation, policy, evaluation)
     in a temporary copy of the row's folder, which travels both ways with the task (no shared file
-    system). Returns the row folder's files and a record per stage run (wall time, node, memory)."""
+    system). Returns the row folder's files, a record per stage run (wall time, node, memory), and the
+    error that stopped the row (None: none): a failed row still returns what it had done."""
     import platform
     import resource
     import tempfile
@@ -153,6 +154,7 @@ def _row(item) -> tuple[dict[str, bytes], list[dict]]:
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_bytes(data)
         os.chdir(root)
+        error = None
         try:
             if representation is not None and not (Path(representation.out) / "metrics.json").exists():
                 began = time.perf_counter()
@@ -175,9 +177,11 @@ def _row(item) -> tuple[dict[str, bytes], list[dict]]:
                     )
                     evaluation_file.write_text(json.dumps(result, indent=1))
                     record("evaluation", began)
-            return _files(Path(root, modalities)), stages
+        except Exception as failure:  # the row's work so far still goes back to the driver
+            error = f"{type(failure).__name__}: {failure}"
         finally:
             os.chdir(previous)
+        return _files(Path(root, modalities)), stages, error
 
 
 def run_ablation(
@@ -220,7 +224,8 @@ def run_ablation(
         items = [(resolved, m, _files(out / m) if (out / m).exists() else {}, began, deadline) for m in todo]
         if progress:
             print(f"rows {', '.join(todo)}: one task each ({cpus} CPU)", flush=True)
-        for (_, modalities, before, _, _), (files, stages) in run(_row, items, len(items), cpus):
+        failed = {}
+        for (_, modalities, before, _, _), (files, stages, error) in run(_row, items, len(items), cpus):
             for name, data in files.items():  # only what changed: a finished stage's files keep their times
                 if before.get(name) != data:
                     path = out / modalities / name
@@ -232,6 +237,10 @@ def run_ablation(
             if progress:
                 for stage in stages:
                     print(f"[{modalities}] {stage['stage']}: {stage['wall_s']:.0f} s on {stage['node']}", flush=True)
+            if error:
+                failed[modalities] = error
+        if failed:  # after every row has returned and been written: nothing done is lost
+            raise RuntimeError("ablation rows failed: " + "; ".join(f"{m}: {e}" for m, e in failed.items()))
     rows, curves = [], {}
     for modalities in config.modalities:
         if not evaluated(modalities).exists():
