@@ -138,6 +138,7 @@ perturbations:
     times: []
   noise:
     ft_std: []
+    ft_drift: []
     position_std: 0.0
     velocity_std: 0.0
     image_std: 0.0
