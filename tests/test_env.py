@@ -115,6 +115,27 @@ def test_state_observation_is_the_ground_truth_and_renders_nothing(scenario):
     assert env.timings["render"] == 0
 
 
+def test_env_evaluation_reports_the_plants_peak_contact_force(scenario):
+    """Held still, the peg touches nothing (peak 0); steered onto the box top 2 cm beside the hole and
+    pressed down at full speed, it lands hard."""
+    from vt_drake.rl.evaluation import evaluate_network
+
+    env = PegInsertionEnv(scenario, max_steps=40, observation="state")
+
+    def still(observation):
+        return torch.zeros(1, 3), torch.zeros(1, 3)
+
+    def press_beside_the_hole(observation):  # observation[:, :3] is p_HE (H is parallel to W)
+        goal = torch.tensor([[0.02, 0.0, -0.05]])
+        return torch.clamp(goal - observation[:, :3], -0.01, 0.01), torch.zeros(1, 3)
+
+    resting = evaluate_network(still, env, 1, 0, True, forces=True)
+    pressed = evaluate_network(press_beside_the_hole, env, 1, 0, True, forces=True)
+    assert resting["peak_contact_force_max"] == 0 and resting["completion_steps_mean"] is None
+    assert pressed["touched"] == 1 and pressed["peak_contact_force_median"] == pressed["peak_contact_force_max"] > 20
+    assert "peak_contact_force_max" not in evaluate_network(still, env, 1, 0, True)
+
+
 def test_hole_error_offsets_the_state_observation_per_episode(scenario):
     """The believed hole centre is off by one seeded xy error per episode; the reward still reads the truth."""
     env = PegInsertionEnv(scenario, max_steps=5, observation="state", hole_error=0.005)

@@ -99,6 +99,10 @@ class PegInsertionEnv(gym.Env):
     def _port(self, name):
         return self._loop.diagram.GetOutputPort(name).Eval(self._context)
 
+    def station_output(self, name: str):
+        """A station output's value now (``task.peak_contact_force``, ...): what evaluations report."""
+        return self._port(name)
+
     def _observation(self):
         values = {}
         for name in self._ports:

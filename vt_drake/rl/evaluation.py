@@ -57,23 +57,33 @@ def summarise(rewards, stages) -> dict:
     }
 
 
-def evaluate_network(network, env, episodes: int, seed: int, deterministic: bool) -> dict:
+def evaluate_network(network, env, episodes: int, seed: int, deterministic: bool, forces: bool = False) -> dict:
     """``summarise`` over seeded episodes of a ``PolicyNetwork`` on an (unwrapped) ``PegInsertionEnv``:
-    the mean action, or mean + std · N(0, 1) drawn from ``seed + i``."""
-    rewards, stages = [], []
+    the mean action, or mean + std · N(0, 1) drawn from ``seed + i``. With ``forces`` also the median and
+    largest peak contact force (N, plant ground truth, up to each episode's end) and the mean steps of
+    the completed episodes (None: none), as ``evaluate_policy`` reports them."""
+    rewards, stages, peaks, completion_steps = [], [], [], []
     for i in range(episodes):
         observation, info = env.reset(seed=seed + i)
         rng = np.random.default_rng(seed + i)
-        done = False
+        done, steps = False, 0
         while not done:
             with torch.no_grad():
                 mean, std = network(torch.from_numpy(observation)[None])
             action = mean[0].numpy() + (0 if deterministic else std[0].numpy() * rng.standard_normal(3))
             observation, _, terminated, truncated, info = env.step(action.astype(np.float32))
-            done = terminated or truncated
+            done, steps = terminated or truncated, steps + 1
         rewards.append(info["normalized_reward"])
         stages.append(info["stage"])
-    return summarise(rewards, stages)
+        peaks.append(float(env.station_output("task.peak_contact_force")[0]))
+        if info["stage"] == "completed":
+            completion_steps.append(steps)
+    summary = summarise(rewards, stages)
+    if forces:
+        summary["peak_contact_force_median"] = float(np.median(peaks))
+        summary["peak_contact_force_max"] = float(np.max(peaks))
+        summary["completion_steps_mean"] = float(np.mean(completion_steps)) if completion_steps else None
+    return summary
 
 
 def _shipped(policy):
