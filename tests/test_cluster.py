@@ -5,7 +5,7 @@ import os
 from vt_drake.cluster import connect, run
 
 
-def test_every_item_once_on_every_worker():
+def test_every_item_once_and_workers_are_reused():
     def _pid_of(item):  # defined here: Ray ships it by value (this test module is not importable by workers)
         return item, os.getpid()
 

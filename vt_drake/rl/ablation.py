@@ -108,6 +108,11 @@ def _resolved(config: AblationConfig) -> AblationConfig:
     )
 
 
+def _row_cpus(config: AblationConfig) -> int:
+    """CPUs a row's task holds: its policy's training environments."""
+    return max(1, config.policy.envs)
+
+
 def _files(folder: Path) -> dict[str, bytes]:
     return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
@@ -143,7 +148,7 @@ def _row(item) -> tuple[dict[str, bytes], list[dict], str | None]:
                 "wall_s": round(time.perf_counter() - began, 1),
                 "node": node,
                 "host": platform.node(),
-                "cpus": max(1, config.policy.envs),
+                "cpus": _row_cpus(config),
                 "worker_peak_rss_mb": round(peak),
             }
         )
@@ -217,7 +222,7 @@ def run_ablation(
 
     todo = [m for m in config.modalities if not evaluated(m).exists()]
     if todo:
-        cpus = max(1, config.policy.envs)
+        cpus = _row_cpus(config)
         connect(address)
         began = time.time()
         deadline = None if max_minutes is None else began + 60 * max_minutes
