@@ -18,6 +18,7 @@ import argparse
 import dataclasses
 import time
 
+from vt_drake.policies.observation import OBSERVATIONS
 from vt_drake.rl.ablation import ABLATION_PRESETS, OUTCOMES, ROWS, run_ablation
 
 
@@ -43,13 +44,12 @@ def main(argv=None):
         metavar="ROW=CHECKPOINT",
         help="use this trained representation for a row instead of training one (repeatable)",
     )
+    parser.add_argument("--observation", choices=OBSERVATIONS, help="the policies' observation (default: the preset's)")
+    parser.add_argument("--locator", help="a checkpoint whose hole locator every row gets (default: the preset's)")
     args = parser.parse_args(argv)
     preset = ABLATION_PRESETS[args.preset]
-    policy_changes = {
-        k: v
-        for k, v in {"episodes": args.policy_episodes, "max_steps": args.max_steps, "envs": args.envs}.items()
-        if v is not None
-    }
+    given = {"episodes": args.policy_episodes, "max_steps": args.max_steps, "envs": args.envs}
+    policy_changes = {k: v for k, v in {**given, "observation": args.observation}.items() if v is not None}
     config = dataclasses.replace(
         preset,
         collection=args.collection,
@@ -61,6 +61,7 @@ def main(argv=None):
         policy=dataclasses.replace(preset.policy, **policy_changes),
         evaluation_episodes=args.evaluation_episodes or preset.evaluation_episodes,
         representations=dict(item.split("=", 1) for item in args.representation),
+        locator=args.locator or preset.locator,
     )
     began = time.perf_counter()
     rows = run_ablation(config, max_minutes=args.max_minutes, address=args.address)

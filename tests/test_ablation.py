@@ -4,9 +4,12 @@ import dataclasses
 import json
 
 import pytest
+import torch
 
 from vt_drake.cluster import connect
-from vt_drake.learning.train import TrainConfig, load_checkpoint
+from vt_drake.learning.locator import HoleLocator
+from vt_drake.learning.model import MultimodalModel
+from vt_drake.learning.train import TrainConfig, load_checkpoint, save_checkpoint
 from vt_drake.reporting import read_csv
 from vt_drake.rl.ablation import AblationConfig, outcomes_figure, run_ablation, training_curves_figure
 from vt_drake.rl.trpo import TrpoConfig
@@ -74,6 +77,34 @@ def test_ablation_trains_evaluates_and_resumes(collection, tmp_path):
     wrong = dataclasses.replace(reuse, out=str(tmp_path / "bad"), modalities=["full"], representations={"full": given})
     with pytest.raises(ValueError, match="is a 'no_vision' representation"):
         run_ablation(wrong, progress=False)
+    # With a locator, every row's policy reads its representation with that hole locator attached.
+    source = _checkpoint_with_a_locator(tmp_path / "locator.pt")
+    located = dataclasses.replace(
+        reuse,
+        out=str(tmp_path / "located"),
+        policy=dataclasses.replace(config.policy, observation="representation_located"),
+        locator=str(source),
+    )
+    assert len(run_ablation(located, progress=False)) == 1
+    attached = load_checkpoint(tmp_path / "located" / "no_vision" / "representation" / "located.pt")[0]
+    assert attached.config.modalities == "no_vision"
+    expected = _LOCATOR.state_dict()
+    assert all(torch.equal(value, expected[name]) for name, value in attached.locator.state_dict().items())
+    policy_config = json.loads((tmp_path / "located" / "no_vision" / "policy" / "config.json").read_text())
+    assert policy_config["representation"] == "no_vision/representation/located.pt"
+    with pytest.raises(ValueError, match="has no hole locator"):
+        run_ablation(dataclasses.replace(located, out=str(tmp_path / "bad"), locator=given), progress=False)
+
+
+_LOCATOR = HoleLocator()
+
+
+def _checkpoint_with_a_locator(path):
+    torch.manual_seed(1)
+    model = MultimodalModel()
+    model.locator = _LOCATOR
+    save_checkpoint(path, model, None, 0)
+    return path
 
 
 @pytest.mark.slow

@@ -1,6 +1,9 @@
 """Representation probes: the fits recover known maps; the targets line up with the cache's samples."""
 
+import json
+
 import numpy as np
+import pytest
 
 from vt_drake.learning.probe import logistic, mlp, ridge, tip_in_hole
 
@@ -44,3 +47,27 @@ def test_tip_in_hole_follows_the_cache_order(collection):
     logged = open_log(collection / row["file"]).load_episode(0)["peg_in_hole"][:, :3]
     mine = episode == row["episode"]
     np.testing.assert_array_equal(target[mine], logged[step[mine]])
+
+
+def test_a_checkpoint_with_a_locator_adds_the_located_row(collection, tmp_path):
+    import torch
+
+    from vt_drake.dataset.training import build_cache
+    from vt_drake.learning.locator import HoleLocator
+    from vt_drake.learning.model import MultimodalModel
+    from vt_drake.learning.probe import run_probe
+    from vt_drake.learning.train import save_checkpoint
+
+    torch.manual_seed(0)
+    model = MultimodalModel()
+    save_checkpoint(tmp_path / "plain.pt", model, None, 0)
+    assert "located" not in run_probe(collection, tmp_path / "plain.pt")["tip_in_hole"]
+    model.locator = HoleLocator()
+    save_checkpoint(tmp_path / "located.pt", model, None, 0)
+    result = run_probe(collection, tmp_path / "located.pt")["tip_in_hole"]
+    cache = build_cache(collection)
+    test = np.isin(np.load(cache / "episode.npy"), json.loads((cache / "stamp.json").read_text())["split"]["test"])
+    hole = model.locator.locate(np.load(cache / "image.npy")[test])  # p̂_WH of each test image, in order
+    p_HE = np.load(cache / "proprio.npy")[test, :3] - hole
+    error = 1000 * np.hypot(*(p_HE - tip_in_hole(collection)[test])[:, :2].T)
+    assert result["located"]["xy_median_mm"] == pytest.approx(float(np.median(error)), rel=1e-5)

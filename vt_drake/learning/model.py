@@ -158,6 +158,7 @@ class MultimodalModel(nn.Module):
         self.register_buffer("ft_std", torch.ones(6))
         self.register_buffer("proprio_mean", torch.zeros(config.proprio_dim))
         self.register_buffer("proprio_std", torch.ones(config.proprio_dim))
+        self.locator = None  # a learning.locator.HoleLocator, when one is attached (vt-train-locator)
 
     def set_normalisation(self, statistics: dict) -> None:
         """Per-channel mean and std (keys ft_mean, ft_std, proprio_mean, proprio_std), from the training split."""

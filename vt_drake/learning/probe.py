@@ -9,7 +9,10 @@ validation split. Inputs: z (the frozen representation), proprio alone (13:
 where the arm is, but not the box, whose position is random per episode),
 and z beside proprio (what the ``representation_proprio`` policy sees).
 Baselines on the same test split: the train mean of p_HE, and the majority
-class for contact. Errors are in millimetres.
+class for contact. Errors are in millimetres. A checkpoint with a hole locator
+(``learning.locator``) adds the row ``located``: p_WE − p̂_WH of the test
+images as the ``representation_located`` observation has it, nothing fitted
+(H ∥ W: the box's yaw is the scenario's 0).
 """
 
 import json
@@ -153,6 +156,10 @@ def run_probe(collection, checkpoint) -> dict:
         "accuracy": float(np.mean(truth == majority)),
         "f1": f1_score(np.full(len(truth), majority), truth),
     }
+    if model.locator is not None:
+        images, rows = np.load(cache / "image.npy", mmap_mode="r"), np.flatnonzero(test)
+        located = np.concatenate([model.locator.locate(images[rows[k : k + 256]]) for k in range(0, len(rows), 256)])
+        result["tip_in_hole"]["located"] = _position_errors(proprio[test, :3] - located, target[test])
     for name, x in inputs.items():
         predicted, strength = ridge(x[train], target[train], x[val], target[val], x[test])
         result["tip_in_hole"][name] = {**_position_errors(predicted, target[test]), "ridge": strength}

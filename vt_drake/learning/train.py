@@ -133,6 +133,7 @@ def save_checkpoint(path, model, optimizer, epoch: int, extra: dict | None = Non
         {
             "model": model.state_dict(),
             "model_config": dataclasses.asdict(model.config),
+            "locator_config": None if model.locator is None else dataclasses.asdict(model.locator.config),
             "optimizer": optimizer.state_dict() if optimizer is not None else None,
             "epoch": epoch,
             "extra": extra or {},
@@ -142,10 +143,16 @@ def save_checkpoint(path, model, optimizer, epoch: int, extra: dict | None = Non
 
 
 def load_checkpoint(path, device="cpu"):
-    """(model, the checkpoint's dict); the model is rebuilt from the saved config."""
+    """(model, the checkpoint's dict); the model is rebuilt from the saved config, with its hole locator
+    (``learning.locator``) when the checkpoint has one."""
     state = torch.load(path, map_location=device, weights_only=False)
-    model = MultimodalModel(ModelConfig(**state["model_config"])).to(device)
+    model = MultimodalModel(ModelConfig(**state["model_config"]))
+    if state.get("locator_config") is not None:
+        from vt_drake.learning.locator import HoleLocator, LocatorConfig
+
+        model.locator = HoleLocator(LocatorConfig(**state["locator_config"]))
     model.load_state_dict(state["model"])
+    model.to(device)
     return model, state
 
 

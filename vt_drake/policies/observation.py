@@ -6,19 +6,24 @@ Kinds (``OBSERVATIONS``), each a float32 vector computed from station outputs:
 |-------------------------|----------|-------------------------------------------------------------------|
 | representation          | z_dim    | the frozen encoder's z of (camera.rgb, ft.window, ee pose, ee velocity) |
 | representation_proprio  | z_dim+13 | z, then proprio: p_WE (m), quaternion R_WE (wxyz), v_WE (m/s), ω_WE (rad/s) |
+| representation_located  | z_dim+12 | z, then p_WE − p̂_WH (m, W: tip from the located hole), v_WE (m/s), newest F/T |
 | state                   | 12       | privileged: p_HE (m, hole H), v_HE (m/s, in H), newest F/T sample (N, N·m, S) |
 
 ``state`` is the oracle: it reads the plant's ground truth of where the hole
 is (``task.peg_in_hole``), which no sensor gives; it needs no rendering and
 no representation. A representation whose modalities exclude vision is given
 a black image instead of a render (the encoder zeroes the image code anyway).
+``representation_located`` is ``state`` with the hole placed by the checkpoint's
+hole locator (``learning.locator``, a departure from the paper) instead of the
+plant, beside z; masked as the encoder masks: without vision the hole is the
+locator's prior (the training mean), without haptics the F/T sample is zero.
 """
 
 import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RotationMatrix
 
-OBSERVATIONS = ("representation", "representation_proprio", "state")
+OBSERVATIONS = ("representation", "representation_proprio", "representation_located", "state")
 STATE_SIZE = 12
 BLACK = np.zeros((128, 128, 3), dtype=np.uint8)
 
@@ -31,6 +36,8 @@ def observation_ports(kind: str, encoder=None) -> tuple[str, ...]:
         return ("task.peg_in_hole", "robot.ee_pose", "robot.ee_velocity", "ft.window")
     if encoder is None:
         raise ValueError(f"observation {kind!r} needs a representation checkpoint")
+    if kind == "representation_located" and encoder.locator is None:
+        raise ValueError(f"observation {kind!r} needs a checkpoint with a hole locator (vt-train-locator)")
     vision = ("camera.rgb",) if encoder.use_vision else ()
     return (*vision, "ft.window", "robot.ee_pose", "robot.ee_velocity")
 
@@ -39,7 +46,8 @@ def observation_size(kind: str, encoder=None) -> int:
     observation_ports(kind, encoder)  # checks kind and encoder
     if kind == "state":
         return STATE_SIZE
-    return encoder.config.z_dim + (13 if kind == "representation_proprio" else 0)
+    extra = {"representation": 0, "representation_proprio": 13, "representation_located": STATE_SIZE}
+    return encoder.config.z_dim + extra[kind]
 
 
 def state_vector(peg_in_hole, ee_pose, ee_velocity, ft_window) -> np.ndarray:
@@ -60,5 +68,10 @@ def observe(kind: str, values: dict, encoder=None) -> np.ndarray:
     z = encoder.encode_observation(rgb, values["ft.window"], values["robot.ee_pose"], values["robot.ee_velocity"])
     if kind == "representation":
         return z
+    if kind == "representation_located":
+        p_WH = encoder.locator.locate(rgb[None])[0] if encoder.use_vision else encoder.locator.prior
+        newest = np.asarray(values["ft.window"], dtype=np.float32).reshape(-1, 6)[-1] * float(encoder.use_haptics)
+        tip = np.asarray(values["robot.ee_pose"][:3], dtype=np.float32) - p_WH
+        return np.concatenate([z, tip, np.asarray(values["robot.ee_velocity"][:3], dtype=np.float32), newest])
     proprio = np.concatenate([values["robot.ee_pose"], values["robot.ee_velocity"]]).astype(np.float32)
     return np.concatenate([z, proprio])

@@ -56,12 +56,19 @@ class AblationConfig:
     # Rows whose representation was trained elsewhere (row: checkpoint; its modalities must be the row's),
     # e.g. the shipped Full one: they are not retrained.
     representations: dict[str, str] = dataclasses.field(default_factory=dict)
+    # A checkpoint with a hole locator (vt-train-locator) to attach to every row's representation, for the
+    # representation_located observation (masked per row as the encoder is); None: no locator.
+    locator: str | None = None
 
 
 ABLATION_PRESETS = {
     "paper": AblationConfig(representation=TRAIN_PRESETS["paper"], policy=TRPO_PRESETS["paper"]),
     # The shipped results' settings: representations as the shipped one (cpu preset), policies the zoo preset.
-    "cpu": AblationConfig(representation=TRAIN_PRESETS["cpu"], policy=TRPO_PRESETS["zoo"]),
+    "cpu": AblationConfig(
+        representation=TRAIN_PRESETS["cpu"],
+        policy=dataclasses.replace(TRPO_PRESETS["zoo"], observation="representation_located"),
+        locator="models/pretrained/square-full/representation.pt",
+    ),
     "small": AblationConfig(evaluation_episodes=20),
 }
 
@@ -71,6 +78,9 @@ def first_reaching(curve: list[dict], share: float) -> float:
     return next((row["episodes"] for row in curve if row["completed"] >= share), None)
 
 
+LOCATED = "located.pt"  # a row's representation with the ablation's locator attached
+
+
 def _stage_configs(config: AblationConfig, modalities: str) -> tuple[TrainConfig | None, TrpoConfig]:
     """A row's stage settings, with paths relative to the ablation folder (what a row task runs in)."""
     folder = Path(modalities)
@@ -78,10 +88,10 @@ def _stage_configs(config: AblationConfig, modalities: str) -> tuple[TrainConfig
         return None, dataclasses.replace(
             config.policy, representation=None, observation=ORACLE, out=str(folder / "policy")
         )
+    read = str(folder / "representation" / LOCATED) if config.locator else None
     if modalities in config.representations:
-        return None, dataclasses.replace(
-            config.policy, representation=config.representations[modalities], out=str(folder / "policy")
-        )
+        given = read or config.representations[modalities]
+        return None, dataclasses.replace(config.policy, representation=given, out=str(folder / "policy"))
     representation = dataclasses.replace(
         config.representation,
         collection=config.collection,
@@ -89,7 +99,7 @@ def _stage_configs(config: AblationConfig, modalities: str) -> tuple[TrainConfig
         model=dataclasses.replace(config.representation.model, modalities=modalities),
     )
     policy = dataclasses.replace(
-        config.policy, representation=str(folder / "representation" / "last.pt"), out=str(folder / "policy")
+        config.policy, representation=read or str(folder / "representation" / "last.pt"), out=str(folder / "policy")
     )
     return representation, policy
 
@@ -101,10 +111,13 @@ def _resolved(config: AblationConfig) -> AblationConfig:
         trained = load_checkpoint(given)[0].config.modalities
         if trained != modalities:
             raise ValueError(f"ablation representations[{modalities!r}]: {given} is a {trained!r} representation")
+    if config.locator is not None and load_checkpoint(config.locator)[0].locator is None:
+        raise ValueError(f"ablation locator: {config.locator} has no hole locator (vt-train-locator makes one)")
     return dataclasses.replace(
         config,
         collection=str(Path(config.collection).resolve()),
         representations={k: str(Path(v).resolve()) for k, v in config.representations.items()},
+        locator=None if config.locator is None else str(Path(config.locator).resolve()),
     )
 
 
@@ -128,6 +141,7 @@ def _row(item) -> tuple[dict[str, bytes], list[dict], str | None]:
 
     import ray
 
+    from vt_drake.learning.locator import attach_locator
     from vt_drake.learning.train import train
     from vt_drake.rl.evaluation import evaluate_policy
     from vt_drake.rl.trpo import train_policy
@@ -165,6 +179,10 @@ def _row(item) -> tuple[dict[str, bytes], list[dict], str | None]:
                 began = time.perf_counter()
                 train(representation, progress=False)
                 record("representation", began)
+            if config.locator is not None and policy.representation is not None:
+                trained = config.representations.get(modalities, str(Path(modalities, "representation", "last.pt")))
+                if not Path(policy.representation).exists():
+                    attach_locator(trained, config.locator, policy.representation)
             evaluation_file = Path(policy.out) / "evaluation.json"
             left = None if deadline is None else (deadline - time.time()) / 60
             if left is None or left > 0:

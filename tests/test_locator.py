@@ -1,0 +1,113 @@
+"""The hole locator: spatial softmax in closed form, render-only samples against the scenario's draws, the
+checkpoint round trip, and the located observation against its definition."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+import torch
+from pydrake.common import RandomGenerator
+from pydrake.common.schema import UniformVector
+
+from vt_drake.dataset.renders import render_samples
+from vt_drake.learning.locator import HoleLocator, LocatorTrainConfig, SpatialSoftmax, train_locator
+from vt_drake.learning.model import ModelConfig, MultimodalModel
+from vt_drake.learning.train import load_checkpoint, save_checkpoint
+from vt_drake.policies.observation import observation_ports, observation_size, observe
+from vt_drake.rl.env import PegInsertionEnv
+from vt_drake.scenario import dump_scenario
+
+LOW, HIGH = (0.55, -0.05, 0.06), (0.62, 0.05, 0.15)
+
+
+def test_spatial_softmax_is_the_expected_pixel():
+    maps = torch.full((1, 2, 5, 9), -1e3)
+    maps[0, 0, 1, 6] = 0.0  # row 1 of 5, column 6 of 9
+    maps[0, 1, 4, 0] = maps[0, 1, 4, 2] = 0.0  # two equal peaks: their mean
+    x0, x1, y0, y1 = SpatialSoftmax()(maps)[0].tolist()
+    assert (x0, y0) == pytest.approx((-1 + 2 * 6 / 8, -1 + 2 * 1 / 4))
+    assert (x1, y1) == pytest.approx((-1 + 2 * 1 / 8, 1.0))
+
+
+@pytest.fixture(scope="module")
+def samples(scenario):
+    return render_samples(dump_scenario(scenario), LOW, HIGH, 3, seed=7, workers=1)
+
+
+def test_render_samples_place_the_hole_where_the_scenario_drew_the_box(scenario, samples):
+    tip = UniformVector[3](min=LOW, max=HIGH)
+    for k, seed in enumerate(range(7, 10)):
+        generator = RandomGenerator(seed)  # sample_initial_state's draws: the box, then the tip
+        np.testing.assert_allclose(samples["p_WH"][k, :2], scenario.box.position.Sample(generator), atol=1e-6)
+        np.testing.assert_allclose(samples["p_WE"][k], tip.Sample(generator), atol=1e-4)  # the posture's IK
+    np.testing.assert_allclose(samples["p_WH"][:, 2], samples["p_WH"][0, 2], atol=1e-6)  # the box rests on the table
+    assert samples["image"].shape == (3, 128, 128, 3) and samples["image"].dtype == np.uint8
+    assert np.abs(samples["image"][0].astype(int) - samples["image"][1]).max() > 50  # the box and arm moved
+
+
+def _located_model(modalities="full"):
+    torch.manual_seed(0)
+    model = MultimodalModel(ModelConfig(modalities=modalities))
+    model.locator = HoleLocator()
+    model.locator.set_labels(np.array([[0.55, -0.08, 0.04], [0.65, 0.08, 0.04]], dtype=np.float32))
+    return model
+
+
+def test_a_locator_travels_in_the_representation_checkpoint(tmp_path, samples):
+    save_checkpoint(tmp_path / "plain.pt", MultimodalModel(), None, 0)
+    assert load_checkpoint(tmp_path / "plain.pt")[0].locator is None
+    with pytest.raises(ValueError, match="vt-train-locator"):
+        observation_ports("representation_located", load_checkpoint(tmp_path / "plain.pt")[0])
+    model = _located_model()
+    save_checkpoint(tmp_path / "located.pt", model, None, 3)
+    again = load_checkpoint(tmp_path / "located.pt")[0]
+    np.testing.assert_array_equal(again.locator.locate(samples["image"]), model.locator.locate(samples["image"]))
+    np.testing.assert_allclose(model.locator.prior, [0.60, 0.0, 0.04], atol=1e-6)
+    assert observation_size("representation_located", again) == 128 + 12
+
+
+@pytest.mark.parametrize("modalities", ["full", "no_vision", "no_haptics"])
+def test_located_observation_is_the_tip_from_the_located_hole(modalities, samples):
+    model = _located_model(modalities)
+    ft = np.arange(32 * 6, dtype=float)
+    pose, velocity = np.array([0.6, 0.01, 0.1, 1, 0, 0, 0]), np.array([0.1, -0.2, 0.3, 0, 0, 0])
+    values = {"camera.rgb": samples["image"][0], "ft.window": ft, "robot.ee_pose": pose, "robot.ee_velocity": velocity}
+    observation = observe("representation_located", values, model)
+    hole = model.locator.locate(samples["image"][:1])[0] if modalities != "no_vision" else model.locator.prior
+    np.testing.assert_allclose(observation[128:131], pose[:3] - hole, atol=1e-7)  # float32
+    np.testing.assert_allclose(observation[131:134], velocity[:3])
+    np.testing.assert_array_equal(observation[134:], ft[-6:] * (modalities != "no_haptics"))
+    assert ("camera.rgb" in observation_ports("representation_located", model)) == (modalities != "no_vision")
+
+
+def test_train_locator_writes_a_representation_the_env_reads(scenario, tmp_path):
+    save_checkpoint(tmp_path / "representation.pt", MultimodalModel(), None, 0)
+    config = LocatorTrainConfig(
+        representation=str(tmp_path / "representation.pt"),
+        out=str(tmp_path / "located"),
+        samples=40,
+        validation=8,
+        test=8,
+        tip_low=LOW,
+        tip_high=HIGH,
+        epochs=1,
+        batch_size=16,
+    )
+    with pytest.raises(ValueError, match="less than one batch"):
+        train_locator(dataclasses.replace(config, samples=20), progress=False)
+    metrics = train_locator(config, progress=False)
+    saved = json.loads((tmp_path / "located" / "locator.json").read_text())
+    assert saved["samples"] == {"train": 32, "validation": 8, "test": 8} == metrics["samples"]
+    assert saved["config"] == json.loads(json.dumps(dataclasses.asdict(config)))
+    assert set(saved["test"]) == {"xy_median_mm", "xy_p90_mm", "n"}
+    env = PegInsertionEnv(
+        scenario, checkpoint=tmp_path / "located" / "representation.pt", observation="representation_located"
+    )
+    observation, _ = env.reset(seed=0)
+    assert observation.shape == (140,)
+    p_WE = env._port("robot.ee_pose")[:3]
+    image = np.array(env._port("camera.rgb").data)
+    np.testing.assert_allclose(observation[128:131], p_WE - env.encoder.locator.locate(image[None])[0], atol=1e-7)
+    truth = p_WE - env._port("task.peg_in_hole")[:3]  # the hole (H ∥ W)
+    assert abs(observation[130] - (p_WE - truth)[2]) < 1e-6  # the hole's height is the training samples'
