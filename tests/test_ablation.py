@@ -77,23 +77,27 @@ def test_ablation_trains_evaluates_and_resumes(collection, tmp_path):
     wrong = dataclasses.replace(reuse, out=str(tmp_path / "bad"), modalities=["full"], representations={"full": given})
     with pytest.raises(ValueError, match="is a 'no_vision' representation"):
         run_ablation(wrong, progress=False)
-    # With a locator, every row's policy reads its representation with that hole locator attached.
+    # With a locator, a trained row's policy reads its representation with that hole locator attached; a
+    # given representation must carry one of its own.
     source = _checkpoint_with_a_locator(tmp_path / "locator.pt")
     located = dataclasses.replace(
-        reuse,
+        config,
         out=str(tmp_path / "located"),
+        modalities=["no_vision"],
         policy=dataclasses.replace(config.policy, observation="representation_located"),
         locator=str(source),
     )
     assert len(run_ablation(located, progress=False)) == 1
     attached = load_checkpoint(tmp_path / "located" / "no_vision" / "representation" / "located.pt")[0]
-    assert attached.config.modalities == "no_vision"
+    trained = load_checkpoint(tmp_path / "located" / "no_vision" / "representation" / "last.pt")[0]
+    assert attached.config.modalities == "no_vision" and trained.locator is None
     expected = _LOCATOR.state_dict()
     assert all(torch.equal(value, expected[name]) for name, value in attached.locator.state_dict().items())
     policy_config = json.loads((tmp_path / "located" / "no_vision" / "policy" / "config.json").read_text())
     assert policy_config["representation"] == "no_vision/representation/located.pt"
-    with pytest.raises(ValueError, match="has no hole locator"):
-        run_ablation(dataclasses.replace(located, out=str(tmp_path / "bad"), locator=given), progress=False)
+    with_given = dataclasses.replace(located, out=str(tmp_path / "given"), representations={"no_vision": given})
+    with pytest.raises(ValueError, match=r"representations\['no_vision'\]: .* has no hole locator"):
+        run_ablation(with_given, progress=False)
 
 
 _LOCATOR = HoleLocator()

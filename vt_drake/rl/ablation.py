@@ -56,8 +56,9 @@ class AblationConfig:
     # Rows whose representation was trained elsewhere (row: checkpoint; its modalities must be the row's),
     # e.g. the shipped Full one: they are not retrained.
     representations: dict[str, str] = dataclasses.field(default_factory=dict)
-    # A checkpoint with a hole locator (vt-train-locator) to attach to every row's representation, for the
-    # representation_located observation (masked per row as the encoder is); None: no locator.
+    # A checkpoint with a hole locator (vt-train-locator) to attach to every trained row's representation
+    # (a given one must carry its own), for the representation_located observation (masked per row as the
+    # encoder is); None: no locator.
     locator: str | None = None
 
 
@@ -88,9 +89,8 @@ def _stage_configs(config: AblationConfig, modalities: str) -> tuple[TrainConfig
         return None, dataclasses.replace(
             config.policy, representation=None, observation=ORACLE, out=str(folder / "policy")
         )
-    read = str(folder / "representation" / LOCATED) if config.locator else None
-    if modalities in config.representations:
-        given = read or config.representations[modalities]
+    if modalities in config.representations:  # with a locator, it must carry one (checked in _resolved)
+        given = config.representations[modalities]
         return None, dataclasses.replace(config.policy, representation=given, out=str(folder / "policy"))
     representation = dataclasses.replace(
         config.representation,
@@ -98,9 +98,8 @@ def _stage_configs(config: AblationConfig, modalities: str) -> tuple[TrainConfig
         out=str(folder / "representation"),
         model=dataclasses.replace(config.representation.model, modalities=modalities),
     )
-    policy = dataclasses.replace(
-        config.policy, representation=read or str(folder / "representation" / "last.pt"), out=str(folder / "policy")
-    )
+    read = folder / "representation" / (LOCATED if config.locator else "last.pt")
+    policy = dataclasses.replace(config.policy, representation=str(read), out=str(folder / "policy"))
     return representation, policy
 
 
@@ -111,8 +110,10 @@ def _resolved(config: AblationConfig) -> AblationConfig:
         trained = load_checkpoint(given)[0].config.modalities
         if trained != modalities:
             raise ValueError(f"ablation representations[{modalities!r}]: {given} is a {trained!r} representation")
-    if config.locator is not None and load_checkpoint(config.locator)[0].locator is None:
-        raise ValueError(f"ablation locator: {config.locator} has no hole locator (vt-train-locator makes one)")
+    given = {f"representations[{k!r}]": v for k, v in config.representations.items()}
+    for name, path in {"locator": config.locator, **given}.items():
+        if config.locator is not None and load_checkpoint(path)[0].locator is None:
+            raise ValueError(f"ablation {name}: {path} has no hole locator (vt-train-locator makes one)")
     return dataclasses.replace(
         config,
         collection=str(Path(config.collection).resolve()),
@@ -179,10 +180,8 @@ def _row(item) -> tuple[dict[str, bytes], list[dict], str | None]:
                 began = time.perf_counter()
                 train(representation, progress=False)
                 record("representation", began)
-            if config.locator is not None and policy.representation is not None:
-                trained = config.representations.get(modalities, str(Path(modalities, "representation", "last.pt")))
-                if not Path(policy.representation).exists():
-                    attach_locator(trained, config.locator, policy.representation)
+            if representation is not None and config.locator is not None and not Path(policy.representation).exists():
+                attach_locator(Path(representation.out, "last.pt"), config.locator, policy.representation)
             evaluation_file = Path(policy.out) / "evaluation.json"
             left = None if deadline is None else (deadline - time.time()) / 60
             if left is None or left > 0:
