@@ -3,8 +3,10 @@
   python benchmarks/bench_env.py [--steps 200] [--envs 2]
 
 Observations: ``state`` (the privileged oracle: no render, no encoder), ``full``
-(the Full representation's z: render + encoder) and ``no_vision`` (a No vision
-representation: the env renders nothing, the encoder gets a black image).
+(the Full representation's z: render + encoder), ``full_located`` (the shipped
+policy's: z beside the hole locator's estimate, one more small CNN per step) and
+``no_vision`` (a No vision representation: the env renders nothing, the encoder
+gets a black image).
 Untrained models of the real architecture (the cost is the same), random
 actions around a small policy's mean. For each kind: steps/s in one process on
 one core (where a step's time goes: physics and control, render, encoder,
@@ -21,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from vt_drake.learning.locator import HoleLocator
 from vt_drake.learning.model import ModelConfig, MultimodalModel
 from vt_drake.learning.train import save_checkpoint
 from vt_drake.policies.torch_policy import PolicyNetwork
@@ -29,6 +32,7 @@ from vt_drake.rl.env import PegInsertionEnv, make_vector_env
 KINDS = {  # name: (modalities of the representation, observation)
     "state": (None, "state"),
     "full": ("full", "representation"),
+    "full_located": ("full", "representation_located"),
     "no_vision": ("no_vision", "representation"),
 }
 
@@ -66,8 +70,10 @@ def main():
     for name, (modalities, observation) in KINDS.items():
         env_args = {"observation": observation}
         if modalities is not None:
-            checkpoint = folder / f"{modalities}.pt"
-            save_checkpoint(checkpoint, MultimodalModel(ModelConfig(modalities=modalities)), None, 0)
+            checkpoint = folder / f"{name}.pt"
+            model = MultimodalModel(ModelConfig(modalities=modalities))
+            model.locator = HoleLocator()  # read only by the located observation
+            save_checkpoint(checkpoint, model, None, 0)
             env_args["checkpoint"] = str(checkpoint)
         os.sched_setaffinity(0, {min(cores)})  # the single-process row runs on one core...
         torch.set_num_threads(1)  # ...and so must torch's thread pool

@@ -11,10 +11,10 @@ from pydrake.common import RandomGenerator
 from pydrake.common.schema import UniformVector
 
 from vt_drake.dataset.renders import render_samples
-from vt_drake.learning.locator import HoleLocator, LocatorTrainConfig, SpatialSoftmax, train_locator
+from vt_drake.learning.locator import HoleLocator, LocatorTrainConfig, SpatialSoftmax, train_locator, with_memory
 from vt_drake.learning.model import ModelConfig, MultimodalModel
 from vt_drake.learning.train import load_checkpoint, save_checkpoint
-from vt_drake.policies.observation import observation_ports, observation_size, observe
+from vt_drake.policies.observation import hole_memory, observation_ports, observation_size, observe
 from vt_drake.rl.env import PegInsertionEnv
 from vt_drake.scenario import dump_scenario
 
@@ -111,3 +111,54 @@ def test_train_locator_writes_a_representation_the_env_reads(scenario, tmp_path)
     np.testing.assert_allclose(observation[128:131], p_WE - env.encoder.locator.locate(image[None])[0], atol=1e-7)
     truth = p_WE - env._port("task.peg_in_hole")[:3]  # the hole (H ∥ W)
     assert abs(observation[130] - (p_WE - truth)[2]) < 1e-6  # the hole's height is the training samples'
+
+
+def test_with_memory_the_hole_is_the_median_of_the_episodes_estimates(tmp_path, samples):
+    model = _located_model()
+    save_checkpoint(tmp_path / "located.pt", model, None, 0)
+    with_memory(tmp_path / "located.pt", 3, tmp_path / "memory.pt")
+    model = load_checkpoint(tmp_path / "memory.pt")[0]
+    assert model.locator.config.memory == 3
+    memory = hole_memory("representation_located", model)
+    assert memory.shape == (3, 2) and np.isnan(memory).all()
+    estimates = model.locator.locate(samples["image"])
+    pose, ft = np.array([0.6, 0.0, 0.1, 1, 0, 0, 0]), np.zeros(32 * 6)
+    for k, believed in enumerate([estimates[0], np.median(estimates[:2], 0), np.median(estimates, 0)]):
+        values = {
+            "camera.rgb": samples["image"][k],
+            "ft.window": ft,
+            "robot.ee_pose": pose,
+            "robot.ee_velocity": pose[1:],
+        }
+        observation = observe("representation_located", values, model, memory)
+        np.testing.assert_allclose(observation[128:130], pose[:2] - believed[:2], atol=1e-7)
+    with pytest.raises(ValueError, match="at least 1"):
+        with_memory(tmp_path / "located.pt", 0, tmp_path / "bad.pt")
+
+
+def test_deployed_located_policy_with_memory_sees_what_the_env_sees(scenario, tmp_path):
+    """TorchPolicy keeps the episode's hole estimates in its Context: its features at step k are the env's
+    observation of the same station outputs, and a new episode starts with an empty memory."""
+    from pydrake.systems.analysis import Simulator
+
+    from vt_drake.closed_loop import build_closed_loop
+    from vt_drake.policies.torch_policy import PolicyNetwork, make_torch_policy, save_policy
+
+    save_checkpoint(tmp_path / "located.pt", _located_model(), None, 0)
+    with_memory(tmp_path / "located.pt", 3, tmp_path / "memory.pt")
+    save_policy(tmp_path / "policy.pt", tmp_path / "memory.pt", PolicyNetwork(140), "representation_located")
+    loop = build_closed_loop(scenario, make_torch_policy(tmp_path / "policy.pt", scenario))
+    simulator = Simulator(loop.diagram)
+    context = simulator.get_mutable_context()
+    env = PegInsertionEnv(scenario, checkpoint=tmp_path / "memory.pt", observation="representation_located")
+    for episode in range(2):
+        loop.reset(context, 7 + episode)
+        simulator.Initialize()
+        env._loop, env._context = loop, context
+        env._memory = hole_memory("representation_located", env.encoder)
+        for k in range(4):
+            if k:
+                simulator.AdvanceTo(k * 0.05)
+            observation = env._observation()
+            simulator.AdvanceTo(k * 0.05 + 0.001)  # the decision of t_k is in the state
+            np.testing.assert_array_equal(loop.diagram.GetOutputPort("policy.features").Eval(context), observation)

@@ -34,6 +34,9 @@ from torch.nn import functional as F
 class LocatorConfig:
     width: int = 16  # channels of the convolutions
     keypoints: int = 8
+    # Policy steps over which the located observation's hole is the median of the estimates (the box does
+    # not move within an episode: an occluded frame is outvoted); 1: the current frame's alone.
+    memory: int = 1
 
 
 class SpatialSoftmax(nn.Module):
@@ -192,3 +195,14 @@ def attach_locator(representation, source, out) -> None:
         raise ValueError(f"{source}: no hole locator to attach (vt-train-locator makes one)")
     Path(out).parent.mkdir(parents=True, exist_ok=True)
     save_checkpoint(out, model, None, state["epoch"], state.get("extra"))
+
+
+def with_memory(checkpoint, memory: int, out) -> None:
+    """Writes ``out``: the checkpoint (a representation's or a policy's) with its locator's ``memory`` set."""
+    if memory < 1:
+        raise ValueError(f"locator memory {memory}: expected at least 1 policy step")
+    state = torch.load(checkpoint, map_location="cpu", weights_only=False)
+    if state.get("locator_config") is None:
+        raise ValueError(f"{checkpoint}: no hole locator (vt-train-locator makes one)")
+    state["locator_config"] = {**state["locator_config"], "memory": memory}
+    torch.save(state, out)

@@ -17,6 +17,8 @@ a black image instead of a render (the encoder zeroes the image code anyway).
 hole locator (``learning.locator``, a departure from the paper) instead of the
 plant, beside z; masked as the encoder masks: without vision the hole is the
 locator's prior (the training mean), without haptics the F/T sample is zero.
+With a locator ``memory`` of K > 1 the hole is the median of the last K
+estimates of the episode (``hole_memory``: NaN where there is none yet).
 """
 
 import numpy as np
@@ -59,8 +61,16 @@ def state_vector(peg_in_hole, ee_pose, ee_velocity, ft_window) -> np.ndarray:
     return np.concatenate([peg_in_hole[:3], v_HE, newest]).astype(np.float32)
 
 
-def observe(kind: str, values: dict, encoder=None) -> np.ndarray:
-    """The observation of ``kind`` from station output values by port name (``observation_ports``)."""
+def hole_memory(kind: str, encoder=None) -> np.ndarray | None:
+    """A new episode's memory of hole estimates for ``observe`` ((K, 2), NaN), or None when it keeps none."""
+    if kind != "representation_located" or encoder.locator.config.memory <= 1:
+        return None
+    return np.full((encoder.locator.config.memory, 2), np.nan, dtype=np.float32)
+
+
+def observe(kind: str, values: dict, encoder=None, memory: np.ndarray | None = None) -> np.ndarray:
+    """The observation of ``kind`` from station output values by port name (``observation_ports``);
+    ``memory`` (``hole_memory``, one per episode) is updated in place with this step's estimate."""
     if kind == "state":
         return state_vector(*(values[name] for name in observation_ports("state")))
     observation_ports(kind, encoder)
@@ -70,6 +80,9 @@ def observe(kind: str, values: dict, encoder=None) -> np.ndarray:
         return z
     if kind == "representation_located":
         p_WH = encoder.locator.locate(rgb[None])[0] if encoder.use_vision else encoder.locator.prior
+        if memory is not None:
+            memory[:-1], memory[-1] = memory[1:].copy(), p_WH[:2]
+            p_WH = np.array([*np.nanmedian(memory, axis=0), p_WH[2]], dtype=np.float32)
         newest = np.asarray(values["ft.window"], dtype=np.float32).reshape(-1, 6)[-1] * float(encoder.use_haptics)
         tip = np.asarray(values["robot.ee_pose"][:3], dtype=np.float32) - p_WH
         return np.concatenate([z, tip, np.asarray(values["robot.ee_velocity"][:3], dtype=np.float32), newest])

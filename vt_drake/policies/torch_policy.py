@@ -11,7 +11,7 @@ from torch import nn
 
 from vt_drake.learning.train import load_checkpoint
 from vt_drake.policies.base import PolicySystem
-from vt_drake.policies.observation import observation_ports, observation_size, observe
+from vt_drake.policies.observation import hole_memory, observation_ports, observation_size, observe
 
 PORT_SIZES = {"ft.window": 32 * 6, "robot.ee_pose": 7, "robot.ee_velocity": 6, "task.peg_in_hole": 7}
 
@@ -126,14 +126,21 @@ class TorchPolicy(PolicySystem):
         self._noise = self.DeclareVectorInputPort("noise", 3)
         self._features_state = self.DeclareDiscreteState(observation_size(self.observation, self.model))
         self.DeclareStateOutputPort("features", self._features_state)
+        memory = hole_memory(self.observation, self.model)  # the episode's hole estimates, in the Context
+        self._memory_state = None if memory is None else self.DeclareDiscreteState(memory.ravel().astype(float))
 
     @torch.no_grad()
     def act(self, context, state):
         values = {name: port.Eval(context) for name, port in self._inputs.items()}
         if "camera.rgb" in values:
             values["camera.rgb"] = values["camera.rgb"].data
-        features = observe(self.observation, values, self.model)
+        memory = None
+        if self._memory_state is not None:
+            memory = context.get_discrete_state(self._memory_state).get_value().reshape(-1, 2).astype(np.float32)
+        features = observe(self.observation, values, self.model, memory)
         state.get_mutable_discrete_state(self._features_state).SetFromVector(features.astype(float))
+        if memory is not None:
+            state.get_mutable_discrete_state(self._memory_state).SetFromVector(memory.ravel().astype(float))
         mean, std = self.network(torch.from_numpy(features)[None])
         action = mean[0].numpy().astype(float)
         if self.stochastic:

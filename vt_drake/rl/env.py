@@ -40,7 +40,7 @@ from gymnasium import spaces
 from vt_drake.closed_loop import build_closed_loop
 from vt_drake.learning.train import load_checkpoint
 from vt_drake.policies import make_constant_policy
-from vt_drake.policies.observation import observation_ports, observation_size, observe
+from vt_drake.policies.observation import hole_memory, observation_ports, observation_size, observe
 from vt_drake.scenario import Scenario, load_scenario
 from vt_drake.systems.task_reward import Stage, normalized_return
 
@@ -93,7 +93,7 @@ class PegInsertionEnv(gym.Env):
         self._simulator = self._loop.simulator
         self._context = self._simulator.get_mutable_context()
         self._source_context = self._source.GetMyMutableContextFromRoot(self._context)
-        self._steps, self._reward_sum = 0, 0.0
+        self._steps, self._reward_sum, self._memory = 0, 0.0, None
         self.timings = collections.Counter()  # seconds spent in physics, render, encoder (for benchmarks)
 
     def _port(self, name):
@@ -118,7 +118,7 @@ class PegInsertionEnv(gym.Env):
         start = time.perf_counter()
         if self.hole_error:  # the believed hole centre is off by the episode's error: p_HE as believed
             values["task.peg_in_hole"] = values["task.peg_in_hole"] - np.concatenate([self._believed_offset, [0] * 4])
-        features = observe(self.observation_kind, values, self.encoder)
+        features = observe(self.observation_kind, values, self.encoder, self._memory)
         self.timings["encoder"] += time.perf_counter() - start
         return features
 
@@ -139,6 +139,8 @@ class PegInsertionEnv(gym.Env):
                 if attempt == RESET_ATTEMPTS - 1:
                     raise
         self._steps, self._reward_sum = 0, 0.0
+        if self.observation_kind != "raw":
+            self._memory = hole_memory(self.observation_kind, self.encoder)  # the episode's hole estimates
         if self.hole_error:
             self._believed_offset = np.array([*self.np_random.normal(0.0, self.hole_error, 2), 0.0])
         return self._observation(), {"stage": self._stage().name.lower(), "episode_seed": episode_seed}
