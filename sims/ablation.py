@@ -9,6 +9,10 @@ seeded episodes, and writes ``ablation.csv``, ``training_curves.png`` and
 the same command resumes, mid-policy included; ``--max-minutes`` ends a stage
 (about two hours fit a session). ``--representation-epochs``,
 ``--policy-episodes`` and ``--max-steps`` change the budget for every row alike.
+The ``cpu`` preset's policies read ``representation_located``: every trained row's
+representation gets the hole locator of ``--locator`` (default: the shipped
+Full representation's) attached, masked by the row's modalities; a row given
+with ``--representation ROW=CHECKPOINT`` must carry its own.
 Each row is a Ray task of ``--envs`` CPUs, all rows at once as far as the CPUs
 (of this machine, or of the cluster at ``--address``) go; ``stages.csv`` says
 how long each stage took, on which node, and the worker's peak memory.
