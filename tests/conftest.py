@@ -1,3 +1,4 @@
+import numpy as np
 import pytest
 
 from vt_drake.closed_loop import build_closed_loop, run_episode
@@ -34,3 +35,23 @@ def collection(tmp_path_factory):
     folder = tmp_path_factory.mktemp("collection")
     collect(folder, episodes=4, workers=2, shapes=["square", "triangular"], max_steps=16, progress=False)
     return folder
+
+
+def _features_alongside(env, loop, simulator, steps: int):
+    """Steps the loop's simulator policy step by policy step, and yields the env's observation of each step
+    (evaluated on the loop's Context) after checking that the deployed policy's features are exactly it."""
+    context = simulator.get_mutable_context()
+    env._loop, env._context = loop, context
+    for k in range(steps):
+        if k:
+            simulator.AdvanceTo(k * 0.05)
+        observation = env._observation()
+        simulator.AdvanceTo(k * 0.05 + 0.001)  # the decision of t_k is in the state
+        np.testing.assert_array_equal(loop.diagram.GetOutputPort("policy.features").Eval(context), observation)
+        yield observation
+
+
+@pytest.fixture
+def features_alongside():
+    """``_features_alongside``: the deployed policy's features against the env's observation, step by step."""
+    return _features_alongside

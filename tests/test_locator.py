@@ -136,7 +136,7 @@ def test_with_memory_the_hole_is_the_median_of_the_episodes_estimates(tmp_path, 
         with_memory(tmp_path / "located.pt", 0, tmp_path / "bad.pt")
 
 
-def test_deployed_located_policy_with_memory_sees_what_the_env_sees(scenario, tmp_path):
+def test_deployed_located_policy_with_memory_sees_what_the_env_sees(scenario, tmp_path, features_alongside):
     """TorchPolicy keeps the episode's hole estimates in its Context: its features at step k are the env's
     observation of the same station outputs, and a new episode starts with an empty memory."""
     from pydrake.systems.analysis import Simulator
@@ -154,11 +154,5 @@ def test_deployed_located_policy_with_memory_sees_what_the_env_sees(scenario, tm
     for episode in range(2):
         loop.reset(context, 7 + episode)
         simulator.Initialize()
-        env._loop, env._context = loop, context
         env._memory = hole_memory("representation_located", env.encoder)
-        for k in range(4):
-            if k:
-                simulator.AdvanceTo(k * 0.05)
-            observation = env._observation()
-            simulator.AdvanceTo(k * 0.05 + 0.001)  # the decision of t_k is in the state
-            np.testing.assert_array_equal(loop.diagram.GetOutputPort("policy.features").Eval(context), observation)
+        assert len(list(features_alongside(env, loop, simulator, 4))) == 4

@@ -102,7 +102,7 @@ def state_checkpoint(tmp_path_factory):
     return path
 
 
-def test_deployed_state_policy_sees_what_the_env_trained_on(state_checkpoint, scenario):
+def test_deployed_state_policy_sees_what_the_env_trained_on(state_checkpoint, scenario, features_alongside):
     """One observation definition: TorchPolicy's features at step k are PegInsertionEnv's observation of the
     same station outputs (policies.observation; test_env checks it against the ground truth), and its action
     is the network's mean on it; the state policy reads no camera."""
@@ -116,13 +116,7 @@ def test_deployed_state_policy_sees_what_the_env_trained_on(state_checkpoint, sc
     loop.reset(context, 7)
     simulator.Initialize()
     env = PegInsertionEnv(scenario, observation="state")  # its observation, evaluated on the loop's context
-    env._loop, env._context = loop, context
-    for k in range(4):
-        if k:
-            simulator.AdvanceTo(k * 0.05)
-        observation = env._observation()
-        simulator.AdvanceTo(k * 0.05 + 0.001)  # the decision of t_k is in the state
-        np.testing.assert_array_equal(loop.diagram.GetOutputPort("policy.features").Eval(context), observation)
+    for observation in features_alongside(env, loop, simulator, 4):
         with torch.no_grad():
             mean = policy.network(torch.from_numpy(observation)[None])[0][0].numpy()
         action = loop.diagram.GetOutputPort("policy.action").Eval(context)
