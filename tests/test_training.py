@@ -158,6 +158,23 @@ def test_cache_is_rebuilt_when_a_log_changes(collection):
     assert (cache / "stamp.json").read_text() != stamp
 
 
+def test_processes_building_one_cache_at_once_each_get_the_whole_cache(collection, tmp_path):
+    """Two ablation rows may build one collection's cache at once: each is built aside and moved in whole."""
+    import concurrent.futures
+    import multiprocessing
+    import shutil
+
+    copy = tmp_path / "collection"
+    shutil.copytree(collection, copy, ignore=shutil.ignore_patterns("cache*"))
+    context = multiprocessing.get_context("spawn")
+    with concurrent.futures.ProcessPoolExecutor(2, mp_context=context) as pool:
+        built = list(pool.map(build_cache, [copy, copy]))
+    assert built == [copy / "cache"] * 2 and sorted(p.name for p in copy.glob("cache*")) == ["cache"]
+    expected = build_cache(collection)
+    for name in ("episode", "ft", "image"):
+        np.testing.assert_array_equal(np.load(copy / "cache" / f"{name}.npy"), np.load(expected / f"{name}.npy"))
+
+
 @pytest.fixture(scope="module")
 def long_episode(tmp_path_factory):
     """A collection of one random-policy episode of 110 policy steps (109 labelled: three 50-row files)."""

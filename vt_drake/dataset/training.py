@@ -32,6 +32,8 @@ chosen from (seed, epoch, index), always inside the sample's own split:
 
 import hashlib
 import json
+import os
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -132,12 +134,19 @@ def build_cache(collection, split_seed: int = 0, force: bool = False) -> Path:
     rows = read_manifest(folder)
     if not rows:
         raise ValueError(f"{folder}: no manifest rows; collect episodes first (vt-collect)")
-    cache = folder / "cache"
+    final = folder / "cache"
     stamp = {**_stamp(folder, rows), "split_seed": split_seed}
-    stamp_file = cache / "stamp.json"
-    if not force and stamp_file.exists() and json.loads(stamp_file.read_text()).get("stamp") == stamp:
-        return cache
-    cache.mkdir(exist_ok=True)
+
+    def fresh() -> bool:
+        return (final / "stamp.json").exists() and json.loads((final / "stamp.json").read_text()).get("stamp") == stamp
+
+    if not force and fresh():
+        return final
+    # Built aside and moved into place whole, so that processes building it at once (two ablation rows on
+    # one collection) never read each other's half-written files.
+    cache = folder / f"cache.{os.getpid()}.partial"
+    shutil.rmtree(cache, ignore_errors=True)
+    cache.mkdir()
     per_episode = []
     for row in sorted(rows, key=lambda r: r["episode"]):
         labelled = labelled_episode(folder / row["file"])
@@ -163,10 +172,18 @@ def build_cache(collection, split_seed: int = 0, force: bool = False) -> Path:
         values = values.reshape(-1, values.shape[-1]).astype(np.float64)
         normalisation[f"{name}_mean"] = values.mean(axis=0).tolist()
         normalisation[f"{name}_std"] = np.maximum(values.std(axis=0), STD_FLOOR).tolist()
-    stamp_file.write_text(
+    (cache / "stamp.json").write_text(
         json.dumps({"stamp": stamp, "split": split, "normalisation": normalisation, "samples": total}, indent=1)
     )
-    return cache
+    if not force and fresh():  # another process finished first: its cache is this one
+        shutil.rmtree(cache)
+        return final
+    old = folder / f"cache.{os.getpid()}.old"
+    if final.exists():
+        os.replace(final, old)
+    os.replace(cache, final)
+    shutil.rmtree(old, ignore_errors=True)
+    return final
 
 
 class MultimodalDataset:
