@@ -237,6 +237,15 @@ def test_short_trpo_run_writes_its_outputs_and_evaluates(scenario, representatio
     assert (moved / "trpo.zip").stat().st_mtime_ns == before
     with pytest.raises(ValueError, match="n_steps"):  # but other settings are another run
         train(["--representation", str(representation), "--out", str(moved), *flags[:-1], "--n-steps=64"])
+    elsewhere = tmp_path / "elsewhere" / "representation.pt"  # the same representation at another path
+    elsewhere.parent.mkdir()
+    shutil.copy(representation, elsewhere)
+    train(["--representation", str(elsewhere), "--out", str(moved), *flags])
+    assert (moved / "trpo.zip").stat().st_mtime_ns == before
+    torch.manual_seed(1)
+    save_checkpoint(elsewhere, MultimodalModel(), None, 0)  # another representation at that path
+    with pytest.raises(ValueError, match="representation_sha256"):
+        train(["--representation", str(elsewhere), "--out", str(moved), *flags])
     evaluate(["--policy", str(tmp_path / "policy.pt"), "--episodes", "2", "--max-steps", "8"])
     result = json.loads((tmp_path / "policy.evaluation-mean-2.json").read_text())
     assert result["failed"] + result["touched"] + result["inserted"] + result["completed"] == pytest.approx(1)

@@ -20,6 +20,7 @@ continues where it stopped, and ``max_minutes`` ends a stage cleanly.
 """
 
 import dataclasses
+import hashlib
 import json
 import time
 from pathlib import Path
@@ -109,10 +110,13 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
     wanted = json.loads(json.dumps(dataclasses.asdict(config)))
+    if config.representation is not None:  # a representation is its content, wherever its file is
+        wanted["representation_sha256"] = hashlib.sha256(Path(config.representation).read_bytes()).hexdigest()
     saved = out / "config.json"
     if saved.exists():  # a resumed stage: the same settings (a key it lacks has its default), anywhere
         before = {**json.loads(json.dumps(dataclasses.asdict(TrpoConfig()))), **json.loads(saved.read_text())}
-        changed = sorted(k for k, v in before.items() if wanted.get(k) != v and k not in WHERE_IT_RUNS)
+        ignored = WHERE_IT_RUNS | ({"representation"} if "representation_sha256" in before else set())
+        changed = sorted(k for k, v in before.items() if wanted.get(k) != v and k not in ignored)
         if changed:
             raise ValueError(f"{out}: holds a policy run with other settings ({', '.join(changed)}); use another --out")
     saved.write_text(json.dumps(wanted, indent=1))
