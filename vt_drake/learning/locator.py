@@ -120,7 +120,8 @@ def errors_mm(predicted: np.ndarray, truth: np.ndarray) -> dict:
     return {"xy_median_mm": float(np.median(r)), "xy_p90_mm": float(np.percentile(r, 90)), "n": len(r)}
 
 
-def _locate_all(locator, images, batch: int = 500) -> np.ndarray:
+def locate_all(locator, images, batch: int = 500) -> np.ndarray:
+    """``locator.locate`` of many images (an array or a memory map), in batches."""
     return np.concatenate([locator.locate(images[s : s + batch]) for s in range(0, len(images), batch)])
 
 
@@ -167,11 +168,11 @@ def train_locator(config: LocatorTrainConfig, progress: bool = True) -> dict:
             loss.backward()
             optimiser.step()
             schedule.step()
-        validation = errors_mm(_locate_all(locator, train["image"][fit.stop :]), train["p_WH"][fit.stop :])
+        validation = errors_mm(locate_all(locator, train["image"][fit.stop :]), train["p_WH"][fit.stop :])
         history.append({"epoch": epoch + 1, **validation})
     mean = np.broadcast_to(locator.prior, test["p_WH"].shape)
     metrics = {
-        "test": errors_mm(_locate_all(locator, test["image"]), test["p_WH"]),
+        "test": errors_mm(locate_all(locator, test["image"]), test["p_WH"]),
         "test_train_mean_baseline": errors_mm(mean, test["p_WH"]),
         "validation_curve": history,
         "samples": {"train": fit.stop, "validation": config.validation, "test": len(test["image"])},

@@ -23,6 +23,7 @@ import torch
 
 from vt_drake.dataset.collect import read_manifest
 from vt_drake.dataset.training import build_cache
+from vt_drake.learning.locator import locate_all
 from vt_drake.learning.train import f1_score, load_checkpoint
 from vt_drake.recording.reader import open_log
 
@@ -157,8 +158,7 @@ def run_probe(collection, checkpoint) -> dict:
         "f1": f1_score(np.full(len(truth), majority), truth),
     }
     if model.locator is not None:
-        images, rows = np.load(cache / "image.npy", mmap_mode="r"), np.flatnonzero(test)
-        located = np.concatenate([model.locator.locate(images[rows[k : k + 256]]) for k in range(0, len(rows), 256)])
+        located = locate_all(model.locator, np.load(cache / "image.npy", mmap_mode="r")[test])
         result["tip_in_hole"]["located"] = _position_errors(proprio[test, :3] - located, target[test])
     for name, x in inputs.items():
         predicted, strength = ridge(x[train], target[train], x[val], target[val], x[test])
