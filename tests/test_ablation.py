@@ -123,6 +123,8 @@ def test_a_failed_row_keeps_the_other_rows_work(tmp_path):
         evaluation_episodes=1,
         evaluation_max_steps=8,
     )
+    assert run_ablation(config, progress=False, max_minutes=0) == []  # past the deadline no row starts
+    assert not (tmp_path / "run" / "full").exists() and not (tmp_path / "run" / "state").exists()
     with pytest.raises(RuntimeError, match="ablation rows failed: full: "):
         run_ablation(config, progress=False)
     assert (tmp_path / "run" / "state" / "policy" / "evaluation.json").exists()

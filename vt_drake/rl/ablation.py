@@ -82,7 +82,7 @@ def first_reaching(curve: list[dict], share: float) -> float:
 LOCATED = "located.pt"  # a row's representation with the ablation's locator attached
 
 
-def _stage_configs(config: AblationConfig, modalities: str) -> tuple[TrainConfig | None, TrpoConfig]:
+def stage_configs(config: AblationConfig, modalities: str) -> tuple[TrainConfig | None, TrpoConfig]:
     """A row's stage settings, with paths relative to the ablation folder (what a row task runs in)."""
     folder = Path(modalities)
     if modalities == ORACLE:
@@ -149,7 +149,7 @@ def _row(item) -> tuple[dict[str, bytes], list[dict], str | None]:
     from vt_drake.scenario import load_scenario
 
     config, modalities, files, began_run, deadline = item
-    representation, policy = _stage_configs(config, modalities)
+    representation, policy = stage_configs(config, modalities)
     node = ray.get_runtime_context().get_node_id()[:12] if ray.is_initialized() else "local"
     stages, previous = [], os.getcwd()
 
@@ -176,6 +176,8 @@ def _row(item) -> tuple[dict[str, bytes], list[dict], str | None]:
         os.chdir(root)
         error = None
         try:
+            if deadline is not None and time.time() >= deadline:
+                return _files(Path(root, modalities)), stages, None  # a row reached after the deadline starts nothing
             if representation is not None and not (Path(representation.out) / "metrics.json").exists():
                 began = time.perf_counter()
                 train(representation, progress=False)
@@ -216,7 +218,8 @@ def run_ablation(
     writes the folder: each row's files as its task returns them, and ``stages.csv``, a line per stage
     run (when it began, s after the run's start; its wall time; node and host; CPUs; the worker's peak
     memory). With ``max_minutes`` a row's policy stage stops
-    that long after the run began (the rerun continues it); rows not finished are left out of the table."""
+    that long after the run began (the rerun continues it), and a row reached after that starts nothing (a
+    representation stage, once begun, runs to its end); rows not finished are left out of the table."""
     from vt_drake.cluster import connect, run
 
     unknown = sorted(set(config.modalities) - set(ROWS))
@@ -235,7 +238,7 @@ def run_ablation(
     saved.write_text(json.dumps(wanted, indent=1))
 
     def evaluated(modalities):
-        return out / _stage_configs(config, modalities)[1].out / "evaluation.json"
+        return out / stage_configs(config, modalities)[1].out / "evaluation.json"
 
     todo = [m for m in config.modalities if not evaluated(m).exists()]
     if todo:
@@ -303,17 +306,18 @@ def training_curves_figure(curves: dict[str, list[dict]], path) -> None:
     plt.close(figure)
 
 
-def outcomes_figure(rows: list[dict], path) -> None:
-    """Stacked bars: the share of final evaluation episodes in each outcome category, per ablation."""
+def outcomes_figure(rows: list[dict], path, labels: list[str] | None = None) -> None:
+    """Stacked bars: the share of final evaluation episodes in each outcome category, per ablation (or per
+    ``labels``, a bar's name each)."""
     plt = pyplot()
-    figure, axis = plt.subplots(figsize=(6, 3.8))
+    figure, axis = plt.subplots(figsize=(max(6, 0.8 * len(rows)), 3.8))
     x = np.arange(len(rows))
     bottom = np.zeros(len(rows))
     for outcome in OUTCOMES:
         share = np.array([row[outcome] for row in rows])
         axis.bar(x, share, bottom=bottom, label=outcome)
         bottom += share
-    axis.set_xticks(x, [LABELS[row["modalities"]] for row in rows], fontsize=8)
+    axis.set_xticks(x, labels or [LABELS[row["modalities"]] for row in rows], fontsize=8)
     axis.set_ylabel("share of episodes")
     axis.set_ylim(0, 1)
     axis.legend(fontsize=8, loc="upper right")

@@ -1,0 +1,61 @@
+"""Generalisation and transfer over peg shapes and clearances: ``vt-transfer --preset cpu --max-minutes 110``.
+
+Trains a representation and a policy for the source shape (default the
+paper's triangular peg) and for each target shape, a policy for each target on
+the source's frozen representation, and evaluates every policy, mean action,
+on the same seeded episodes of each target at each clearance: the table
+``transfer.csv`` (trained / policy transfer / representation transfer, with
+the outcome shares, contact forces, budget and wall time) and ``transfer.png``
+in ``--out`` (vt_drake/rl/transfer.py). Shapes without ``--collection
+SHAPE=FOLDER`` are collected first (``vt-collect``'s 12k states of the shape);
+``--representation SHAPE=CHECKPOINT`` gives a shape's trained representation
+(with a hole locator). Rerunning the same command resumes; ``--max-minutes``
+ends a stage (no stage starts after it; a policy stops there and continues).
+"""
+
+import argparse
+import dataclasses
+import time
+
+from vt_drake.rl.ablation import OUTCOMES
+from vt_drake.rl.transfer import TRANSFER_PRESETS, run_transfer
+from vt_drake.scenario import SHAPES
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--preset", default="cpu", choices=sorted(TRANSFER_PRESETS))
+    parser.add_argument("--out", default="logs/transfer")
+    parser.add_argument("--source", choices=SHAPES, help="default: the preset's (triangular)")
+    parser.add_argument("--targets", nargs="+", choices=SHAPES, help="default: the preset's (hexagonal square)")
+    parser.add_argument("--clearances", nargs="+", type=float, help="m; default: the preset's (0.002 0.001)")
+    for name, what in (("collection", "FOLDER"), ("representation", "CHECKPOINT")):
+        parser.add_argument(
+            f"--{name}", action="append", default=[], metavar=f"SHAPE={what}", help=f"a shape's {name} (repeatable)"
+        )
+    parser.add_argument("--max-minutes", type=float, help="end this stage: no stage starts after that long")
+    parser.add_argument("--address", help="a running Ray cluster (auto or HOST:PORT); default: a local instance")
+    args = parser.parse_args(argv)
+    preset = TRANSFER_PRESETS[args.preset]
+    config = dataclasses.replace(
+        preset,
+        out=args.out,
+        source=args.source or preset.source,
+        targets=args.targets or preset.targets,
+        clearances=args.clearances or preset.clearances,
+        collections=dict(item.split("=", 1) for item in args.collection),
+        representations=dict(item.split("=", 1) for item in args.representation),
+    )
+    began = time.perf_counter()
+    rows = run_transfer(config, max_minutes=args.max_minutes, address=args.address)
+    print(f"{'mode':<25}{'shape':<12}{'mm':>5}" + "".join(f"{k:>11}" for k in ["reward", *OUTCOMES]))
+    for row in rows:
+        print(
+            f"{row['mode']:<25}{row['shape']:<12}{row['clearance_mm']:>5g}{row['normalized_reward_mean']:>11.3f}"
+            + "".join(f"{row[k]:>11.0%}" for k in OUTCOMES)
+        )
+    print(f"-> {args.out}/transfer.csv, transfer.png ({(time.perf_counter() - began) / 60:.0f} min)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,77 @@
+"""The transfer runner end to end on a tiny budget: its cells, what trains which policy, and resumption."""
+
+import dataclasses
+
+import pytest
+
+from vt_drake.learning.train import TrainConfig, load_checkpoint
+from vt_drake.rl.transfer import TransferConfig, run_transfer
+from vt_drake.rl.trpo import TrpoConfig
+
+
+@pytest.mark.slow
+def test_transfer_trains_transfers_evaluates_and_resumes(collection, tmp_path):
+    config = TransferConfig(
+        out=str(tmp_path / "run"),
+        source="triangular",
+        targets=["square"],
+        clearances=[0.002, 0.001],
+        collections={"square": str(collection)},  # the triangle's is collected by the run
+        collection_root=str(tmp_path / "collections"),
+        collection_states=40,  # at least 4 episodes: a split with validation and test episodes
+        collection_max_steps=10,
+        representation=TrainConfig(epochs=1, max_batches=2, batch_size=8),
+        policy=TrpoConfig(episodes=1, max_steps=8, eval_every=1, eval_trials=1, n_steps=16),
+        locator=None,
+        evaluation_episodes=2,
+        evaluation_max_steps=8,
+    )
+    assert run_transfer(config, progress=False, max_minutes=0) == []  # no stage starts after the deadline
+    assert not (tmp_path / "collections").exists() and not (tmp_path / "run" / "triangular").exists()
+    rows = run_transfer(config, progress=False)
+    cells = [(r["mode"], r["shape"], r["clearance_mm"], r["representation_of"], r["policy_trained_on"]) for r in rows]
+    assert cells == [
+        ("trained", "triangular", 2, "triangular", "triangular"),
+        ("trained", "triangular", 1, "triangular", "triangular"),
+        ("policy_transfer", "square", 2, "triangular", "triangular"),
+        ("policy_transfer", "square", 1, "triangular", "triangular"),
+        ("representation_transfer", "square", 2, "triangular", "square"),
+        ("representation_transfer", "square", 1, "triangular", "square"),
+        ("trained", "square", 2, "square", "square"),
+        ("trained", "square", 1, "square", "square"),
+    ]
+    for row in rows:
+        assert row["completed"] + row["inserted"] + row["touched"] + row["failed"] == pytest.approx(1)
+        assert row["episodes"] == 2 and row["policy_episodes"] == 1 and row["policy_wall_s"] > 0
+    run = tmp_path / "run"
+    # Collected only the shape not given, of that shape alone; the collection's time is the trained rows'.
+    manifest = (tmp_path / "collections" / "triangular" / "manifest.jsonl").read_text()
+    assert '"triangular"' in manifest and '"square"' not in manifest
+    assert rows[0]["collection_wall_s"] > 0 and rows[6]["collection_wall_s"] is None
+    # The representation transfer trained no representation: its policy reads the triangle's.
+    assert not (run / "square-from-triangular" / "full" / "representation").exists()
+    assert rows[4]["representation_epochs"] is None and rows[4]["representation_wall_s"] is None
+    assert load_checkpoint(run / "square" / "full" / "representation" / "last.pt")[0].config.modalities == "full"
+    # Each policy trained on its shape's scenario; the other clearance is evaluated apart, the policy transfer
+    # on the target's scenario.
+    for folder, shape in (("triangular", "triangular"), ("square", "square"), ("square-from-triangular", "square")):
+        assert f"shape: {shape}" in (run / folder / "full" / "policy" / "scenario.yaml").read_text()
+    assert sorted(p.name for p in (run / "evaluations").iterdir()) == [
+        "policy_transfer-square-1mm.json",
+        "policy_transfer-square-2mm.json",
+        "representation_transfer-square-1mm.json",
+        "trained-square-1mm.json",
+        "trained-triangular-1mm.json",
+    ]
+    assert (run / "transfer.csv").read_text().count("\n") == 9 and (run / "transfer.png").stat().st_size > 5000
+    done = {p: p.stat().st_mtime_ns for p in run.rglob("*") if p.suffix in (".pt", ".zip", ".json")}
+    done.pop(run / "config.json")
+    assert run_transfer(config, progress=False) == rows  # resumed: nothing retrained or re-evaluated
+    assert all(p.stat().st_mtime_ns == t for p, t in done.items())
+    with pytest.raises(ValueError, match="clearances"):
+        run_transfer(dataclasses.replace(config, clearances=[0.002]), progress=False)
+
+
+def test_unknown_shapes_are_rejected(tmp_path):
+    with pytest.raises(ValueError, match="octagonal"):
+        run_transfer(TransferConfig(out=str(tmp_path), targets=["octagonal"]), progress=False)

@@ -1,0 +1,248 @@
+"""Generalisation and transfer over peg shapes and clearances (the paper's section on transfer).
+
+One table over target shapes × clearances, three ways of getting a policy for a shape:
+
+- ``trained``: a representation and a policy trained for the shape (its own collection);
+- ``policy_transfer``: the source shape's (the paper's triangular peg) representation and policy, unchanged;
+- ``representation_transfer``: the source's frozen representation, a new policy trained on the shape.
+
+Training reuses the ablation runner (``rl.ablation``): the shape's own training is the ablation's
+``full`` row on the shape's collection with policies trained and evaluated on the shape's scenario
+(folder ``out/<shape>/``), a representation transfer is the same row given the source's representation
+(``out/<shape>-from-<source>/``); collections are made by ``vt-collect``'s ``collect`` (``states``
+policy steps of the shape alone, seed ``collection_seed``) unless given. Every policy is trained at the
+shipped scenario's clearance (2 mm) and evaluated, mean action, on the same seeded episodes at every
+clearance of ``clearances`` (``out/evaluations/``; a policy's own shape at its training clearance is the
+ablation row's evaluation). Stages run in the order that gives the paper's headline first (the source's
+training, then policy transfer), each skipped when its output is there, so a rerun continues; with
+``max_minutes`` no stage starts after that long (a policy stage stops there and continues on the rerun).
+The table (``transfer.csv``: outcome shares, normalised reward, peak force, saturation, steps, and the
+budget and wall time that made each row's policy) and a stacked-outcome bar figure (``transfer.png``).
+"""
+
+import csv
+import dataclasses
+import io
+import json
+import time
+from pathlib import Path
+
+from vt_drake.learning.train import TrainConfig
+from vt_drake.reporting import append_csv, write_csv
+from vt_drake.rl.ablation import (
+    ABLATION_PRESETS,
+    OUTCOMES,
+    AblationConfig,
+    outcomes_figure,
+    run_ablation,
+    stage_configs,
+)
+from vt_drake.rl.trpo import TrpoConfig
+
+MODES = {"trained": "own", "policy_transfer": "policy tr.", "representation_transfer": "repr. tr."}  # short labels
+ROW = "full"  # the ablation row each training runs
+
+
+@dataclasses.dataclass
+class TransferConfig:
+    out: str = "logs/transfer"
+    source: str = "triangular"  # the shape whose representation (and policy) transfer
+    targets: list[str] = dataclasses.field(default_factory=lambda: ["hexagonal", "square"])
+    clearances: list[float] = dataclasses.field(default_factory=lambda: [0.002, 0.001])  # m, evaluated
+    # Collections per shape (shape: folder); a shape not given is collected into collection_root/<shape>.
+    collections: dict[str, str] = dataclasses.field(default_factory=dict)
+    collection_root: str = "logs/transfer"
+    collection_states: int = 12000
+    collection_seed: int = 1
+    collection_max_steps: int = 500  # policy steps per collected episode
+    # Representations trained elsewhere per shape (with a locator when ``locator`` is set), not retrained.
+    representations: dict[str, str] = dataclasses.field(default_factory=dict)
+    representation: TrainConfig = dataclasses.field(default_factory=lambda: ABLATION_PRESETS["cpu"].representation)
+    policy: TrpoConfig = dataclasses.field(default_factory=lambda: ABLATION_PRESETS["cpu"].policy)
+    locator: str | None = ABLATION_PRESETS["cpu"].locator
+    evaluation_episodes: int = 50
+    evaluation_max_steps: int = 500
+    evaluation_seed: int = 4 * 10**6
+
+
+TRANSFER_PRESETS = {
+    "cpu": TransferConfig(),  # the ablation's cpu settings for every training
+    "small": TransferConfig(evaluation_episodes=20),
+}
+
+
+def _shapes(config: TransferConfig) -> list[str]:
+    return [config.source, *(t for t in config.targets if t != config.source)]
+
+
+def _training(config: TransferConfig, shape: str, representation: str | None) -> AblationConfig:
+    """The ablation (its ``full`` row) that trains a policy for ``shape`` on a representation trained for
+    the shape (``representation`` None) or given."""
+    folder = shape if representation is None else f"{shape}-from-{config.source}"
+    given = config.representations.get(shape) if representation is None else representation
+    collection = config.collections.get(shape, str(Path(config.collection_root, shape)))
+    return AblationConfig(
+        collection=collection,
+        out=str(Path(config.out, folder)),
+        modalities=[ROW],
+        representation=config.representation,
+        policy=dataclasses.replace(config.policy, scenario=shape),
+        evaluation_episodes=config.evaluation_episodes,
+        evaluation_max_steps=config.evaluation_max_steps,
+        evaluation_seed=config.evaluation_seed,
+        representations={} if given is None else {ROW: given},
+        locator=config.locator,
+    )
+
+
+def _row_folder(training: AblationConfig) -> Path:
+    return Path(training.out, ROW)
+
+
+def _source_representation(config: TransferConfig) -> str:
+    if config.source in config.representations:
+        return config.representations[config.source]
+    source = _training(config, config.source, None)
+    return str(Path(source.out, stage_configs(source, ROW)[1].representation))  # what its policy reads
+
+
+def _cells(config: TransferConfig):
+    """(mode, shape, clearance, the ablation that trained its policy), in the order they are run."""
+    source = _training(config, config.source, None)
+    cells = [("trained", config.source, c, source) for c in config.clearances]
+    targets = [t for t in config.targets if t != config.source]
+    cells += [("policy_transfer", t, c, source) for t in targets for c in config.clearances]
+    transferred = {t: _training(config, t, _source_representation(config)) for t in targets}
+    cells += [("representation_transfer", t, c, transferred[t]) for t in targets for c in config.clearances]
+    cells += [("trained", t, c, _training(config, t, None)) for t in targets for c in config.clearances]
+    return cells
+
+
+def _scenario(shape: str, clearance: float):
+    from vt_drake.scenario import load_scenario, validate
+
+    scenario = load_scenario(shape)
+    return validate(dataclasses.replace(scenario, peg=dataclasses.replace(scenario.peg, clearance=clearance)))
+
+
+def _evaluation_file(config: TransferConfig, mode: str, shape: str, clearance: float, training) -> Path:
+    from vt_drake.scenario import load_scenario
+
+    if training.policy.scenario == shape and clearance == load_scenario(shape).peg.clearance:
+        return _row_folder(training) / "policy" / "evaluation.json"  # what the ablation row evaluated
+    return Path(config.out, "evaluations", f"{mode}-{shape}-{clearance * 1000:g}mm.json")
+
+
+def _walls(path: Path, key: str) -> dict[str, float]:
+    """Seconds per ``key`` over a CSV of stages (``wall_s``): a resumed stage's runs add up."""
+    walls = {}
+    with open(path, newline="") if path.exists() else io.StringIO() as f:
+        for line in csv.DictReader(f):
+            walls[line[key]] = walls.get(line[key], 0.0) + float(line["wall_s"])
+    return walls
+
+
+def run_transfer(
+    config: TransferConfig, progress: bool = True, max_minutes: float | None = None, address: str | None = None
+) -> list[dict]:
+    """Runs the stages not yet done (see the module docstring); returns the table's rows, those done."""
+    from vt_drake.dataset.collect import collect
+    from vt_drake.rl.evaluation import evaluate_policy
+    from vt_drake.scenario import SHAPES
+
+    unknown = sorted(set(_shapes(config)) - set(SHAPES))
+    if unknown:
+        raise ValueError(f"transfer shapes {unknown}: expected some of {list(SHAPES)}")
+    out = Path(config.out)
+    out.mkdir(parents=True, exist_ok=True)
+    saved, wanted = out / "config.json", json.loads(json.dumps(dataclasses.asdict(config)))
+    if saved.exists():
+        before = json.loads(saved.read_text())
+        changed = sorted(k for k, v in before.items() if wanted.get(k) != v and k != "out")
+        if changed:
+            raise ValueError(
+                f"{out}: holds a transfer run with other settings ({', '.join(changed)}); use another --out"
+            )
+    saved.write_text(json.dumps(wanted, indent=1))
+    began = time.time()
+
+    def left() -> float | None:
+        return None if max_minutes is None else max_minutes - (time.time() - began) / 60
+
+    def say(text):
+        if progress:
+            print(text, flush=True)
+
+    def trained(training: AblationConfig) -> bool:
+        if (_row_folder(training) / "policy" / "evaluation.json").exists():
+            return True
+        if left() is not None and left() <= 0:
+            return False
+        shape = training.policy.scenario
+        representation_done = (_row_folder(training) / "representation" / "metrics.json").exists()
+        if not (training.representations or shape in config.collections or representation_done):  # ours (resumes)
+            say(f"[{shape}] collection: {config.collection_states} states into {training.collection}")
+            start = time.perf_counter()
+            collect(
+                training.collection,
+                states=config.collection_states,
+                collection_seed=config.collection_seed,
+                shapes=[shape],
+                max_steps=config.collection_max_steps,
+                progress=progress,
+                address=address,
+            )
+            wall = {"shape": shape, "collection": training.collection, "wall_s": round(time.perf_counter() - start, 1)}
+            append_csv(out / "collections.csv", [wall])
+        say(f"training {training.out}")
+        run_ablation(training, progress=progress, max_minutes=left(), address=address)
+        return (_row_folder(training) / "policy" / "evaluation.json").exists()
+
+    rows = []
+    for mode, shape, clearance, training in _cells(config):
+        file = _evaluation_file(config, mode, shape, clearance, training)
+        if not file.exists():
+            if not trained(training) or (left() is not None and left() <= 0):
+                continue
+            say(f"[{mode}] evaluating on {shape} at {clearance * 1000:g} mm")
+            start = time.perf_counter()
+            result = evaluate_policy(
+                _row_folder(training) / "policy" / "policy.pt",
+                _scenario(shape, clearance),
+                config.evaluation_episodes,
+                config.evaluation_seed,
+                config.evaluation_max_steps,
+                address=address,
+            )
+            file.parent.mkdir(parents=True, exist_ok=True)
+            file.write_text(
+                json.dumps({**result, "evaluation_wall_s": round(time.perf_counter() - start, 1)}, indent=1)
+            )
+        result = json.loads(file.read_text())
+        walls, collected = _walls(Path(training.out, "stages.csv"), "stage"), _walls(out / "collections.csv", "shape")
+        rows.append(
+            {
+                "mode": mode,
+                "shape": shape,
+                "clearance_mm": clearance * 1000,
+                "representation_of": config.source if mode != "trained" else shape,
+                "policy_trained_on": config.source if mode == "policy_transfer" else shape,
+                "episodes": config.evaluation_episodes,
+                **{k: result[k] for k in ("normalized_reward_mean", "normalized_reward_std", *OUTCOMES)},
+                **{k: result[k] for k in ("peak_contact_force_median", "peak_contact_force_max")},
+                **{k: result[k] for k in ("saturation_share", "completion_steps_mean")},
+                "policy_episodes": training.policy.episodes,
+                "policy_max_steps": training.policy.max_steps,
+                "representation_epochs": None if training.representations else training.representation.epochs,
+                "collection_wall_s": collected.get(shape) if mode == "trained" else None,
+                "representation_wall_s": walls.get("representation"),
+                "policy_wall_s": walls.get("policy"),
+            }
+        )
+    if rows:
+        write_csv(out / "transfer.csv", rows)
+        labels = [f"{r['shape'][:4]} {r['clearance_mm']:g} mm\n{MODES[r['mode']]}" for r in rows]
+        outcomes_figure(rows, out / "transfer.png", labels)
+    if len(rows) < len(_cells(config)):
+        say(f"{len(rows)} of {len(_cells(config))} cells done: rerun the same command to continue")
+    return rows
