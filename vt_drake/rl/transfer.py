@@ -17,7 +17,11 @@ ablation row's evaluation). Stages run in the order that gives the paper's headl
 training, then policy transfer), each skipped when its output is there, so a rerun continues; with
 ``max_minutes`` no stage starts after that long (a policy stage stops there and continues on the rerun).
 The table (``transfer.csv``: outcome shares, normalised reward, peak force, saturation, steps, and the
-budget and wall time that made each row's policy) and a stacked-outcome bar figure (``transfer.png``).
+budget and wall time that made each row's policy: the policy's own training clock, ``progress.json``) and
+a stacked-outcome bar figure (``transfer.png``). A policy trained elsewhere (the shipped square run) joins
+by copying its run folder to ``out/<shape>/full/policy`` with ``representations`` naming its checkpoint
+(runs are recognised by the representation's content); the evaluation seeds are the ablation's, so that
+run's ``evaluation.json`` is the 2 mm cell.
 """
 
 import csv
@@ -62,7 +66,7 @@ class TransferConfig:
     locator: str | None = ABLATION_PRESETS["cpu"].locator
     evaluation_episodes: int = 50
     evaluation_max_steps: int = 500
-    evaluation_seed: int = 4 * 10**6
+    evaluation_seed: int = 2 * 10**6  # the ablation's: a square row is the ablation's Full row
 
 
 TRANSFER_PRESETS = {
@@ -236,7 +240,9 @@ def run_transfer(
                 "representation_epochs": None if training.representations else training.representation.epochs,
                 "collection_wall_s": collected.get(shape) if mode == "trained" else None,
                 "representation_wall_s": walls.get("representation"),
-                "policy_wall_s": walls.get("policy"),
+                "policy_wall_s": json.loads((_row_folder(training) / "policy" / "progress.json").read_text())[
+                    "seconds"
+                ],
             }
         )
     if rows:
