@@ -251,6 +251,33 @@ def test_short_trpo_run_writes_its_outputs_and_evaluates(scenario, representatio
     assert result["failed"] + result["touched"] + result["inserted"] + result["completed"] == pytest.approx(1)
 
 
+def test_a_finished_run_remakes_its_missing_policy_file(tmp_path):
+    """policy.pt is not committed for the ablation's and transfer's runs: a finished run remakes it, the
+    same network and observation statistics, from trpo.zip and vecnormalize.pkl."""
+    from vt_drake.rl.trpo import TrpoConfig, train_policy
+
+    config = TrpoConfig(
+        observation="state",
+        representation=None,
+        out=str(tmp_path),
+        normalize=True,
+        episodes=2,
+        max_steps=8,
+        eval_every=1,
+        eval_trials=1,
+        n_steps=16,
+    )
+    train_policy(config, progress=False)
+    saved = torch.load(tmp_path / "policy.pt", weights_only=False)["policy"]
+    (tmp_path / "policy.pt").unlink()
+    train_policy(config, progress=False)
+    remade = torch.load(tmp_path / "policy.pt", weights_only=False)["policy"]
+    assert saved.keys() == remade.keys() and saved["state"].keys() == remade["state"].keys()
+    assert {k: v for k, v in saved.items() if k != "state"} == {k: v for k, v in remade.items() if k != "state"}
+    assert all(torch.equal(saved["state"][k], remade["state"][k]) for k in saved["state"])
+    assert not torch.equal(saved["state"]["obs_std"], torch.ones_like(saved["state"]["obs_std"]))  # normalised
+
+
 @pytest.mark.slow
 def test_vector_env_steps_in_worker_processes(scenario, representation):
     from vt_drake.rl.env import make_vector_env

@@ -68,6 +68,11 @@ def test_transfer_trains_transfers_evaluates_and_resumes(collection, tmp_path):
     done.pop(run / "config.json")
     assert run_transfer(config, progress=False) == rows  # resumed: nothing retrained or re-evaluated
     assert all(p.stat().st_mtime_ns == t for p, t in done.items())
+    # A fresh clone lacks the policy files (not committed): the source's is remade for the evaluations.
+    (run / "triangular" / "full" / "policy" / "policy.pt").unlink()
+    (run / "evaluations" / "policy_transfer-square-1mm.json").unlink()
+    assert run_transfer(config, progress=False)[3]["mode"] == "policy_transfer"
+    assert (run / "triangular" / "full" / "policy" / "policy.pt").exists()
     with pytest.raises(ValueError, match="clearances"):
         run_transfer(dataclasses.replace(config, clearances=[0.002]), progress=False)
 

@@ -41,7 +41,7 @@ from vt_drake.rl.ablation import (
     run_ablation,
     stage_configs,
 )
-from vt_drake.rl.trpo import TrpoConfig
+from vt_drake.rl.trpo import TrpoConfig, export_policy
 
 MODES = {"trained": "own", "policy_transfer": "policy tr.", "representation_transfer": "repr. tr."}  # short labels
 ROW = "full"  # the ablation row each training runs
@@ -122,6 +122,14 @@ def _cells(config: TransferConfig):
     return cells
 
 
+def _export(training: AblationConfig) -> None:
+    """A finished row's ``policy.pt`` (``trpo.export_policy``), its representation found from here."""
+    policy = stage_configs(training, ROW)[1]
+    if policy.representation is not None and ROW not in training.representations:  # the row's own
+        policy = dataclasses.replace(policy, representation=str(Path(training.out, policy.representation)))
+    export_policy(policy, _row_folder(training) / "policy")
+
+
 def _scenario(shape: str, clearance: float):
     from vt_drake.scenario import load_scenario, validate
 
@@ -179,6 +187,8 @@ def run_transfer(
 
     def trained(training: AblationConfig) -> bool:
         if (_row_folder(training) / "policy" / "evaluation.json").exists():
+            if not (_row_folder(training) / "policy" / "policy.pt").exists():  # a fresh clone: not committed
+                _export(training)
             return True
         if left() is not None and left() <= 0:
             return False

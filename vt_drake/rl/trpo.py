@@ -99,6 +99,24 @@ def _training_scenario(config: TrpoConfig, out: Path) -> str:
     return str(path)
 
 
+def export_policy(config: TrpoConfig, out) -> None:
+    """``policy.pt`` of a finished run in ``out`` from what it saved (``trpo.zip``, ``vecnormalize.pkl``),
+    with ``config.representation`` (a path from here) bundled."""
+    out = Path(out)
+    import pickle
+
+    from sb3_contrib import TRPO
+
+    model = TRPO.load(out / "trpo.zip", device="cpu")
+    normalizer = None
+    if config.normalize:
+        with open(out / "vecnormalize.pkl", "rb") as f:  # the statistics alone, without environments
+            normalizer = pickle.load(f)
+    max_action = load_scenario(config.scenario).control.max_action
+    network = PolicyNetwork.from_sb3(model.policy, max_action, normalizer)
+    save_policy(out / "policy.pt", config.representation, network, config.observation)
+
+
 def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float | None = None) -> list[dict]:
     """Trains (or resumes) the policy; returns the evaluation curve so far. With ``max_minutes`` it stops
     after the first evaluation past that wall time (a stage); the rerun continues."""
@@ -123,6 +141,8 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
     state = out / "progress.json"
     done = json.loads(state.read_text()) if state.exists() else {"episodes": 0, "seconds": 0.0}
     if done["episodes"] >= config.episodes:
+        if not (out / "policy.pt").exists():  # not committed (it bundles the representation): remade
+            export_policy(config, out)
         return read_csv(out / "curve.csv") if (out / "curve.csv").exists() else []
     env_args = {  # absolute: environments may run in other processes, with another working directory
         "scenario": str(Path(_training_scenario(config, out)).resolve()),
