@@ -141,6 +141,7 @@ def _row(item) -> tuple[dict[str, bytes], list[dict], str | None]:
     import tempfile
 
     import ray
+    import torch
 
     from vt_drake.learning.locator import attach_locator
     from vt_drake.learning.train import train
@@ -149,6 +150,9 @@ def _row(item) -> tuple[dict[str, bytes], list[dict], str | None]:
     from vt_drake.scenario import load_scenario
 
     config, modalities, files, began_run, deadline = item
+    # The task holds _row_cpus CPUs; Ray reuses worker processes, and a task before may have left torch at
+    # one thread (a representation stage then ran at half speed, 11 min an epoch).
+    torch.set_num_threads(_row_cpus(config))
     representation, policy = stage_configs(config, modalities)
     node = ray.get_runtime_context().get_node_id()[:12] if ray.is_initialized() else "local"
     stages, previous = [], os.getcwd()
