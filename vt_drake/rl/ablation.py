@@ -151,7 +151,7 @@ def _row(item) -> tuple[dict[str, bytes], list[dict], str | None]:
 
     config, modalities, files, began_run, deadline = item
     # The task holds _row_cpus CPUs; Ray reuses worker processes, and a task before may have left torch at
-    # one thread (a representation stage then ran at half speed, 11 min an epoch).
+    # one thread (the No vision representation stage then ran on one thread, 11 min an epoch).
     torch.set_num_threads(_row_cpus(config))
     representation, policy = stage_configs(config, modalities)
     node = ray.get_runtime_context().get_node_id()[:12] if ray.is_initialized() else "local"
