@@ -138,6 +138,22 @@ def read_csv_rows(path):
         return list(csv.DictReader(f))
 
 
+def test_a_row_task_runs_torch_on_the_cpus_it_holds(tmp_path):
+    """Ray reuses worker processes: a task before may have left torch at one thread."""
+    import time
+
+    from vt_drake.rl.ablation import _row
+
+    config = AblationConfig(out=str(tmp_path), policy=TrpoConfig(envs=2))
+    threads = torch.get_num_threads()
+    try:
+        torch.set_num_threads(1)
+        files, stages, error = _row((config, "full", {}, time.time(), time.time() - 1))  # past its deadline
+        assert torch.get_num_threads() == 2 and (files, stages, error) == ({}, [], None)
+    finally:
+        torch.set_num_threads(threads)
+
+
 def test_unknown_modalities_are_rejected(tmp_path):
     with pytest.raises(ValueError, match="no_touch"):
         run_ablation(AblationConfig(out=str(tmp_path), modalities=["full", "no_touch"]), progress=False)

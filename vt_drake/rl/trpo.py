@@ -102,11 +102,11 @@ def _training_scenario(config: TrpoConfig, out: Path) -> str:
 def export_policy(config: TrpoConfig, out) -> None:
     """``policy.pt`` of a finished run in ``out`` from what it saved (``trpo.zip``, ``vecnormalize.pkl``),
     with ``config.representation`` (a path from here) bundled."""
-    out = Path(out)
     import pickle
 
     from sb3_contrib import TRPO
 
+    out = Path(out)
     model = TRPO.load(out / "trpo.zip", device="cpu")
     normalizer = None
     if config.normalize:
