@@ -2,6 +2,8 @@
 
 import dataclasses
 import json
+import shutil
+from pathlib import Path
 
 import pytest
 import torch
@@ -16,7 +18,7 @@ from vt_drake.rl.trpo import TrpoConfig
 
 
 @pytest.mark.slow
-def test_ablation_trains_evaluates_and_resumes(collection, tmp_path):
+def test_ablation_trains_evaluates_and_resumes(collection, tmp_path, monkeypatch):
     config = AblationConfig(
         collection=str(collection),
         out=str(tmp_path),
@@ -65,8 +67,12 @@ def test_ablation_trains_evaluates_and_resumes(collection, tmp_path):
     assert only == rows[2:] and all(p.stat().st_mtime_ns == t for p, t in done.items())
     with pytest.raises(ValueError, match="evaluation_episodes"):  # never mixes budgets in one table
         run_ablation(dataclasses.replace(config, evaluation_episodes=3), progress=False)
-    # A row may take a representation trained elsewhere: only its policy is trained.
-    given = str(tmp_path / "no_vision" / "representation" / "last.pt")
+    # A row may take a representation trained elsewhere: only its policy is trained. Inputs given relative
+    # to the working directory are recorded as given, not as this machine's paths.
+    monkeypatch.chdir(tmp_path)
+    Path("shared").mkdir()
+    shutil.copy(tmp_path / "no_vision" / "representation" / "last.pt", "shared/no_vision.pt")
+    given = "shared/no_vision.pt"
     reuse = dataclasses.replace(
         config, out=str(tmp_path / "reuse"), modalities=["no_vision"], representations={"no_vision": given}
     )
@@ -83,14 +89,18 @@ def test_ablation_trains_evaluates_and_resumes(collection, tmp_path):
     located = dataclasses.replace(
         config,
         out=str(tmp_path / "located"),
+        collection="data",
         modalities=["no_vision"],
         policy=dataclasses.replace(config.policy, observation="representation_located"),
-        locator=str(source),
+        locator=str(source.relative_to(tmp_path)),
     )
+    Path("data").symlink_to(collection)
     assert len(run_ablation(located, progress=False)) == 1
-    attached = load_checkpoint(tmp_path / "located" / "no_vision" / "representation" / "located.pt")[0]
-    trained = load_checkpoint(tmp_path / "located" / "no_vision" / "representation" / "last.pt")[0]
-    assert attached.config.modalities == "no_vision" and trained.locator is None
+    row = tmp_path / "located" / "no_vision"  # no file of the row names this machine's paths
+    assert not [p for p in row.rglob("*") if p.is_file() and str(tmp_path).encode() in p.read_bytes()]
+    (attached, state), trained = (load_checkpoint(row / "representation" / n) for n in ("located.pt", "last.pt"))
+    assert attached.config.modalities == "no_vision" and trained[0].locator is None
+    assert json.loads(state["extra"]["config"])["collection"] == "data"
     expected = _LOCATOR.state_dict()
     assert all(torch.equal(value, expected[name]) for name, value in attached.locator.state_dict().items())
     policy_config = json.loads((tmp_path / "located" / "no_vision" / "policy" / "config.json").read_text())
@@ -148,7 +158,7 @@ def test_a_row_task_runs_torch_on_the_cpus_it_holds(tmp_path):
     threads = torch.get_num_threads()
     try:
         torch.set_num_threads(1)
-        files, stages, error = _row((config, "full", {}, time.time(), time.time() - 1))  # past its deadline
+        files, stages, error = _row((config, {}, "full", {}, time.time(), time.time() - 1))  # past its deadline
         assert torch.get_num_threads() == 2 and (files, stages, error) == ({}, [], None)
     finally:
         torch.set_num_threads(threads)

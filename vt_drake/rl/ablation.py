@@ -89,7 +89,7 @@ def stage_configs(config: AblationConfig, modalities: str) -> tuple[TrainConfig 
         return None, dataclasses.replace(
             config.policy, representation=None, observation=ORACLE, out=str(folder / "policy")
         )
-    if modalities in config.representations:  # with a locator, it must carry one (checked in _resolved)
+    if modalities in config.representations:  # with a locator, it must carry one (checked in _inputs)
         given = config.representations[modalities]
         return None, dataclasses.replace(config.policy, representation=given, out=str(folder / "policy"))
     representation = dataclasses.replace(
@@ -103,9 +103,12 @@ def stage_configs(config: AblationConfig, modalities: str) -> tuple[TrainConfig 
     return representation, policy
 
 
-def _resolved(config: AblationConfig) -> AblationConfig:
-    """The run's inputs as absolute paths (row tasks run in another folder, maybe on another node: there
-    the collection and given representations must be at the same paths), checked before anything runs."""
+def _inputs(config: AblationConfig) -> tuple[AblationConfig, dict[str, str]]:
+    """The run's inputs for its row tasks, checked before anything runs. Row tasks run in a temporary
+    folder, maybe on another node, where the inputs must be at the same absolute paths; a relative input
+    (inside the working directory, not under a row's folder) keeps its path, and the task links it to
+    where it is, so what a row records names the user's path, not this machine's. Returns the config
+    with the other inputs absolute, and the links (relative path: absolute path)."""
     for modalities, given in config.representations.items():
         trained = load_checkpoint(given)[0].config.modalities
         if trained != modalities:
@@ -114,12 +117,22 @@ def _resolved(config: AblationConfig) -> AblationConfig:
     for name, path in {"locator": config.locator, **given}.items():
         if config.locator is not None and load_checkpoint(path)[0].locator is None:
             raise ValueError(f"ablation {name}: {path} has no hole locator (vt-train-locator makes one)")
-    return dataclasses.replace(
+    links = {}
+
+    def kept(path: str) -> str:
+        parts = Path(path).parts
+        if Path(path).is_absolute() or ".." in parts or parts[0] in ROWS:
+            return str(Path(path).resolve())
+        links[str(Path(path))] = str(Path(path).resolve())
+        return str(Path(path))
+
+    config = dataclasses.replace(
         config,
-        collection=str(Path(config.collection).resolve()),
-        representations={k: str(Path(v).resolve()) for k, v in config.representations.items()},
-        locator=None if config.locator is None else str(Path(config.locator).resolve()),
+        collection=kept(config.collection),
+        representations={k: kept(v) for k, v in config.representations.items()},
+        locator=None if config.locator is None else kept(config.locator),
     )
+    return config, links
 
 
 def _row_cpus(config: AblationConfig) -> int:
@@ -149,7 +162,7 @@ def _row(item) -> tuple[dict[str, bytes], list[dict], str | None]:
     from vt_drake.rl.trpo import train_policy
     from vt_drake.scenario import load_scenario
 
-    config, modalities, files, began_run, deadline = item
+    config, links, modalities, files, began_run, deadline = item
     # The task holds _row_cpus CPUs; Ray reuses worker processes, and a task before may have left torch at
     # one thread (the No vision representation stage then ran on one thread, 11 min an epoch).
     torch.set_num_threads(_row_cpus(config))
@@ -177,6 +190,9 @@ def _row(item) -> tuple[dict[str, bytes], list[dict], str | None]:
             path = Path(root, modalities, name)
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_bytes(data)
+        for name, target in links.items():  # the inputs, at the paths the user gave (see _inputs)
+            Path(root, name).parent.mkdir(parents=True, exist_ok=True)
+            Path(root, name).symlink_to(target)
         os.chdir(root)
         error = None
         try:
@@ -238,7 +254,7 @@ def run_ablation(
         if changed:
             settings = ", ".join(changed)
             raise ValueError(f"{out}: holds an ablation run with other settings ({settings}); use another --out")
-    resolved = _resolved(config)
+    inputs, links = _inputs(config)
     saved.write_text(json.dumps(wanted, indent=1))
 
     def evaluated(modalities):
@@ -250,11 +266,11 @@ def run_ablation(
         connect(address)
         began = time.time()
         deadline = None if max_minutes is None else began + 60 * max_minutes
-        items = [(resolved, m, _files(out / m) if (out / m).exists() else {}, began, deadline) for m in todo]
+        items = [(inputs, links, m, _files(out / m) if (out / m).exists() else {}, began, deadline) for m in todo]
         if progress:
             print(f"rows {', '.join(todo)}: one task each ({cpus} CPU)", flush=True)
         failed = {}
-        for (_, modalities, before, _, _), (files, stages, error) in run(_row, items, len(items), cpus):
+        for (_, _, modalities, before, _, _), (files, stages, error) in run(_row, items, len(items), cpus):
             for name, data in files.items():  # only what changed: a finished stage's files keep their times
                 if before.get(name) != data:
                     path = out / modalities / name
