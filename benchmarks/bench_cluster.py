@@ -24,9 +24,9 @@ from concurrent.futures import ProcessPoolExecutor
 
 import ray
 
-from sims.heuristic_table import _run_episode as heuristic_episode
 from vt_drake.cluster import connect, run
 from vt_drake.dataset.collect import episode_spec, recorded_episode
+from vt_drake.heuristic_table import episode as heuristic_episode
 
 
 def specs(count: int, max_steps: int, offset: int = 0):
