@@ -7,13 +7,19 @@ spatial-softmax locator on the plant's truth of the hole's place
 and writes ``DIR/representation.pt`` (the representation with the locator,
 what ``vt-train-policy --observation representation_located`` reads) and
 ``DIR/locator.json`` (held-out errors beside the train mean's).
+
+``vt-train-locator --check CHECKPOINT --scenario triangular --test 300`` trains
+nothing: it measures a trained locator on ``--test`` renders of the scenario
+(seeds 90 000 000 on, after any training's) and prints its errors and bias.
 """
 
 import argparse
 import dataclasses
 import json
 
-from vt_drake.learning.locator import LocatorTrainConfig, train_locator
+from vt_drake.learning.locator import LocatorTrainConfig, check_locator, train_locator
+
+CHECK_SEED = 9 * 10**7  # --check's first render seed: after the training seeds of any --seed below 9
 
 
 def main(argv=None):
@@ -27,7 +33,13 @@ def main(argv=None):
     parser.add_argument("--test", type=int, default=defaults.test)
     parser.add_argument("--epochs", type=int, default=defaults.epochs)
     parser.add_argument("--seed", type=int, default=defaults.seed)
+    parser.add_argument("--check", metavar="CHECKPOINT", help="measure this locator on --scenario; train nothing")
     args = parser.parse_args(argv)
+    if args.check:
+        errors = check_locator(args.check, args.scenario, args.test, CHECK_SEED, defaults.tip_low, defaults.tip_high)
+        print(json.dumps(errors, indent=1))
+        return
+    del args.check
     config = dataclasses.replace(defaults, **vars(args))
     metrics = train_locator(config)
     print(json.dumps({k: metrics[k] for k in ("test", "test_train_mean_baseline", "samples")}, indent=1))

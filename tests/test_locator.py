@@ -11,7 +11,14 @@ from pydrake.common import RandomGenerator
 from pydrake.common.schema import UniformVector
 
 from vt_drake.dataset.renders import render_samples
-from vt_drake.learning.locator import HoleLocator, LocatorTrainConfig, SpatialSoftmax, train_locator, with_memory
+from vt_drake.learning.locator import (
+    HoleLocator,
+    LocatorTrainConfig,
+    SpatialSoftmax,
+    check_locator,
+    train_locator,
+    with_memory,
+)
 from vt_drake.learning.model import ModelConfig, MultimodalModel
 from vt_drake.learning.train import load_checkpoint, save_checkpoint
 from vt_drake.policies.observation import hole_memory, observation_ports, observation_size, observe
@@ -101,6 +108,13 @@ def test_train_locator_writes_a_representation_the_env_reads(scenario, tmp_path)
     assert saved["samples"] == {"train": 32, "validation": 8, "test": 8} == metrics["samples"]
     assert saved["config"] == json.loads(json.dumps(dataclasses.asdict(config)))
     assert set(saved["test"]) == {"xy_median_mm", "xy_p90_mm", "n"}
+    # vt-train-locator --check on the test split's seeds measures what training reported
+    checked = check_locator(tmp_path / "located" / "representation.pt", "square", 8, 40, LOW, HIGH)
+    assert {k: checked[k] for k in saved["test"]} == pytest.approx(saved["test"])
+    assert checked["train_mean_baseline"] == pytest.approx(saved["test_train_mean_baseline"])
+    assert len(checked["xy_mean_error_mm"]) == 2
+    with pytest.raises(ValueError, match="no hole locator"):
+        check_locator(tmp_path / "representation.pt", "square", 8, 40, LOW, HIGH)
     env = PegInsertionEnv(
         scenario, checkpoint=tmp_path / "located" / "representation.pt", observation="representation_located"
     )

@@ -125,6 +125,26 @@ def locate_all(locator, images, batch: int = 500) -> np.ndarray:
     return np.concatenate([locator.locate(images[s : s + batch]) for s in range(0, len(images), batch)])
 
 
+def check_locator(checkpoint, scenario: str, count: int, seed: int, tip_low, tip_high) -> dict:
+    """A trained locator's xy errors (mm) on ``count`` renders of ``scenario`` from ``seed`` on (the tip in
+    [tip_low, tip_high], m, W): ``errors_mm``, the mean error (bias, x and y) and the train mean's errors."""
+    from vt_drake.dataset.renders import render_samples
+    from vt_drake.learning.train import load_checkpoint
+    from vt_drake.scenario import dump_scenario, load_scenario
+
+    locator = load_checkpoint(checkpoint)[0].locator
+    if locator is None:
+        raise ValueError(f"{checkpoint}: no hole locator (vt-train-locator makes one)")
+    samples = render_samples(dump_scenario(load_scenario(scenario)), tip_low, tip_high, count, seed)
+    predicted = locate_all(locator, samples["image"])
+    bias = 1000 * (predicted[:, :2] - samples["p_WH"][:, :2]).mean(axis=0)
+    return {
+        **errors_mm(predicted, samples["p_WH"]),
+        "xy_mean_error_mm": [float(b) for b in bias],
+        "train_mean_baseline": errors_mm(np.broadcast_to(locator.prior, samples["p_WH"].shape), samples["p_WH"]),
+    }
+
+
 def train_locator(config: LocatorTrainConfig, progress: bool = True) -> dict:
     """Renders the samples, trains the locator, writes ``out/representation.pt`` (the representation with the
     locator attached) and ``out/locator.json`` (test errors beside the train mean's); returns the metrics."""
