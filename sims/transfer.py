@@ -9,7 +9,9 @@ the outcome shares, contact forces, budget and wall time) and ``transfer.png``
 in ``--out`` (vt_drake/rl/transfer.py). Shapes without ``--collection
 SHAPE=FOLDER`` are collected first (``vt-collect``'s 12k states of the shape);
 ``--representation SHAPE=CHECKPOINT`` gives a shape's trained representation
-(with a hole locator). Rerunning the same command resumes; ``--max-minutes``
+(with a hole locator); each shape's representation carries a hole locator
+trained on that shape's renders unless ``--locator SHAPE=CHECKPOINT`` gives
+one (the preset gives the square's: the shipped one). Rerunning the same command resumes; ``--max-minutes``
 ends a stage (no stage starts after it; a policy stops there and continues).
 """
 
@@ -29,7 +31,7 @@ def main(argv=None):
     parser.add_argument("--source", choices=SHAPES, help="default: the preset's (triangular)")
     parser.add_argument("--targets", nargs="+", choices=SHAPES, help="default: the preset's (hexagonal square)")
     parser.add_argument("--clearances", nargs="+", type=float, help="m; default: the preset's (0.002 0.001)")
-    for name, what in (("collection", "FOLDER"), ("representation", "CHECKPOINT")):
+    for name, what in (("collection", "FOLDER"), ("representation", "CHECKPOINT"), ("locator", "CHECKPOINT")):
         parser.add_argument(
             f"--{name}", action="append", default=[], metavar=f"SHAPE={what}", help=f"a shape's {name} (repeatable)"
         )
@@ -45,6 +47,7 @@ def main(argv=None):
         clearances=args.clearances or preset.clearances,
         collections=dict(item.split("=", 1) for item in args.collection),
         representations=dict(item.split("=", 1) for item in args.representation),
+        locators={**preset.locators, **dict(item.split("=", 1) for item in args.locator)},
     )
     began = time.perf_counter()
     rows = run_transfer(config, max_minutes=args.max_minutes, address=args.address)

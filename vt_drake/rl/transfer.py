@@ -22,6 +22,14 @@ a stacked-outcome bar figure (``transfer.png``). A policy trained elsewhere (the
 by copying its run folder to ``out/<shape>/full/policy`` with ``representations`` naming its checkpoint
 (runs are recognised by the representation's content); the evaluation seeds are the ablation's, so that
 run's ``evaluation.json`` is the 2 mm cell.
+
+Hole locators (``learning.locator``, what the ``representation_located`` observation reads) belong to the
+shape whose representation they travel with: a shape's own training attaches a locator trained on that
+shape's renders (``locator_training``, ``vt-train-locator``'s settings, a stage of its own, folder
+``out/locators/<shape>/``) unless ``locators`` gives one, and a transfer carries the source's. The
+shipped square locator places the triangular hole to 2.1 mm median (bias 1.5 mm) and the hexagonal to
+1.5 mm, against 0.9 mm on the square's (300 renders each): one locator for every shape would mix a
+perception error into the transfer.
 """
 
 import csv
@@ -31,6 +39,7 @@ import json
 import time
 from pathlib import Path
 
+from vt_drake.learning.locator import LocatorTrainConfig
 from vt_drake.learning.train import TrainConfig
 from vt_drake.reporting import append_csv, write_csv
 from vt_drake.rl.ablation import (
@@ -63,7 +72,11 @@ class TransferConfig:
     representations: dict[str, str] = dataclasses.field(default_factory=dict)
     representation: TrainConfig = dataclasses.field(default_factory=lambda: ABLATION_PRESETS["cpu"].representation)
     policy: TrpoConfig = dataclasses.field(default_factory=lambda: ABLATION_PRESETS["cpu"].policy)
-    locator: str | None = ABLATION_PRESETS["cpu"].locator
+    # Hole locators per shape (shape: a checkpoint carrying one; the shipped one is the square's, trained
+    # with vt-train-locator's defaults); a shape not given gets one trained on its renders with these
+    # settings (scenario and out set per shape). locator_training None: shapes not given have no locator.
+    locators: dict[str, str] = dataclasses.field(default_factory=lambda: {"square": ABLATION_PRESETS["cpu"].locator})
+    locator_training: LocatorTrainConfig | None = dataclasses.field(default_factory=LocatorTrainConfig)
     evaluation_episodes: int = 50
     evaluation_max_steps: int = 500
     evaluation_seed: int = 2 * 10**6  # the ablation's: a square row is the ablation's Full row
@@ -79,9 +92,18 @@ def _shapes(config: TransferConfig) -> list[str]:
     return [config.source, *(t for t in config.targets if t != config.source)]
 
 
+def _locator(config: TransferConfig, shape: str) -> str | None:
+    """The checkpoint whose hole locator the shape's representation carries (None: none)."""
+    if shape in config.locators:
+        return config.locators[shape]
+    if config.locator_training is None:
+        return None
+    return str(Path(config.out, "locators", shape, "representation.pt"))
+
+
 def _training(config: TransferConfig, shape: str, representation: str | None) -> AblationConfig:
     """The ablation (its ``full`` row) that trains a policy for ``shape`` on a representation trained for
-    the shape (``representation`` None) or given."""
+    the shape (``representation`` None: with the shape's locator) or given (the source's)."""
     folder = shape if representation is None else f"{shape}-from-{config.source}"
     given = config.representations.get(shape) if representation is None else representation
     collection = config.collections.get(shape, str(Path(config.collection_root, shape)))
@@ -95,7 +117,7 @@ def _training(config: TransferConfig, shape: str, representation: str | None) ->
         evaluation_max_steps=config.evaluation_max_steps,
         evaluation_seed=config.evaluation_seed,
         representations={} if given is None else {ROW: given},
-        locator=config.locator,
+        locator=_locator(config, shape if representation is None else config.source),
     )
 
 
@@ -158,7 +180,9 @@ def run_transfer(
     config: TransferConfig, progress: bool = True, max_minutes: float | None = None, address: str | None = None
 ) -> list[dict]:
     """Runs the stages not yet done (see the module docstring); returns the table's rows, those done."""
+    from vt_drake.cluster import connect
     from vt_drake.dataset.collect import collect
+    from vt_drake.learning.locator import train_locator
     from vt_drake.rl.evaluation import evaluate_policy
     from vt_drake.scenario import SHAPES
 
@@ -193,6 +217,16 @@ def run_transfer(
         if left() is not None and left() <= 0:
             return False
         shape = training.policy.scenario
+        located = training.locator is None or Path(training.locator).exists()
+        if not training.representations and not located:  # the shape's locator, on its renders
+            say(f"[{shape}] locator: {config.locator_training.samples} renders")
+            start = time.perf_counter()
+            connect(address)
+            folder = Path(training.locator).parent
+            train_locator(dataclasses.replace(config.locator_training, scenario=shape, out=str(folder)), progress)
+            append_csv(out / "locators.csv", [{"shape": shape, "wall_s": round(time.perf_counter() - start, 1)}])
+            if left() is not None and left() <= 0:
+                return False
         representation_done = (_row_folder(training) / "representation" / "metrics.json").exists()
         if not (training.representations or shape in config.collections or representation_done):  # ours (resumes)
             say(f"[{shape}] collection: {config.collection_states} states into {training.collection}")
@@ -234,12 +268,14 @@ def run_transfer(
             )
         result = json.loads(file.read_text())
         walls, collected = _walls(Path(training.out, "stages.csv"), "stage"), _walls(out / "collections.csv", "shape")
+        located_by = config.source if mode != "trained" else shape
         rows.append(
             {
                 "mode": mode,
                 "shape": shape,
                 "clearance_mm": clearance * 1000,
                 "representation_of": config.source if mode != "trained" else shape,
+                "locator_of": located_by if training.locator else None,
                 "policy_trained_on": config.source if mode == "policy_transfer" else shape,
                 "episodes": config.evaluation_episodes,
                 **{k: result[k] for k in ("normalized_reward_mean", "normalized_reward_std", *OUTCOMES)},
@@ -249,6 +285,7 @@ def run_transfer(
                 "policy_max_steps": training.policy.max_steps,
                 "representation_epochs": None if training.representations else training.representation.epochs,
                 "collection_wall_s": collected.get(shape) if mode == "trained" else None,
+                "locator_wall_s": _walls(out / "locators.csv", "shape").get(shape) if mode == "trained" else None,
                 "representation_wall_s": walls.get("representation"),
                 "policy_wall_s": json.loads((_row_folder(training) / "policy" / "progress.json").read_text())[
                     "seconds"
