@@ -268,14 +268,14 @@ def run_transfer(
             )
         result = json.loads(file.read_text())
         walls, collected = _walls(Path(training.out, "stages.csv"), "stage"), _walls(out / "collections.csv", "shape")
-        located_by = config.source if mode != "trained" else shape
+        owner = config.source if mode != "trained" else shape  # whose representation (and locator) it reads
         rows.append(
             {
                 "mode": mode,
                 "shape": shape,
                 "clearance_mm": clearance * 1000,
-                "representation_of": config.source if mode != "trained" else shape,
-                "locator_of": located_by if training.locator else None,
+                "representation_of": owner,
+                "locator_of": owner if training.locator else None,
                 "policy_trained_on": config.source if mode == "policy_transfer" else shape,
                 "episodes": config.evaluation_episodes,
                 **{k: result[k] for k in ("normalized_reward_mean", "normalized_reward_std", *OUTCOMES)},
