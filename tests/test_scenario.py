@@ -1,7 +1,14 @@
 import pytest
 
 from vt_drake.geometry import SHAPES
-from vt_drake.scenario import Scenario, dump_scenario, load_scenario, load_scenario_string, shipped_scenarios
+from vt_drake.scenario import (
+    Scenario,
+    dump_scenario,
+    load_scenario,
+    load_scenario_string,
+    shipped_scenarios,
+    with_clearance,
+)
 
 
 def test_one_shipped_scenario_per_shape():
@@ -37,8 +44,19 @@ def test_bad_values_are_named():
         load_scenario_string("control: {policy_period: 0.052}")
     with pytest.raises(ValueError, match="reward.height_gain"):
         load_scenario_string("reward: {height_gain: 11.0}")  # above reward.lam = 10
+    with pytest.raises(ValueError, match="peg.clearance"):
+        load_scenario_string("peg: {clearance: 0.0}")
     with pytest.raises(FileNotFoundError, match="nonexistent.yaml"):
         load_scenario("nonexistent.yaml")
+
+
+def test_with_clearance_changes_only_the_hole():
+    scenario = load_scenario("square")
+    tight = with_clearance(scenario, 0.001)
+    assert tight.peg.clearance == 0.001 and scenario.peg.clearance == 0.002  # the loaded one is not mutated
+    assert dump_scenario(tight) == dump_scenario(scenario).replace("clearance: 0.002", "clearance: 0.001")
+    with pytest.raises(ValueError, match="peg.clearance"):
+        with_clearance(scenario, -0.001)
 
 
 def test_defaults_fill_what_a_file_leaves_out():

@@ -16,6 +16,7 @@ from vt_drake.closed_loop import build_closed_loop, run_episode
 from vt_drake.policies.base import ActionSequencePolicy
 from vt_drake.policies.heuristic import HeuristicPolicy
 from vt_drake.probes import box_top, fixed_scenario, run_logged
+from vt_drake.scenario import with_clearance
 from vt_drake.systems.episode_statistics import peg_contact_force
 
 EFFORT = np.array([320, 320, 176, 176, 110, 40, 40], dtype=float)  # iiwa14.md, N·m
@@ -145,7 +146,7 @@ def test_the_heuristic_inserts_gently_with_the_exact_hole_pose(scenario, seed):
 @pytest.mark.slow
 def test_the_heuristic_searches_compliantly_at_1_mm_clearance(scenario):
     """2.5 mm off at 1 mm clearance: it lands on the rim, presses at its set force and spirals in."""
-    tight = dataclasses.replace(scenario, peg=dataclasses.replace(scenario.peg, clearance=0.001))
+    tight = with_clearance(scenario, 0.001)
     policy = HeuristicPolicy(tight, belief_error=(0.0025, 0.0))
     result = run_episode(build_closed_loop(tight, policy), 0, tight.duration, settle=1.0)
     assert policy.memory(policy.GetMyContextFromRoot(result.context))[1] > 10  # it did search...

@@ -4,13 +4,12 @@
 ``benchmarks/bench_cluster.py``); ``table`` is the Markdown table of their rows.
 """
 
-import dataclasses
 import time
 
 import numpy as np
 
 from vt_drake.closed_loop import run_episode, shared_loop
-from vt_drake.scenario import dump_scenario, load_scenario
+from vt_drake.scenario import dump_scenario, load_scenario, with_clearance
 from vt_drake.systems.task_reward import Stage
 
 
@@ -23,8 +22,7 @@ def belief_offset(seed: int, distance: float) -> np.ndarray:
 def episode(item: tuple) -> dict:
     """One seeded episode (a Ray task): item = (shape, seed, clearance, policy, belief error, settle)."""
     shape, seed, clearance, policy, belief_error, settle = item
-    scenario = load_scenario(shape)
-    scenario = dataclasses.replace(scenario, peg=dataclasses.replace(scenario.peg, clearance=clearance))
+    scenario = with_clearance(load_scenario(shape), clearance)
     start = time.perf_counter()
     if belief_error and policy != "heuristic":
         raise ValueError(f"--belief-error applies to the heuristic policy, not {policy!r}")

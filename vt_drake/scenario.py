@@ -348,9 +348,16 @@ def validate(scenario: Scenario, source: str = "<scenario>") -> Scenario:
         problems.append("reward.height_gain must lie in [0, reward.lam] (beyond, alignment can pay less than reaching)")
     if scenario.peg.length <= scenario.box.hole_depth:
         problems.append("peg.length must exceed box.hole_depth")
+    if scenario.peg.clearance <= 0:
+        problems.append("peg.clearance must be positive (m, hole size minus peg size)")
     if problems:
         raise ValueError(f"scenario {source}: " + "; ".join(problems))
     return scenario
+
+
+def with_clearance(scenario: Scenario, clearance: float) -> Scenario:
+    """The same scenario with the hole ``clearance`` (m) larger than the peg, validated."""
+    return validate(dataclasses.replace(scenario, peg=dataclasses.replace(scenario.peg, clearance=clearance)))
 
 
 def dump_scenario(scenario: Scenario) -> str:

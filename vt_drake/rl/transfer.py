@@ -153,10 +153,9 @@ def _export(training: AblationConfig) -> None:
 
 
 def _scenario(shape: str, clearance: float):
-    from vt_drake.scenario import load_scenario, validate
+    from vt_drake.scenario import load_scenario, with_clearance
 
-    scenario = load_scenario(shape)
-    return validate(dataclasses.replace(scenario, peg=dataclasses.replace(scenario.peg, clearance=clearance)))
+    return with_clearance(load_scenario(shape), clearance)
 
 
 def _evaluation_file(config: TransferConfig, mode: str, shape: str, clearance: float, training) -> Path:
