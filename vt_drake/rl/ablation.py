@@ -330,7 +330,7 @@ def outcomes_figure(rows: list[dict], path, labels: list[str] | None = None) -> 
     """Stacked bars: the share of final evaluation episodes in each outcome category, per ablation (or per
     ``labels``, a bar's name each)."""
     plt = pyplot()
-    figure, axis = plt.subplots(figsize=(max(6, 0.8 * len(rows)), 3.8))
+    figure, axis = plt.subplots(figsize=(max(6, 0.8 * len(rows)) + 1.2, 3.8))
     x = np.arange(len(rows))
     bottom = np.zeros(len(rows))
     for outcome in OUTCOMES:
@@ -340,7 +340,7 @@ def outcomes_figure(rows: list[dict], path, labels: list[str] | None = None) -> 
     axis.set_xticks(x, labels or [LABELS[row["modalities"]] for row in rows], fontsize=8)
     axis.set_ylabel("share of episodes")
     axis.set_ylim(0, 1)
-    axis.legend(fontsize=8, loc="upper right")
+    axis.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1))  # beside the bars, never over one
     figure.tight_layout()
     figure.savefig(path, dpi=90)
     plt.close(figure)
