@@ -91,6 +91,8 @@ def test_transfer_trains_transfers_evaluates_and_resumes(collection, tmp_path):
         "trained-square-1mm.json",
         "trained-triangular-1mm.json",
     ]
+    for shape in ("triangular", "square"):  # a shape's own 2 mm cell is its training's evaluation, not run twice
+        assert "evaluation_wall_s" not in json.loads((run / shape / "full" / "policy" / "evaluation.json").read_text())
     assert (run / "transfer.csv").read_text().count("\n") == 9 and (run / "transfer.png").stat().st_size > 5000
     done = {p: p.stat().st_mtime_ns for p in run.rglob("*") if p.suffix in (".pt", ".zip", ".json")}
     done.pop(run / "config.json")

@@ -248,8 +248,10 @@ def run_transfer(
     rows = []
     for mode, shape, clearance, training in _cells(config):
         file = _evaluation_file(config, mode, shape, clearance, training)
-        if not file.exists():
-            if not trained(training) or (left() is not None and left() <= 0):
+        if not file.exists() and not trained(training):
+            continue
+        if not file.exists():  # (a training writes its own shape's cell: that one is not evaluated again)
+            if left() is not None and left() <= 0:
                 continue
             say(f"[{mode}] evaluating on {shape} at {clearance * 1000:g} mm")
             start = time.perf_counter()
