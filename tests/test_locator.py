@@ -86,6 +86,9 @@ def test_located_observation_is_the_tip_from_the_located_hole(modalities, sample
     np.testing.assert_allclose(observation[131:134], velocity[:3])
     np.testing.assert_array_equal(observation[134:], ft[-6:] * (modalities != "no_haptics"))
     assert ("camera.rgb" in observation_ports("representation_located", model)) == (modalities != "no_vision")
+    alone = observe("located", values, model)  # the locator alone: the same without z
+    assert observation_size("located", model) == 12
+    np.testing.assert_array_equal(alone, observation[128:])
 
 
 def test_train_locator_writes_a_representation_the_env_reads(scenario, tmp_path):

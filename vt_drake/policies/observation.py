@@ -7,6 +7,7 @@ Kinds (``OBSERVATIONS``), each a float32 vector computed from station outputs:
 | representation          | z_dim    | the frozen encoder's z of (camera.rgb, ft.window, ee pose, ee velocity) |
 | representation_proprio  | z_dim+13 | z, then proprio: p_WE (m), quaternion R_WE (wxyz), v_WE (m/s), ω_WE (rad/s) |
 | representation_located  | z_dim+12 | z, then p_WE − p̂_WH (m, W: tip from the located hole), v_WE (m/s), newest F/T |
+| located                 | 12       | the locator alone: representation_located without z              |
 | state                   | 12       | privileged: p_HE (m, hole H), v_HE (m/s, in H), newest F/T sample (N, N·m, S) |
 
 ``state`` is the oracle: it reads the plant's ground truth of where the hole
@@ -17,6 +18,8 @@ a black image instead of a render (the encoder zeroes the image code anyway).
 hole locator (``learning.locator``, a departure from the paper) instead of the
 plant, beside z; masked as the encoder masks: without vision the hole is the
 locator's prior (the training mean), without haptics the F/T sample is zero.
+``located`` is that without z (the ablation's "locator alone" row: what the
+located hole and touch give a policy without the representation).
 With a locator ``memory`` of K > 1 the hole is the median of the last K
 estimates of the episode (``hole_memory``: NaN where there is none yet).
 """
@@ -25,7 +28,8 @@ import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RotationMatrix
 
-OBSERVATIONS = ("representation", "representation_proprio", "representation_located", "state")
+OBSERVATIONS = ("representation", "representation_proprio", "representation_located", "located", "state")
+LOCATED = ("representation_located", "located")  # the kinds that read the checkpoint's hole locator
 STATE_SIZE = 12
 BLACK = np.zeros((128, 128, 3), dtype=np.uint8)
 
@@ -38,7 +42,7 @@ def observation_ports(kind: str, encoder=None) -> tuple[str, ...]:
         return ("task.peg_in_hole", "robot.ee_pose", "robot.ee_velocity", "ft.window")
     if encoder is None:
         raise ValueError(f"observation {kind!r} needs a representation checkpoint")
-    if kind == "representation_located" and encoder.locator is None:
+    if kind in LOCATED and encoder.locator is None:
         raise ValueError(f"observation {kind!r} needs a checkpoint with a hole locator (vt-train-locator)")
     vision = ("camera.rgb",) if encoder.use_vision else ()
     return (*vision, "ft.window", "robot.ee_pose", "robot.ee_velocity")
@@ -46,7 +50,7 @@ def observation_ports(kind: str, encoder=None) -> tuple[str, ...]:
 
 def observation_size(kind: str, encoder=None) -> int:
     observation_ports(kind, encoder)  # checks kind and encoder
-    if kind == "state":
+    if kind in ("state", "located"):
         return STATE_SIZE
     extra = {"representation": 0, "representation_proprio": 13, "representation_located": STATE_SIZE}
     return encoder.config.z_dim + extra[kind]
@@ -63,7 +67,7 @@ def state_vector(peg_in_hole, ee_pose, ee_velocity, ft_window) -> np.ndarray:
 
 def hole_memory(kind: str, encoder=None) -> np.ndarray | None:
     """A new episode's memory of hole estimates for ``observe`` ((K, 2), NaN), or None when it keeps none."""
-    if kind != "representation_located" or encoder.locator.config.memory <= 1:
+    if kind not in LOCATED or encoder.locator.config.memory <= 1:
         return None
     return np.full((encoder.locator.config.memory, 2), np.nan, dtype=np.float32)
 
@@ -75,10 +79,12 @@ def observe(kind: str, values: dict, encoder=None, memory: np.ndarray | None = N
         return state_vector(*(values[name] for name in observation_ports("state")))
     observation_ports(kind, encoder)
     rgb = values["camera.rgb"] if encoder.use_vision else BLACK
-    z = encoder.encode_observation(rgb, values["ft.window"], values["robot.ee_pose"], values["robot.ee_velocity"])
+    z = np.zeros(0, dtype=np.float32)
+    if kind != "located":
+        z = encoder.encode_observation(rgb, values["ft.window"], values["robot.ee_pose"], values["robot.ee_velocity"])
     if kind == "representation":
         return z
-    if kind == "representation_located":
+    if kind in LOCATED:
         p_WH = encoder.locator.locate(rgb[None])[0] if encoder.use_vision else encoder.locator.prior
         if memory is not None:
             memory[:-1], memory[-1] = memory[1:].copy(), p_WH[:2]
