@@ -23,7 +23,7 @@ import dataclasses
 import time
 
 from vt_drake.policies.observation import OBSERVATIONS
-from vt_drake.rl.ablation import ABLATION_PRESETS, OUTCOMES, ROWS, run_ablation
+from vt_drake.rl.ablation import ABLATION_PRESETS, ROWS, outcome_columns, run_ablation
 
 
 def main(argv=None):
@@ -69,11 +69,12 @@ def main(argv=None):
     )
     began = time.perf_counter()
     rows = run_ablation(config, max_minutes=args.max_minutes, address=args.address)
-    print(f"{'ablation':<22}" + "".join(f"{k:>11}" for k in ["reward", *OUTCOMES, "to 50 %", "to 80 %"]))
+    outcomes = outcome_columns(rows)
+    print(f"{'ablation':<22}" + "".join(f"{k:>11}" for k in ["reward", *outcomes, "to 50 %", "to 80 %"]))
     for row in rows:
         print(
             f"{row['modalities']:<22}{row['normalized_reward_mean']:>11.3f}"
-            + "".join(f"{row[k]:>11.0%}" for k in OUTCOMES)
+            + "".join(f"{row.get(k, 0.0):>11.0%}" for k in outcomes)
             + "".join(f"{'never' if row[k] is None else int(row[k]):>11}" for k in ("episodes_to_50", "episodes_to_80"))
         )
     if len(rows) < len(config.modalities):

@@ -6,9 +6,11 @@ as the TorchPolicy system in the closed loop, or of ``heuristic`` as a
 reference, on the scenario's reward (the paper's for the shipped scenarios,
 whatever the policy trained on); prints and saves (JSON next to the policy,
 or in ``--out``) the paper's normalised episode reward (mean ± std), the
-share of each outcome (completed / inserted / touched / failed), and what they
-took: peak contact force (plant ground truth) and the share of saturated
-torque commands. ``--perturb occlusion|push|noise|all`` runs the same seeds again
+share of each outcome (completed / inserted / touched / failed, or stopped: a
+protective stop of ``scenario.safety`` ended it), and what they took: peak
+contact force (plant ground truth) and the share of saturated torque commands;
+the JSON lists every episode (``per_episode``: seed, outcome, steps, peak force,
+peak external torque per joint, stop reason). ``--perturb occlusion|push|noise|all`` runs the same seeds again
 with the named perturbations (``vt_drake.rl.evaluation.PERTURBATIONS``) and
 prints both rows.
 """
@@ -20,8 +22,7 @@ from pathlib import Path
 from vt_drake.policies import LEARNED
 from vt_drake.rl.evaluation import PERTURBATIONS, evaluate_policy, perturbed
 from vt_drake.scenario import load_scenario
-
-OUTCOMES = ("completed", "inserted", "touched", "failed")
+from vt_drake.systems.task_reward import OUTCOMES
 
 
 def _line(name: str, result: dict) -> str:

@@ -176,6 +176,19 @@ def plot(log, args):
                 axis.axvline(t, color="k", linestyle="--", linewidth=0.8)
             ax_f.annotate(STAGE_NAMES[stage], (t, 1.0), xycoords=("data", "axes fraction"), rotation=90, va="top")
             previous = stage
+    if "stop_time" in e.info:  # the protective stop that ended the episode
+        t_stop = float(e.info["stop_time"])
+        for axis in (ax_f, ax_t, ax_x):
+            axis.axvline(t_stop, color="red", linewidth=1.5, label="protective stop" if axis is ax_x else None)
+        ax_t.annotate(
+            f"stop: {e.info['stop']}",
+            (t_stop, 1.0),
+            xycoords=("data", "axes fraction"),
+            color="red",
+            rotation=90,
+            va="top",
+            ha="right",
+        )
     for topic, spans in perturbation_intervals(log, e).items():
         label, colour = PERTURBATION_SHADES[topic]
         for k, (start, end) in enumerate(spans):

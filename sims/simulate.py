@@ -65,12 +65,18 @@ def main(argv=None):
             raise SystemExit(130) from None
     wall = time.perf_counter() - start
     print(f"scenario {args.scenario}  policy {args.policy}  seed {result.seed}")
-    print(f"outcome: {result.stage.name.lower()}  after {result.steps} policy steps ({result.final_time:.2f} s)")
+    print(f"outcome: {result.outcome}  after {result.steps} policy steps ({result.final_time:.2f} s)")
+    if result.stop:
+        print(
+            f"protective stop: {result.stop} (stage before it, sampled at 200 Hz: {result.stage.name.lower()}; "
+            "a real iiwa's driver would have stopped the arm here; safety.enabled: false runs on)"
+        )
     print(f"reward: sum {result.reward_sum:.2f}  normalised {result.normalized_reward:.3f}")
     print(
         f"what it took: peak contact force {result.peak_contact_force:.1f} N (plant), "
         f"torque saturated in {100 * result.saturation_share:.2f} % of control samples"
     )
+    print("peak external joint torque (N·m, joints 1-7): " + " ".join(f"{t:.1f}" for t in result.peak_external_torque))
     print(f"wall time {wall:.2f} s  (real-time factor {result.final_time / wall:.2f})")
     if args.record:
         print(f"log: {args.record}  (inspect with: vt-mcap info {args.record})")

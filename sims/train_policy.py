@@ -25,6 +25,16 @@ def main(argv=None):
     parser.add_argument(
         "--hole-error", type=float, default=0.0, help="m: per-episode error of the hole in the state observation"
     )
+    parser.add_argument(
+        "--reward",
+        nargs="+",
+        default=[],
+        metavar="KEY=VALUE",
+        help="training-reward settings (scenario reward: fields, e.g. speed_penalty=50 stop_reward=-10)",
+    )
+    parser.add_argument(
+        "--log-std-init", type=float, help="initial log std of the normalised action (default: preset's)"
+    )
     parser.add_argument("--scenario", default="square")
     parser.add_argument("--out", default="logs/policy")
     parser.add_argument("--seed", type=int, default=0)
@@ -39,6 +49,17 @@ def main(argv=None):
     overrides = {name: getattr(args, name) for name in BUDGET_FIELDS if getattr(args, name) is not None}
     if args.height_gain is not None:
         overrides["height_gain"] = args.height_gain
+    if args.log_std_init is not None:
+        overrides["log_std_init"] = args.log_std_init
+    reward = {}
+    for item in args.reward:
+        key, _, value = item.partition("=")
+        try:
+            reward[key] = float(value)
+        except ValueError:
+            parser.error(f"--reward {item!r}: expected KEY=NUMBER")
+    if reward:
+        overrides["reward"] = {**TRPO_PRESETS[args.preset].reward, **reward}
     config = dataclasses.replace(
         TRPO_PRESETS[args.preset],
         representation=args.representation,

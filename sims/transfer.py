@@ -19,7 +19,7 @@ import argparse
 import dataclasses
 import time
 
-from vt_drake.rl.ablation import OUTCOMES
+from vt_drake.rl.ablation import outcome_columns
 from vt_drake.rl.transfer import TRANSFER_PRESETS, run_transfer
 from vt_drake.scenario import SHAPES
 
@@ -51,11 +51,12 @@ def main(argv=None):
     )
     began = time.perf_counter()
     rows = run_transfer(config, max_minutes=args.max_minutes, address=args.address)
-    print(f"{'mode':<25}{'shape':<12}{'mm':>5}" + "".join(f"{k:>11}" for k in ["reward", *OUTCOMES]))
+    outcomes = outcome_columns(rows)
+    print(f"{'mode':<25}{'shape':<12}{'mm':>5}" + "".join(f"{k:>11}" for k in ["reward", *outcomes]))
     for row in rows:
         print(
             f"{row['mode']:<25}{row['shape']:<12}{row['clearance_mm']:>5g}{row['normalized_reward_mean']:>11.3f}"
-            + "".join(f"{row[k]:>11.0%}" for k in OUTCOMES)
+            + "".join(f"{row.get(k, 0.0):>11.0%}" for k in outcomes)
         )
     print(f"-> {args.out}/transfer.csv, transfer.png ({(time.perf_counter() - began) / 60:.0f} min)")
 

@@ -1,5 +1,7 @@
 """The Gymnasium environment: API checks, seeding, episode ends, and a short TRPO run."""
 
+import dataclasses
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -9,6 +11,8 @@ from gymnasium.utils.env_checker import check_env
 from vt_drake.learning.model import MultimodalModel
 from vt_drake.learning.train import save_checkpoint
 from vt_drake.rl.env import PegInsertionEnv
+from vt_drake.scenario import SafetyConfig
+from vt_drake.systems.task_reward import OUTCOMES
 
 
 @pytest.fixture(scope="module")
@@ -70,10 +74,27 @@ def discounted(rewards, gamma):
     return float(np.sum(rewards * gamma ** np.arange(len(rewards))))
 
 
+def test_a_protective_stop_ends_the_episode_where_it_trips(scenario):
+    """The scripted descent reaches the hole's bottom at 3 mm per step (6 cm/s): on a real iiwa the impact
+    trips the driver's joint-2 limit (60 N·m), so the episode ends there, terminated, with the stop's reward."""
+    scenario = dataclasses.replace(scenario, reward=dataclasses.replace(scenario.reward, stop_reward=-10.0))
+    env = PegInsertionEnv(scenario, max_steps=90, observation="state")
+    rewards, stages, info = scripted(env, -0.04, 2, 90)
+    assert len(rewards) < 90 and info["outcome"] == "stopped" and info["stop"].startswith("joint 2: ")
+    stop = env.station_output("task.protective_stop")
+    assert stop[2] > 60.0 and env.station_output("task.peak_external_torque")[1] == pytest.approx(stop[2])
+    assert env._context.get_time() == pytest.approx(stop[1], abs=1.01e-3)  # it ended at the trip (1 plant step)
+    assert stages[-1] == "completed"  # it reached the bottom, at a speed the real arm would not allow:
+    assert rewards[-1] == pytest.approx(scenario.reward.completion - 10.0)  # the step's reward plus the stop's
+    assert info["normalized_reward"] == pytest.approx((rewards.sum() + 10.0) / (90 * scenario.reward.completion))
+
+
 def test_completing_and_staying_is_worth_most(scenario):
     """The paper's episode semantics: an episode runs its length whatever happens, and completing-and-staying
     has the highest return, then staying inserted, then hovering aligned, undiscounted and discounted; the
-    alternative (end at completion, valued as staying) keeps the order under the discounted return."""
+    alternative (end at completion, valued as staying) keeps the order under the discounted return. The
+    paper's task: no protective stop (the scripted descent lands at 6 cm/s, which trips it: below)."""
+    scenario = dataclasses.replace(scenario, safety=SafetyConfig(enabled=False))
     steps, gamma = 90, 0.99
     env = PegInsertionEnv(scenario, max_steps=steps, observation="state", gamma=gamma)
     depths = {"completed": -0.04, "inserted": -0.012, "aligned": 0.01}
@@ -117,10 +138,24 @@ def test_state_observation_is_the_ground_truth_and_renders_nothing(scenario):
 
 def test_env_evaluation_reports_the_plants_peak_contact_force(scenario):
     """Held still, the peg touches nothing (peak 0); steered onto the box top 2 cm beside the hole and
-    pressed down at full speed, it lands hard."""
+    pressed down at full speed, it lands hard (the paper's task; under the protective stop that landing
+    ends the episode, stopped, and its record says so)."""
     from vt_drake.rl.evaluation import evaluate_network
 
-    env = PegInsertionEnv(scenario, max_steps=40, observation="state")
+    stopped = evaluate_network(
+        lambda o: (torch.clamp(torch.tensor([[0.02, 0.0, -0.05]]) - o[:, :3], -0.01, 0.01), torch.zeros(1, 3)),
+        PegInsertionEnv(scenario, max_steps=40, observation="state"),
+        1,
+        0,
+        True,
+        forces=True,
+    )
+    (record,) = stopped["per_episode"]
+    assert stopped["stopped"] == 1 and record["outcome"] == "stopped" and record["stop"].startswith("joint ")
+    assert record["seed"] == 0 and len(record["peak_external_torque"]) == 7
+    env = PegInsertionEnv(
+        dataclasses.replace(scenario, safety=SafetyConfig(enabled=False)), max_steps=40, observation="state"
+    )
 
     def still(observation):
         return torch.zeros(1, 3), torch.zeros(1, 3)
@@ -213,9 +248,7 @@ def test_short_trpo_run_writes_its_outputs_and_evaluates(scenario, representatio
     curve = read_csv(tmp_path / "curve.csv")
     assert [row["episodes"] for row in curve] == [2, 4]
     assert all(
-        0 <= row["normalized_reward_mean"] <= 1
-        and abs(sum(row[s] for s in ("completed", "inserted", "touched", "failed")) - 1) < 1e-9
-        for row in curve
+        0 <= row["normalized_reward_mean"] <= 1 and abs(sum(row[s] for s in OUTCOMES) - 1) < 1e-9 for row in curve
     )
     assert (tmp_path / "trpo.zip").exists() and (tmp_path / "curve.csv").exists()
     assert (tmp_path / "curve.png").stat().st_size > 5000
@@ -248,7 +281,9 @@ def test_short_trpo_run_writes_its_outputs_and_evaluates(scenario, representatio
         train(["--representation", str(elsewhere), "--out", str(moved), *flags])
     evaluate(["--policy", str(tmp_path / "policy.pt"), "--episodes", "2", "--max-steps", "8"])
     result = json.loads((tmp_path / "policy.evaluation-mean-2.json").read_text())
-    assert result["failed"] + result["touched"] + result["inserted"] + result["completed"] == pytest.approx(1)
+    assert sum(result[s] for s in OUTCOMES) == pytest.approx(1)
+    assert [r["seed"] for r in result["per_episode"]] == [0, 1]  # every episode, with what it took
+    assert all(r["outcome"] in OUTCOMES and len(r["peak_external_torque"]) == 7 for r in result["per_episode"])
 
 
 def test_a_finished_run_remakes_its_missing_policy_file(tmp_path):
@@ -317,3 +352,26 @@ def test_ray_vector_env_matches_subprocess_for_the_same_seeds(scenario):
         for a, b in zip(ray_step, subprocess_step, strict=True):
             np.testing.assert_array_equal(a, b)
     assert sum(step[2].sum() for step in runs["ray"][1:]) == 4
+
+
+def test_a_resumed_run_sees_the_episode_seeds_of_a_run_in_one_stage(tmp_path):
+    """sb3 re-seeds the environments when it builds or loads a model; the episode seeds follow from each
+    worker's count of finished episodes instead, so a run stopped after its first evaluation and resumed sees
+    the same training episodes (worker, number, seed) as the same run in one stage, and no seed twice."""
+    import csv
+
+    from vt_drake.rl.trpo import TrpoConfig, train_policy
+
+    def run(out, stages):
+        config = TrpoConfig(
+            observation="state", representation=None, out=str(out), episodes=6, max_steps=4, eval_every=2,
+            eval_trials=1, n_steps=4, envs=2,
+        )  # fmt: skip
+        for minutes in stages:
+            train_policy(config, progress=False, max_minutes=minutes)
+        with open(out / "training_episodes.csv") as f:
+            return sorted((int(r["worker"]), int(r["episode"]), int(r["episode_seed"])) for r in csv.DictReader(f))
+
+    whole, staged = run(tmp_path / "one", [None]), run(tmp_path / "two", [0.0, None])
+    assert len(whole) >= 6 and staged == whole
+    assert len({seed for _, _, seed in whole}) == len(whole)

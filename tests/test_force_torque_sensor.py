@@ -1,5 +1,7 @@
 """F/T sensor: closed form and 1 kHz window on fixed inputs; free space and pressing in the station."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from pydrake.common.eigen_geometry import Quaternion
@@ -10,6 +12,7 @@ from pydrake.systems.analysis import Simulator
 from vt_drake.closed_loop import build_closed_loop, run_episode
 from vt_drake.policies import make_constant_policy
 from vt_drake.probes import box_top, fixed_scenario
+from vt_drake.scenario import SafetyConfig
 from vt_drake.systems.episode_statistics import peg_contact_force
 from vt_drake.systems.force_torque_sensor import ForceTorqueSensor
 
@@ -55,8 +58,10 @@ def test_free_space_reads_zero(scenario):
 
 def test_pressing_on_the_box_reads_the_plants_contact_force_and_the_commanded_press(scenario):
     """At the default friction. The reading equals the plant's contact force on the peg (in S), and
-    its normal part the OSC's press along the blocked z axis, Λ_zz a_b,z (OperationalSpaceController)."""
-    loop = build_closed_loop(hold_scenario(scenario, 0.03), make_constant_policy([0.0, 0.0, -0.01]))
+    its normal part the OSC's press along the blocked z axis, Λ_zz a_b,z (OperationalSpaceController).
+    The paper's task: the full-speed landing from 5 mm would trip the protective stop."""
+    unstopped = dataclasses.replace(hold_scenario(scenario, 0.03), safety=SafetyConfig(enabled=False))
+    loop = build_closed_loop(unstopped, make_constant_policy([0.0, 0.0, -0.01]))
     result = run_episode(loop, seed=0, duration=2.0)
     station = loop.diagram.GetSubsystemByName("station")
     station_context = station.GetMyContextFromRoot(result.context)

@@ -15,6 +15,7 @@ from pydrake.systems.sensors import ImageRgb8U
 
 from vt_drake.scenario import OcclusionConfig, PushConfig, load_scenario, load_scenario_string
 from vt_drake.systems.perturbations import CameraOcclusion, Push, in_schedule
+from vt_drake.systems.task_reward import OUTCOMES
 
 
 def test_schedule_closed_form():
@@ -167,7 +168,7 @@ def test_vt_evaluate_runs_the_same_seeds_perturbed(tmp_path):
     result = json.loads((tmp_path / "heuristic.evaluation-mean-1-push.json").read_text())
     assert set(result["perturbed"]) == {"push"}
     for row in (result, result["perturbed"]["push"]):
-        assert sum(row[s] for s in ("completed", "inserted", "touched", "failed")) == pytest.approx(1)
+        assert sum(row[s] for s in OUTCOMES) == pytest.approx(1) and len(row["per_episode"]) == 1
     pushed = result["perturbed"]["push"]  # the same seed, pushed 20 N at 1.5 s: a different episode
     assert pushed["normalized_reward_mean"] != result["normalized_reward_mean"]
     with pytest.raises(ValueError, match="perturbation 'smoke'"):

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
+from mcap.reader import make_reader
 from mcap.writer import Writer
 from pydrake.systems.analysis import Simulator
 
@@ -111,8 +112,10 @@ def test_bad_files_are_named(tmp_path, recorded):
         open_log(tmp_path / "missing.mcap")
     corrupt = tmp_path / "corrupt.mcap"
     data = bytearray(recorded[0].read_bytes())
-    middle = len(data) // 2
-    data[middle : middle + 64] = bytes(64)  # zero a stretch inside a compressed chunk
+    with open(recorded[0], "rb") as f:
+        chunk = make_reader(f).get_summary().chunk_indexes[1]
+    start = chunk.chunk_start_offset + chunk.chunk_length // 2  # zero a stretch at the middle of a compressed chunk
+    data[start : start + 4096] = bytes(4096)
     corrupt.write_bytes(bytes(data))
     with pytest.raises(LogError, match=r"corrupt\.mcap"):
         list(open_log(corrupt).messages())

@@ -8,7 +8,14 @@ from pydrake.multibody.plant import ContactResults
 
 from vt_drake.scenario import RewardConfig
 from vt_drake.station import R_HE_INSERTED
-from vt_drake.systems.task_reward import Stage, TaskReward, normalized_return, stage_of, staged_reward
+from vt_drake.systems.task_reward import (
+    Stage,
+    TaskReward,
+    landing_penalty,
+    normalized_return,
+    stage_of,
+    staged_reward,
+)
 
 C = RewardConfig()
 H_D = 0.03
@@ -144,3 +151,55 @@ def test_system_stage_never_goes_backwards(station):
     assert step_at([0.0, 0.0, 0.05]) == Stage.INSERTED  # pulled out again: the stage stays
     assert step_at([0.0, 0.0, -0.029]) == Stage.COMPLETED
     assert step_at([0.2, 0.0, 0.2]) == Stage.COMPLETED
+
+
+def test_landing_penalty_is_a_braking_funnel_and_a_force_hinge():
+    """v_allowed = approach_speed + h / approach_time, h above the bottom over (or in) the hole, above the rim
+    beside it; the force term is a hinge at force_threshold. Every term is 0 in the paper's reward."""
+    gentle = RewardConfig(speed_penalty=50.0, force_penalty=0.2, force_threshold=10.0)
+    half = 0.001  # half the 2 mm clearance
+    assert landing_penalty([0, 0, 0.01], 0.2, 30.0, H_D, half, C) == 0.0  # the paper's reward: no terms
+    # Over the hole, 1 cm above the rim: 4 cm above the bottom, allowed 0.01 + 0.04 / 0.25 = 0.17 m/s.
+    assert landing_penalty([0, 0, 0.01], 0.2, 0.0, H_D, half, gentle) == pytest.approx(50 * 0.03)
+    # 5 mm beside the centre the rim is below: 1 cm, allowed 0.05 m/s.
+    assert landing_penalty([0.005, 0, 0.01], 0.2, 0.0, H_D, half, gentle) == pytest.approx(50 * 0.15)
+    # Inside the hole (1 cm below the rim, even off-centre): 2 cm above the bottom, allowed 0.09 m/s.
+    assert landing_penalty([0.003, 0, -0.01], 0.2, 0.0, H_D, half, gentle) == pytest.approx(50 * 0.11)
+    # At the surface only approach_speed is allowed; rising or slower than allowed costs nothing.
+    assert landing_penalty([0.005, 0, 0.0], 0.03, 0.0, H_D, half, gentle) == pytest.approx(50 * 0.02)
+    assert landing_penalty([0.005, 0, 0.01], -0.2, 0.0, H_D, half, gentle) == 0.0
+    assert landing_penalty([0.005, 0, 0.01], 0.04, 0.0, H_D, half, gentle) == 0.0
+    # The force hinge: 0.2 per N above 10 N.
+    assert landing_penalty([0.005, 0, 0.0], 0.0, 30.0, H_D, half, gentle) == pytest.approx(4.0)
+    assert landing_penalty([0.005, 0, 0.0], 0.0, 9.0, H_D, half, gentle) == 0.0
+
+
+def test_the_system_reward_subtracts_the_landing_terms(station):
+    """TaskReward with the gentle terms: the staged reward less landing_penalty of the peg tip's velocity
+    (the peg's spatial velocity shifted to its tip) and the step's force input."""
+    from pydrake.multibody.math import SpatialVelocity
+
+    gentle = RewardConfig(speed_penalty=50.0, force_penalty=0.2, force_threshold=10.0)
+    plant = station.plant
+    system = TaskReward(
+        plant, station.arm.frame_E, station.box.frame_H, [], [], H_D, gentle, 0.005, R_HE_INSERTED, 0.001
+    )  # fmt: skip
+    context = system.CreateDefaultContext()
+    plant_context = plant.CreateDefaultContext()
+    poses = list(plant.get_body_poses_output_port().Eval(plant_context))
+    X_WH = station.box.frame_H.CalcPoseInWorld(plant_context)
+    X_PE = station.arm.frame_E.GetFixedPoseInBodyFrame()
+    peg = int(station.arm.peg_body.index())
+    s = [0.005, 0.0, 0.01]
+    poses[peg] = X_WH @ RigidTransform(R_HE_INSERTED, s) @ X_PE.inverse()
+    velocities = [SpatialVelocity(np.zeros(6)) for _ in poses]
+    # Turning about the peg body's origin at 1 rad/s about W's y, plus 0.1 m/s down: the tip, 8 cm from
+    # the origin along the peg (pointing down), moves ω × p = (0, 1, 0) × (0, 0, −0.08) = (−0.08, 0, 0).
+    velocities[peg] = SpatialVelocity(w=[0.0, 1.0, 0.0], v=[0.0, 0.0, -0.1])
+    system.GetInputPort("contact_results").FixValue(context, ContactResults())
+    system.GetInputPort("body_poses").FixValue(context, poses)
+    system.GetInputPort("body_spatial_velocities").FixValue(context, velocities)
+    system.GetInputPort("step_contact_force").FixValue(context, [25.0])
+    expected = staged_reward(s, H_D, gentle) - landing_penalty(s, 0.1, 25.0, H_D, 0.001, gentle)
+    assert system.GetOutputPort("reward").Eval(context)[0] == pytest.approx(expected)
+    assert expected < staged_reward(s, H_D, gentle) - 3.0  # 0.2 · 15 N, and 0.1 > the 0.05 m/s allowed

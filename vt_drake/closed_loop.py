@@ -15,6 +15,7 @@ from vt_drake.policies import make_policy
 from vt_drake.recording.recorder import McapRecorder
 from vt_drake.scenario import Scenario, load_scenario_string
 from vt_drake.station import build_station
+from vt_drake.systems.episode_statistics import stop_reason
 from vt_drake.systems.task_reward import Stage, normalized_return
 
 
@@ -26,6 +27,29 @@ class ClosedLoop:
     reward_log: object  # VectorLogSink of task.reward at the policy rate
     simulator: object  # the loop's one Simulator: every episode reuses it and its Context (below)
     recorder: object = None  # McapRecorder, when built with record=True
+
+    def install_monitor(self, stop_on_completion: bool = False, settle: float = 0.0) -> list:
+        """The simulator's monitor: the episode ends at once when the protective stop trips, and (with
+        ``stop_on_completion``) ``settle`` s after the insertion completes. Returns the list that receives
+        the completion time."""
+        stage_port = self.diagram.GetOutputPort("task.stage")
+        stop_port = self.diagram.GetOutputPort("task.protective_stop")
+        completed_at = []
+
+        def monitor(root_context):
+            stop = stop_port.Eval(root_context)
+            if stop[0] >= 0:
+                return EventStatus.ReachedTermination(self.diagram, f"protective stop ({stop_reason(stop)})")
+            if not stop_on_completion:
+                return EventStatus.DidNothing()
+            if not completed_at and stage_port.Eval(root_context)[0] >= Stage.COMPLETED:
+                completed_at.append(root_context.get_time())
+            if completed_at and root_context.get_time() >= completed_at[0] + settle - 1e-9:
+                return EventStatus.ReachedTermination(self.diagram, "insertion completed")
+            return EventStatus.DidNothing()
+
+        self.simulator.set_monitor(monitor)
+        return completed_at
 
     def reset(self, root_context, seed: int) -> None:
         """Time 0 and a fresh random state drawn from ``seed`` (same seed, same state).
@@ -110,12 +134,19 @@ class EpisodeResult:
     reward_sum: float  # Σ task.reward after each policy step
     normalized_reward: float  # the paper's: task_reward.normalized_return over the episode's duration
     peak_contact_force: float  # N: the largest net contact force on the peg (plant's ground truth, every step)
+    peak_external_torque: np.ndarray  # N·m, per joint: the largest |external torque| (plant's ground truth)
+    stop: str | None  # the protective stop that ended the episode ("joint 2: 61.3 N·m at 1.234 s"), or None
     saturation_share: float  # share of the 200 Hz torque commands scaled at an effort limit
     completion_time: float | None  # s: when the insertion completed (None: it did not, or was not watched)
     final_time: float
     final_state: np.ndarray  # the whole diagram's discrete state vector at the end
     # The loop's root Context at the end: valid until the loop's next episode, which reuses it.
     context: object = dataclasses.field(repr=False, compare=False, default=None)
+
+    @property
+    def outcome(self) -> str:
+        """``stopped`` when a protective stop ended the episode, else the furthest stage's name."""
+        return "stopped" if self.stop else self.stage.name.lower()
 
     def station_output(self, loop: "ClosedLoop", name: str):
         """Value of a station output port (exported by the loop) in the final state."""
@@ -136,7 +167,8 @@ def run_episode(
     settle: float = 0.0,
     configure=None,
 ) -> EpisodeResult:
-    """Simulates one episode from ``seed``; stops early once the insertion is complete.
+    """Simulates one episode from ``seed``; stops early once the insertion is complete, and at once when
+    the protective stop (``scenario.safety``) trips (``result.stop`` says which limit, when).
 
     The episode runs on the loop's Simulator, its Context reset to time 0 and the
     seed's random state: one episode is the same whatever ran before it on the
@@ -144,7 +176,8 @@ def run_episode(
     episode parameters (``HeuristicPolicy.set_belief_error``).
 
     The normalised reward is the paper's over the whole ``duration``: an episode
-    stopped at its completion counts its remaining steps at the completion reward.
+    stopped at its completion counts its remaining steps at the completion reward
+    (one ended by a protective stop counts them at 0).
 
     With ``settle`` > 0 it stops that many seconds after the completion instead
     (within ``duration``), so that the statistics (peak contact force, saturation)
@@ -164,19 +197,7 @@ def run_episode(
     if configure is not None:
         configure(context)
     stage_port = loop.diagram.GetOutputPort("task.stage")
-    completed_at = []  # simulation time of the first step that ended completed
-    if stop_on_completion:
-
-        def monitor(root_context):
-            if not completed_at and stage_port.Eval(root_context)[0] >= Stage.COMPLETED:
-                completed_at.append(root_context.get_time())
-            if completed_at and root_context.get_time() >= completed_at[0] + settle - 1e-9:
-                return EventStatus.ReachedTermination(loop.diagram, "insertion completed")
-            return EventStatus.DidNothing()
-
-        simulator.set_monitor(monitor)
-    else:
-        simulator.clear_monitor()
+    completed_at = loop.install_monitor(stop_on_completion, settle)  # the simulation's time of completion
     if sink is not None:
         if loop.recorder is None:
             raise ValueError("run_episode: a sink needs a loop built with record=True")
@@ -203,14 +224,20 @@ def run_episode(
     stage = Stage(int(stage_port.Eval(context)[0]))
     peak_force = float(loop.diagram.GetOutputPort("task.peak_contact_force").Eval(context)[0])
     saturation = float(loop.diagram.GetOutputPort("control.saturation_share").Eval(context)[0])
+    peak_torque = np.array(loop.diagram.GetOutputPort("task.peak_external_torque").Eval(context))
+    stop_value = loop.diagram.GetOutputPort("task.protective_stop").Eval(context)
+    stop = stop_reason(stop_value)
     if sink is not None:
         loop.recorder.flush(context)
         loop.recorder.sink = None
         sink.end_episode(
-            outcome=stage.name.lower(),
+            outcome="stopped" if stop else stage.name.lower(),
+            stage=stage.name.lower(),
+            **({"stop": stop, "stop_time": round(float(stop_value[1]), 4)} if stop else {}),
             steps=steps,
             reward_sum=reward_sum,
             peak_contact_force=round(peak_force, 3),
+            peak_external_torque=[round(float(t), 3) for t in peak_torque],
             saturation_share=round(saturation, 5),
             end_time=context.get_time(),
         )
@@ -220,9 +247,15 @@ def run_episode(
         steps=steps,
         reward_sum=reward_sum,
         normalized_reward=normalized_return(
-            reward_sum, steps, round(duration / scenario.control.policy_period), stage == Stage.COMPLETED, best
+            reward_sum,
+            steps,
+            round(duration / scenario.control.policy_period),
+            stage == Stage.COMPLETED and not stop,
+            best,
         ),
         peak_contact_force=peak_force,
+        peak_external_torque=peak_torque,
+        stop=stop,
         saturation_share=saturation,
         completion_time=completed_at[0] if completed_at else None,
         final_time=context.get_time(),

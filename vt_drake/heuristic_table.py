@@ -10,7 +10,7 @@ import numpy as np
 
 from vt_drake.closed_loop import run_episode, shared_loop
 from vt_drake.scenario import dump_scenario, load_scenario, with_clearance
-from vt_drake.systems.task_reward import Stage
+from vt_drake.systems.task_reward import OUTCOMES
 
 
 def belief_offset(seed: int, distance: float) -> np.ndarray:
@@ -37,8 +37,11 @@ def episode(item: tuple) -> dict:
     return {
         "shape": shape,
         "seed": seed,
+        "outcome": result.outcome,  # the furthest stage, or "stopped" (a protective stop ended the episode)
         "stage": result.stage.name.lower(),
+        "stop": result.stop,
         "steps": result.steps if result.completion_time is None else round(result.completion_time / period),
+        "peak_external_torque": [round(float(t), 2) for t in result.peak_external_torque],
         "normalized_reward": round(result.normalized_reward, 4),
         "peak_contact_force": round(result.peak_contact_force, 2),
         "saturation_share": round(result.saturation_share, 5),
@@ -48,12 +51,12 @@ def episode(item: tuple) -> dict:
 
 
 def table(rows: list[dict], shapes) -> str:
-    stages = [s.name.lower() for s in reversed(Stage)]
+    stages = list(OUTCOMES)
     extra = ["mean steps", "peak force median (N)", "peak force max (N)", "saturated samples"]
     lines = ["| shape | " + " | ".join(stages + extra) + " |", "|---" * (len(stages) + len(extra) + 1) + "|"]
     for shape in shapes:
         mine = [r for r in rows if r["shape"] == shape]
-        counts = [sum(r["stage"] == s for r in mine) for s in stages]
+        counts = [sum(r["outcome"] == s for r in mine) for s in stages]
         peaks = [r["peak_contact_force"] for r in mine]
         steps = sum(r["steps"] for r in mine)
         saturated = sum(r["saturation_share"] * r["simulated_s"] for r in mine) / sum(r["simulated_s"] for r in mine)

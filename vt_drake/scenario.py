@@ -137,6 +137,41 @@ class RewardConfig:
     # 1/m. Alignment shaping: 0 is the paper's flat alignment term; > 0 subtracts
     # tanh(height_gain · max(s_z, 0)), so that descending while aligned pays (docs/policy.md).
     height_gain: float = 0.0  # at most lam: then alignment still pays more than reaching
+    # Gentle-landing terms (docs/policy.md), all 0 in the paper's reward. Subtracted each policy step:
+    # force_penalty · max(0, F − force_threshold), F the largest net contact force on the peg (N, plant)
+    # during the step (FORGE: 0.2 /N above 5-10 N) ...
+    force_penalty: float = 0.0  # 1/N
+    force_threshold: float = 10.0  # N
+    # ... and speed_penalty · max(0, v_down − (approach_speed + h / approach_time)), v_down the tip's
+    # downward speed (m/s) and h its height above the surface below it (the hole's bottom when the tip is
+    # over the hole, within clearance/2 of its centre, or inside it; else the rim): a braking funnel that
+    # allows approach_speed at touch-down, and no step can jump it.
+    speed_penalty: float = 0.0  # s/m
+    approach_speed: float = 0.01  # m/s allowed at the surface
+    approach_time: float = 0.25  # s: the allowed speed grows by 1 m/s per this many s of height (m)
+    # Reward of the step at which a protective stop (safety) ends a training episode (rl.env); <= 0.
+    stop_reward: float = 0.0
+
+
+# External joint torques (N·m, joints 1-7) at which the iiwa driver of Drake's hardware stack stops
+# the arm (its default external-torque limits, as issue 27 quotes them).
+IIWA_EXTERNAL_TORQUE_LIMITS = [60.0, 60.0, 60.0, 30.0, 12.0, 12.0, 6.0]
+
+
+@dataclasses.dataclass
+class SafetyConfig:
+    """The protective stop of a real iiwa's driver (systems/episode_statistics.py).
+
+    Every plant step the external torque on each arm joint (the generalized contact forces on the arm's
+    joints, plant ground truth: Jᵀ of every contact wrench on the arm and the peg) is compared with its
+    limit, and optionally the net contact force on the peg with ``max_contact_force``; the first
+    excess ends the episode at once with the outcome ``stopped``. ``enabled: false`` is the paper's task.
+    At the insertion pose the joint limits amount to about 92-105 N down at the peg tip (joint 2 first)
+    and about 50 N sideways (joint 6): docs/station.md."""
+
+    enabled: bool = True
+    external_torque_limits: list[float] = _field(default_factory=lambda: list(IIWA_EXTERNAL_TORQUE_LIMITS))
+    max_contact_force: float = 0.0  # N; 0: no limit on the net contact force
 
 
 @dataclasses.dataclass
@@ -268,6 +303,7 @@ class Scenario:
     ft: ForceTorqueConfig = _field(default_factory=ForceTorqueConfig)
     reward: RewardConfig = _field(default_factory=RewardConfig)
     heuristic: HeuristicConfig = _field(default_factory=HeuristicConfig)
+    safety: SafetyConfig = _field(default_factory=SafetyConfig)
     recording: RecordingConfig = _field(default_factory=RecordingConfig)
     perturbations: PerturbationConfig = _field(default_factory=PerturbationConfig)
 
@@ -346,6 +382,20 @@ def validate(scenario: Scenario, source: str = "<scenario>") -> Scenario:
         problems.append("perturbations.push.direction: 3 values (W), or none for a random horizontal direction")
     if not 0 <= scenario.reward.height_gain <= scenario.reward.lam:
         problems.append("reward.height_gain must lie in [0, reward.lam] (beyond, alignment can pay less than reaching)")
+    safety = scenario.safety
+    if len(safety.external_torque_limits) != 7 or min(safety.external_torque_limits) <= 0:
+        problems.append(
+            f"safety.external_torque_limits: {safety.external_torque_limits} needs 7 positive limits (N·m, joints 1-7)"
+        )
+    if safety.max_contact_force < 0:
+        problems.append(f"safety.max_contact_force: {safety.max_contact_force} N must be >= 0 (0: no limit)")
+    r = scenario.reward
+    if min(r.force_penalty, r.force_threshold, r.speed_penalty, r.approach_speed) < 0 or r.approach_time <= 0:
+        problems.append(
+            "reward: force_penalty, force_threshold, speed_penalty and approach_speed must be >= 0, approach_time > 0"
+        )
+    if r.stop_reward > 0:
+        problems.append(f"reward.stop_reward: {r.stop_reward} must be <= 0 (a protective stop never pays)")
     if scenario.peg.length <= scenario.box.hole_depth:
         problems.append("peg.length must exceed box.hole_depth")
     if scenario.peg.clearance <= 0:

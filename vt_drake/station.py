@@ -83,6 +83,9 @@ STATION_PORTS = {
         "task.peg_in_hole",
         "task.contact",
         "task.peak_contact_force",
+        "task.peak_external_torque",
+        "task.step_peak_contact_force",
+        "task.protective_stop",
         "control.desired_state",
         "control.acceleration",
         "control.torque",
@@ -376,6 +379,14 @@ def add_sensor_noise(builder, scenario: Scenario, ft, proprio) -> dict:
     return ports
 
 
+def safety_limits(scenario: Scenario) -> tuple[np.ndarray, float]:
+    """The protective stop's joint-torque limits (N·m) and net contact-force limit (N); inf where off."""
+    safety = scenario.safety
+    if not safety.enabled:
+        return np.full(7, np.inf), np.inf
+    return np.asarray(safety.external_torque_limits, dtype=float), safety.max_contact_force or np.inf
+
+
 def build_station(scenario: Scenario, meshcat=None):
     """Builds the station Diagram for ``scenario`` (see the module docstring).
 
@@ -457,10 +468,12 @@ def build_station(scenario: Scenario, meshcat=None):
             scenario.reward,
             control.control_period,
             R_HE_INSERTED,
+            scenario.peg.clearance / 2,
         ),
     )
     builder.Connect(plant.get_body_poses_output_port(), reward.GetInputPort("body_poses"))
     builder.Connect(plant.get_contact_results_output_port(), reward.GetInputPort("contact_results"))
+    builder.Connect(plant.get_body_spatial_velocities_output_port(), reward.GetInputPort("body_spatial_velocities"))
 
     statistics = add(
         "episode_statistics",
@@ -470,10 +483,16 @@ def build_station(scenario: Scenario, meshcat=None):
             int(arm.peg_body.index()),
             scenario.plant_config.time_step,
             control.control_period,
+            control.policy_period,
+            *safety_limits(scenario),
         ),
     )
     builder.Connect(plant.get_contact_results_output_port(), statistics.GetInputPort("contact_results"))
+    builder.Connect(
+        plant.get_generalized_contact_forces_output_port(arm.instance), statistics.GetInputPort("external_torque")
+    )
     builder.Connect(osc.GetOutputPort("saturation"), statistics.GetInputPort("saturation"))
+    builder.Connect(statistics.GetOutputPort("step_peak_contact_force"), reward.GetInputPort("step_contact_force"))
 
     camera, rgb = add_camera(builder, world, scenario.camera)
     rgb_port, occluded, push_force = add_perturbations(builder, plant, rgb.get_output_port(), scenario)
@@ -496,6 +515,9 @@ def build_station(scenario: Scenario, meshcat=None):
         "task.peg_in_hole": reward.GetOutputPort("peg_in_hole"),
         "task.contact": reward.GetOutputPort("contact"),
         "task.peak_contact_force": statistics.GetOutputPort("peak_contact_force"),
+        "task.peak_external_torque": statistics.GetOutputPort("peak_external_torque"),
+        "task.step_peak_contact_force": statistics.GetOutputPort("step_peak_contact_force"),
+        "task.protective_stop": statistics.GetOutputPort("protective_stop"),
         "control.desired_state": interpolator.GetOutputPort("desired_state"),
         "control.acceleration": impedance.GetOutputPort("acceleration"),
         "control.torque": osc.GetOutputPort("torque"),

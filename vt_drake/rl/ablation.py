@@ -29,9 +29,17 @@ from vt_drake.learning.model import PRESETS
 from vt_drake.learning.train import TRAIN_PRESETS, TrainConfig, load_checkpoint
 from vt_drake.reporting import append_csv, pyplot, read_csv, write_csv
 from vt_drake.rl.trpo import TRPO_PRESETS, TrpoConfig, plot_reward_curve
-from vt_drake.systems.task_reward import Stage
+from vt_drake.systems.task_reward import OUTCOMES as ALL_OUTCOMES
 
-OUTCOMES = [s.name.lower() for s in reversed(Stage)]  # completed, inserted, touched, failed
+OUTCOMES = list(ALL_OUTCOMES[:4])  # completed, inserted, touched, failed: every row has them
+
+
+def outcome_columns(rows: list[dict]) -> list[str]:
+    """The outcome columns of a table of evaluation rows: the four stages, and ``stopped`` when a row was
+    evaluated under the protective stop (rows evaluated before it existed have no such key)."""
+    return OUTCOMES + (["stopped"] if any("stopped" in row for row in rows) else [])
+
+
 ORACLE = "state"
 ROWS = (*PRESETS, ORACLE)
 LABELS = {
@@ -296,14 +304,14 @@ def run_ablation(
             {
                 "modalities": modalities,
                 "episodes": config.evaluation_episodes,
-                **result,
+                **{k: v for k, v in result.items() if k != "per_episode"},  # per episode: evaluation.json
                 "episodes_to_50": first_reaching(curve, 0.5),
                 "episodes_to_80": first_reaching(curve, 0.8),
             }
         )
         curves[modalities] = curve
         if progress:
-            print(f"[{modalities}] " + ", ".join(f"{k} {result[k]:.0%}" for k in OUTCOMES), flush=True)
+            print(f"[{modalities}] " + ", ".join(f"{k} {result[k]:.0%}" for k in outcome_columns([result])), flush=True)
     if not rows:
         return rows
     write_csv(out / "ablation.csv", rows)
@@ -333,8 +341,8 @@ def outcomes_figure(rows: list[dict], path, labels: list[str] | None = None) -> 
     figure, axis = plt.subplots(figsize=(max(6, 0.8 * len(rows)) + 1.2, 3.8))
     x = np.arange(len(rows))
     bottom = np.zeros(len(rows))
-    for outcome in OUTCOMES:
-        share = np.array([row[outcome] for row in rows])
+    for outcome in outcome_columns(rows):
+        share = np.array([row.get(outcome, 0.0) for row in rows])
         axis.bar(x, share, bottom=bottom, label=outcome)
         bottom += share
     axis.set_xticks(x, labels or [LABELS[row["modalities"]] for row in rows], fontsize=8)

@@ -15,7 +15,9 @@ completion · γ/(1 − γ): the same ordering under the discounted return
 training uses, and fewer simulated steps. Either way ``info`` at the end
 carries the paper's normalised episode reward (``normalized_reward``, post-
 completion steps counted at the completion reward) and ``info["stage"]`` is
-the furthest stage.
+the furthest stage. A protective stop (``scenario.safety``) ends the episode at
+once (``terminated``; ``info["outcome"]`` is ``stopped``, ``info["stop"]`` says
+which limit and when), and that step's reward adds ``reward.stop_reward``.
 
 Observations: the raw modalities (a Dict: image uint8 128×128×3, F/T window
 32×6 N/N·m, proprio 13) without a checkpoint, else one of
@@ -42,6 +44,7 @@ from vt_drake.learning.train import load_checkpoint
 from vt_drake.policies import make_constant_policy
 from vt_drake.policies.observation import hole_memory, observation_ports, observation_size, observe
 from vt_drake.scenario import Scenario, load_scenario
+from vt_drake.systems.episode_statistics import stop_reason
 from vt_drake.systems.task_reward import Stage, normalized_return
 
 LOG = logging.getLogger(__name__)
@@ -91,9 +94,10 @@ class PegInsertionEnv(gym.Env):
         self._loop = build_closed_loop(self.scenario, policy)
         self._source = policy.GetSubsystemByName("constant_action")
         self._simulator = self._loop.simulator
+        self._loop.install_monitor()  # a protective stop ends the simulation where it trips
         self._context = self._simulator.get_mutable_context()
         self._source_context = self._source.GetMyMutableContextFromRoot(self._context)
-        self._steps, self._reward_sum, self._memory = 0, 0.0, None
+        self._steps, self._reward_sum, self._memory, self._episode_seed = 0, 0.0, None, None
         self.timings = collections.Counter()  # seconds spent in physics, render, encoder (for benchmarks)
 
     def _port(self, name):
@@ -143,6 +147,7 @@ class PegInsertionEnv(gym.Env):
             self._memory = hole_memory(self.observation_kind, self.encoder)  # the episode's hole estimates
         if self.hole_error:
             self._believed_offset = np.array([*self.np_random.normal(0.0, self.hole_error, 2), 0.0])
+        self._episode_seed = episode_seed
         return self._observation(), {"stage": self._stage().name.lower(), "episode_seed": episode_seed}
 
     def step(self, action):
@@ -155,20 +160,30 @@ class PegInsertionEnv(gym.Env):
         except RuntimeError as error:
             LOG.warning("step %d: the simulation failed (%s); the episode ends here", self._steps, error)
             stage, normalized = self._stage().name.lower(), self._normalized(False)
-            info = {"stage": stage, "error": str(error), "normalized_reward": normalized}
+            info = {"stage": stage, "outcome": stage, "error": str(error), "normalized_reward": normalized}
+            info["episode_seed"] = self._episode_seed
             return self._observation(), 0.0, False, True, info
         self.timings["physics and control"] += time.perf_counter() - start
         reward = float(self._port("task.reward")[0])
         self._reward_sum += reward
         stage = self._stage()
-        completed = stage == Stage.COMPLETED
-        terminated = self.end_at_completion and completed
-        if terminated:
+        stop = stop_reason(self._port("task.protective_stop"))
+        completed = stage == Stage.COMPLETED and not stop
+        terminated = bool(stop) or (self.end_at_completion and completed)
+        if stop:
+            reward += self.scenario.reward.stop_reward
+        elif terminated:
             reward += self.scenario.reward.completion * self.gamma / (1 - self.gamma)
         truncated = not terminated and self._steps >= self.max_steps
-        info = {"stage": stage.name.lower()}
+        info = {
+            "stage": stage.name.lower(),
+            "outcome": "stopped" if stop else stage.name.lower(),
+            "episode_seed": self._episode_seed,
+        }
+        if stop:
+            info["stop"] = stop
         if terminated or truncated:
-            info["normalized_reward"] = self._normalized(terminated)
+            info["normalized_reward"] = self._normalized(completed and terminated)
         return self._observation(), reward, terminated, truncated, info
 
     def _normalized(self, stopped_completed: bool) -> float:
@@ -190,25 +205,49 @@ def normalised_actions(env: PegInsertionEnv) -> gym.Env:
     return gym.wrappers.RescaleAction(env, -one, one)
 
 
-def _single_threaded_env(normalised: bool, **kwargs):
+def episode_seed(seed: int, worker: int, episode: int) -> int:
+    """The Gymnasium seed of ``worker``'s ``episode``-th training episode: a function of the three alone."""
+    return int(np.random.SeedSequence([seed, worker, episode]).generate_state(1)[0])
+
+
+class EpisodeSeeds(gym.Wrapper):
+    """Seeds every reset from (``seed``, ``worker``, the episode's number), counting from ``start``, whatever
+    seed a caller passes (sb3 re-seeds its environments when it builds or loads a model): so a training run
+    resumed with each worker's count of finished episodes sees the episodes a run in one stage would."""
+
+    def __init__(self, env, seed: int, worker: int, start: int = 0):
+        super().__init__(env)
+        self.seed_, self.worker, self.episode = seed, worker, start
+
+    def reset(self, *, seed=None, options=None):
+        observation, info = self.env.reset(seed=episode_seed(self.seed_, self.worker, self.episode), options=options)
+        self.episode += 1
+        return observation, info
+
+
+def training_env(normalised: bool, episode_seeds=None, worker: int = 0, **kwargs):
+    """One environment on one core; ``episode_seeds`` = (seed, each worker's first episode number) wraps it in
+    ``EpisodeSeeds`` as worker ``worker``."""
     torch.set_num_threads(1)  # one core per worker: torch's own threads would fight over them
     env = PegInsertionEnv(**kwargs)
+    if episode_seeds is not None:
+        env = EpisodeSeeds(env, episode_seeds[0], worker, episode_seeds[1][worker])
     return normalised_actions(env) if normalised else env
 
 
 def make_vector_env(count: int, normalised: bool = False, backend: str = "subprocess", address=None, **kwargs):
     """``count`` environments, one core each: in spawned worker processes (sb3's SubprocVecEnv), or with
     ``backend="ray"`` in Ray actors (``RayVecEnv``, on this machine or the cluster at ``address``);
-    ``normalised``: each wrapped by ``normalised_actions``."""
+    ``normalised``: each wrapped by ``normalised_actions``; ``episode_seeds``: see ``training_env``."""
     import functools
 
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
-    worker = functools.partial(_single_threaded_env, normalised, **kwargs)
+    workers = [functools.partial(training_env, normalised, worker=i, **kwargs) for i in range(count)]
     if backend == "ray":
         from vt_drake.rl.ray_vec_env import RayVecEnv
 
-        return RayVecEnv([worker] * count, address)
+        return RayVecEnv(workers, address)
     if backend != "subprocess":
         raise ValueError(f"vector env backend {backend!r}: expected 'subprocess' or 'ray'")
-    return SubprocVecEnv([worker] * count, start_method="spawn")
+    return SubprocVecEnv(workers, start_method="spawn")

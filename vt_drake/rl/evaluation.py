@@ -20,7 +20,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from vt_drake.systems.task_reward import Stage
+from vt_drake.systems.task_reward import OUTCOMES
 
 SETTLE = 1.0  # s simulated after a completion, so that the landing's contact force is measured
 # Named perturbations of ``vt-evaluate --perturb`` (scenario.perturbations YAML, merged into the scenario).
@@ -47,9 +47,10 @@ def perturbed(scenario, name: str):
     return validate(dataclasses.replace(scenario, perturbations=config))
 
 
-def summarise(rewards, stages) -> dict:
-    """Normalised episode rewards and final stage names -> mean, std and the share of each outcome."""
-    shares = {s.name.lower(): stages.count(s.name.lower()) / len(stages) for s in Stage}
+def summarise(rewards, outcomes) -> dict:
+    """Normalised episode rewards and outcomes (``task_reward.OUTCOMES``: a stage's name, or ``stopped``)
+    -> mean, std and the share of each outcome."""
+    shares = {o: outcomes.count(o) / len(outcomes) for o in OUTCOMES}
     return {
         "normalized_reward_mean": float(np.mean(rewards)),
         "normalized_reward_std": float(np.std(rewards)),
@@ -60,9 +61,9 @@ def summarise(rewards, stages) -> dict:
 def evaluate_network(network, env, episodes: int, seed: int, deterministic: bool, forces: bool = False) -> dict:
     """``summarise`` over seeded episodes of a ``PolicyNetwork`` on an (unwrapped) ``PegInsertionEnv``:
     the mean action, or mean + std · N(0, 1) drawn from ``seed + i``. With ``forces`` also the median and
-    largest peak contact force (N, plant ground truth, up to each episode's end) and the mean steps of
-    the completed episodes (None: none), as ``evaluate_policy`` reports them."""
-    rewards, stages, peaks, completion_steps = [], [], [], []
+    largest peak contact force (N, plant ground truth, up to each episode's end), the mean steps of
+    the completed episodes (None: none), as ``evaluate_policy`` reports them, and ``per_episode``."""
+    rewards, outcomes, peaks, completion_steps, records = [], [], [], [], []
     for i in range(episodes):
         observation, info = env.reset(seed=seed + i)
         rng = np.random.default_rng(seed + i)
@@ -74,16 +75,37 @@ def evaluate_network(network, env, episodes: int, seed: int, deterministic: bool
             observation, _, terminated, truncated, info = env.step(action.astype(np.float32))
             done, steps = terminated or truncated, steps + 1
         rewards.append(info["normalized_reward"])
-        stages.append(info["stage"])
+        outcomes.append(info["outcome"])
         peaks.append(float(env.station_output("task.peak_contact_force")[0]))
-        if info["stage"] == "completed":
+        if info["outcome"] == "completed":
             completion_steps.append(steps)
-    summary = summarise(rewards, stages)
+        torque = env.station_output("task.peak_external_torque")
+        records.append(
+            episode_record(seed + i, info["outcome"], info["stage"], steps, peaks[-1], torque, info.get("stop"))
+        )
+    summary = summarise(rewards, outcomes)
     if forces:
         summary["peak_contact_force_median"] = float(np.median(peaks))
         summary["peak_contact_force_max"] = float(np.max(peaks))
         summary["completion_steps_mean"] = float(np.mean(completion_steps)) if completion_steps else None
+        summary["per_episode"] = records
     return summary
+
+
+def episode_record(seed, outcome, stage, steps, peak_force, peak_torque, stop, **more) -> dict:
+    """One evaluation episode as every evaluation output lists it (``per_episode``), so that a table can be
+    recomputed under another limit without rerunning: seed, outcome, furthest stage, policy steps, peak
+    net contact force (N) and peak |external torque| per joint (N·m, plant ground truth), stop reason."""
+    return {
+        "seed": int(seed),
+        "outcome": outcome,
+        "stage": stage,
+        "steps": int(steps),
+        "peak_contact_force": round(float(peak_force), 2),
+        "peak_external_torque": [round(float(t), 2) for t in peak_torque],
+        "stop": stop,
+        **more,
+    }
 
 
 def _shipped(policy):
@@ -121,15 +143,20 @@ def _episode(item) -> dict:
     loop = shared_loop(text, _local(policy), stochastic)  # built once per worker
     scenario = loop.station.scenario
     result = run_episode(loop, seed, max_steps * scenario.control.policy_period, settle=SETTLE)
-    return {
-        "stage": result.stage.name.lower(),
-        "normalized_reward": result.normalized_reward,
-        "peak_contact_force": result.peak_contact_force,
-        "saturation_share": result.saturation_share,
-        "completion_steps": None
-        if result.completion_time is None
-        else result.completion_time / scenario.control.policy_period,
-    }
+    period = scenario.control.policy_period
+    completion = result.completion_time / period if result.outcome == "completed" else None
+    return episode_record(
+        seed,
+        result.outcome,
+        result.stage.name.lower(),
+        result.steps,
+        result.peak_contact_force,
+        result.peak_external_torque,
+        result.stop,
+        normalized_reward=round(result.normalized_reward, 5),
+        saturation_share=round(result.saturation_share, 6),
+        completion_steps=completion,
+    )
 
 
 def evaluate_policy(
@@ -145,7 +172,8 @@ def evaluate_policy(
     """``summarise`` over episodes seed, seed+1, ... of a policy in the closed loop (a ``policy.pt``, or a
     name of ``policies.make_policy``: ``heuristic``, ``random``, ``learned``), with the
     median and largest peak contact force (N, including 1 s after each completion: the landing counts), the
-    mean saturated share and the mean policy steps to completion (over the completed episodes; None: none).
+    mean saturated share, the mean policy steps to completion (over the completed episodes; None: none) and
+    ``per_episode`` (``episode_record``: the outcome and what it took, per seed).
     Each episode is a Ray task (``vt_drake.cluster``: this machine's cores, or the cluster at ``address``); a
     checkpoint travels to the workers with the tasks."""
     from vt_drake.cluster import connect, run
@@ -160,9 +188,10 @@ def evaluate_policy(
     peaks = [r["peak_contact_force"] for r in results]
     completion_steps = [r["completion_steps"] for r in results if r["completion_steps"] is not None]
     return {
-        **summarise([r["normalized_reward"] for r in results], [r["stage"] for r in results]),
+        **summarise([r["normalized_reward"] for r in results], [r["outcome"] for r in results]),
         "peak_contact_force_median": float(np.median(peaks)),
         "peak_contact_force_max": float(np.max(peaks)),
         "saturation_share": float(np.mean([r["saturation_share"] for r in results])),
         "completion_steps_mean": float(np.mean(completion_steps)) if completion_steps else None,
+        "per_episode": results,
     }

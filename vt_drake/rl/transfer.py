@@ -44,8 +44,8 @@ from vt_drake.learning.train import TrainConfig
 from vt_drake.reporting import append_csv, write_csv
 from vt_drake.rl.ablation import (
     ABLATION_PRESETS,
-    OUTCOMES,
     AblationConfig,
+    outcome_columns,
     outcomes_figure,
     run_ablation,
     stage_configs,
@@ -279,7 +279,10 @@ def run_transfer(
                 "locator_of": owner if training.locator else None,
                 "policy_trained_on": config.source if mode == "policy_transfer" else shape,
                 "episodes": config.evaluation_episodes,
-                **{k: result[k] for k in ("normalized_reward_mean", "normalized_reward_std", *OUTCOMES)},
+                **{
+                    k: result[k]
+                    for k in ("normalized_reward_mean", "normalized_reward_std", *outcome_columns([result]))
+                },
                 **{k: result[k] for k in ("peak_contact_force_median", "peak_contact_force_max")},
                 **{k: result[k] for k in ("saturation_share", "completion_steps_mean")},
                 "policy_episodes": training.policy.episodes,

@@ -29,8 +29,8 @@ import numpy as np
 import torch
 
 from vt_drake.policies.torch_policy import PolicyNetwork, save_policy
-from vt_drake.reporting import pyplot, read_csv, write_csv
-from vt_drake.rl.env import PegInsertionEnv, make_vector_env, normalised_actions
+from vt_drake.reporting import append_csv, pyplot, read_csv, write_csv
+from vt_drake.rl.env import PegInsertionEnv, make_vector_env, training_env
 from vt_drake.rl.evaluation import evaluate_network
 from vt_drake.scenario import dump_scenario, load_scenario, validate
 
@@ -45,6 +45,9 @@ class TrpoConfig:
     max_steps: int = 500  # policy steps per training (and periodic evaluation) episode
     end_at_completion: bool = False  # training episodes end at completion, valued as staying (rl.env)
     height_gain: float | None = None  # training reward's reward.height_gain (1/m); None: the scenario's
+    # Further training-reward settings (scenario.RewardConfig fields: force_penalty, speed_penalty, stop_reward,
+    # ...), over the scenario's; the evaluation scenario keeps its own reward.
+    reward: dict[str, float] = dataclasses.field(default_factory=dict)
     eval_every: int = 10  # training episodes between evaluations
     eval_trials: int = 10
     n_steps: int = 2048  # environment steps per TRPO update (per env)
@@ -91,9 +94,12 @@ TRPO_PRESETS = {
 def _training_scenario(config: TrpoConfig, out: Path) -> str:
     """The training scenario's file (out/scenario.yaml): ``config.scenario`` with its reward shaping."""
     scenario = load_scenario(config.scenario)
-    if config.height_gain is not None:
-        reward = dataclasses.replace(scenario.reward, height_gain=config.height_gain)
-        scenario = validate(dataclasses.replace(scenario, reward=reward))
+    changes = {**({"height_gain": config.height_gain} if config.height_gain is not None else {}), **config.reward}
+    unknown = sorted(set(changes) - {f.name for f in dataclasses.fields(scenario.reward)})
+    if unknown:
+        raise ValueError(f"policy config reward: {unknown} are not reward settings (scenario.RewardConfig)")
+    if changes:
+        scenario = validate(dataclasses.replace(scenario, reward=dataclasses.replace(scenario.reward, **changes)))
     path = out / "scenario.yaml"
     path.write_text(dump_scenario(scenario))
     return str(path)
@@ -140,6 +146,9 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
     saved.write_text(json.dumps(wanted, indent=1))
     state = out / "progress.json"
     done = json.loads(state.read_text()) if state.exists() else {"episodes": 0, "seconds": 0.0}
+    # Each worker's finished training episodes: its next episode's seed follows from them (rl.env.EpisodeSeeds).
+    # A run saved before this count existed resumes as if its workers had finished none.
+    worker_episodes = done.get("worker_episodes", [0] * config.envs)
     if done["episodes"] >= config.episodes:
         if not (out / "policy.pt").exists():  # not committed (it bundles the representation): remade
             export_policy(config, out)
@@ -153,12 +162,12 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
         "gamma": config.gamma,
         "hole_error": config.hole_error,
     }
+    seeds = (config.seed, worker_episodes)
     if config.envs > 1:
-        env = make_vector_env(config.envs, True, config.vec_env, config.address, **env_args)
+        env = make_vector_env(config.envs, True, config.vec_env, config.address, episode_seeds=seeds, **env_args)
     else:  # the env runs here, on one core (as each worker does): torch's own threads would fight over it
         torch.set_num_threads(1)
-        env = DummyVecEnv([lambda: normalised_actions(PegInsertionEnv(**env_args))])
-    env.seed(config.seed + done["episodes"])
+        env = DummyVecEnv([lambda: training_env(True, episode_seeds=seeds, **env_args)])
     evaluation_env = PegInsertionEnv(
         **{**env_args, "scenario": config.scenario, "end_at_completion": True}, render_mode=None
     )
@@ -189,7 +198,7 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
             verbose=0,
             **hyperparameters,
         )
-    curve = []
+    curve, training_episodes = [], []  # training_episodes: rows for training_episodes.csv since the last save
     if resumed and (out / "curve.csv").exists():  # the rows so far (episodes read back as floats)
         curve = [{**row, "episodes": int(row["episodes"])} for row in read_csv(out / "curve.csv")]
     began, seconds_before = time.perf_counter(), done["seconds"]
@@ -204,8 +213,11 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
         save_policy(out / "policy.pt", config.representation, network(), config.observation)
         if curve:
             write_csv(out / "curve.csv", curve)
+        if training_episodes:
+            append_csv(out / "training_episodes.csv", training_episodes)
+            training_episodes.clear()
         seconds = seconds_before + time.perf_counter() - began
-        state.write_text(json.dumps({"episodes": episodes, "seconds": seconds}))
+        state.write_text(json.dumps({"episodes": episodes, "seconds": seconds, "worker_episodes": worker_episodes}))
 
     bar = tqdm(total=config.episodes, initial=done["episodes"], unit="episode", disable=not progress)
 
@@ -216,6 +228,18 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
             self.next_evaluation = (self.episodes // config.eval_every + 1) * config.eval_every
 
         def _on_step(self) -> bool:
+            for worker in np.flatnonzero(self.locals["dones"]):
+                info = self.locals["infos"][worker]
+                training_episodes.append(
+                    {
+                        "worker": int(worker),
+                        "episode": worker_episodes[worker],
+                        "episode_seed": info.get("episode_seed"),
+                        "outcome": info.get("outcome"),
+                        "normalized_reward": round(info.get("normalized_reward", float("nan")), 5),
+                    }
+                )
+                worker_episodes[worker] += 1
             finished = int(sum(self.locals["dones"]))
             self.episodes += finished
             bar.update(finished)

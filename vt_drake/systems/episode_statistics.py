@@ -24,32 +24,74 @@ def peg_contact_force(results, peg_geometries, peg_body: int) -> np.ndarray:
     return force
 
 
+# Names of the limits a protective stop reports (``protective_stop``'s index): the joints, then the force.
+STOP_LIMITS = tuple(f"joint {j}" for j in range(1, 8)) + ("contact force",)
+
+
+def stop_reason(stop) -> str | None:
+    """A ``protective_stop`` value as words: ``"joint 2: 61.3 N·m at 1.234 s"``; None when it has not tripped."""
+    index, time, value = stop
+    if index < 0:
+        return None
+    limit = STOP_LIMITS[int(index)]
+    unit = "N" if limit == "contact force" else "N·m"
+    return f"{limit}: {value:.1f} {unit} at {time:.3f} s"
+
+
 class EpisodeStatistics(LeafSystem):
-    """Running statistics of an episode, for tables that must not hide a crash.
+    """Running statistics of an episode, for tables that must not hide a crash, and the protective stop.
 
     Every plant step (``contact_period``) it reads the plant's contact results
-    and keeps the largest magnitude of the net contact force on the peg; every
-    control period it counts the samples whose torque command was scaled at a
-    limit (``saturation`` > 0). Reset with the Context (state starts at 0).
+    and the external torque on the arm's joints (the plant's generalized contact
+    forces on them: Jᵀ of every contact wrench on the arm and the peg), and keeps
+    the largest magnitude of the net contact force on the peg, the largest
+    |external torque| of each joint, and the largest net contact force within the
+    current policy period (``policy_period``: what a step's force penalty reads).
+    The first sample whose |external torque| exceeds a joint's limit (``torque_limits``,
+    N·m; inf: none), or whose net contact force exceeds ``force_limit`` (N; inf:
+    none), trips the protective stop: which limit, when, and the value, kept for the
+    rest of the episode. Every control period it counts the samples whose torque
+    command was scaled at a limit (``saturation`` > 0). Reset with the Context.
 
-    | port               | dir | size | units                                   | frame |
-    |--------------------|-----|------|-----------------------------------------|-------|
-    | contact_results    | in  | abstract (plant's ContactResults)          | N | W |
-    | saturation         | in  | 1    | — (OSC's 1 − s)                         | —     |
-    | peak_contact_force | out | 1    | N (largest |net contact force| on the peg so far) | W |
-    | saturation_share   | out | 1    | — (share of control samples saturated so far) | — |
+    | port                    | dir | size | units                                   | frame |
+    |-------------------------|-----|------|-----------------------------------------|-------|
+    | contact_results         | in  | abstract (plant's ContactResults)          | N | W |
+    | saturation              | in  | 1    | — (OSC's 1 − s)                         | —     |
+    | external_torque         | in  | 7    | N·m (generalized contact forces on the arm's joints) | joints |
+    | peak_contact_force      | out | 1    | N (largest |net contact force| on the peg so far) | W |
+    | saturation_share        | out | 1    | — (share of control samples saturated so far) | — |
+    | peak_external_torque    | out | 7    | N·m (largest |external torque| per joint so far) | joints |
+    | step_peak_contact_force | out | 1    | N (largest |net contact force| in this policy period) | W |
+    | protective_stop         | out | 3    | [limit index into STOP_LIMITS or −1, time s, value N·m or N] | — |
     """
 
-    def __init__(self, plant, peg_geometries, peg_body: int, contact_period: float, control_period: float):
+    def __init__(
+        self,
+        plant,
+        peg_geometries,
+        peg_body: int,
+        contact_period: float,
+        control_period: float,
+        policy_period: float,
+        torque_limits=(np.inf,) * 7,
+        force_limit: float = np.inf,
+    ):
         super().__init__()
         self._peg_geometries = frozenset(peg_geometries)
         self._peg_body = peg_body
+        self._policy_period = policy_period
+        self._torque_limits = np.asarray(torque_limits, dtype=float)
+        self._force_limit = float(force_limit)
         self._contacts = self.DeclareAbstractInputPort(
             "contact_results", plant.get_contact_results_output_port().Allocate()
         )
         self._saturation = self.DeclareVectorInputPort("saturation", 1)
+        self._external_torque = self.DeclareVectorInputPort("external_torque", 7)
         self._peak = self.DeclareDiscreteState(1)
         self._counts = self.DeclareDiscreteState(2)  # [saturated samples, control samples]
+        self._peak_torque = self.DeclareDiscreteState(7)
+        self._step_peak = self.DeclareDiscreteState([-1.0, 0.0])  # [policy period index, its peak force]
+        self._stop = self.DeclareDiscreteState([-1.0, 0.0, 0.0])
         self.DeclareStateOutputPort("peak_contact_force", self._peak)
         self.DeclareVectorOutputPort(
             "saturation_share",
@@ -57,13 +99,37 @@ class EpisodeStatistics(LeafSystem):
             self._calc_share,
             prerequisites_of_calc={self.discrete_state_ticket(self._counts)},
         )
-        self.DeclarePeriodicDiscreteUpdateEvent(contact_period, 0.0, self._update_peak)
+        self.DeclareStateOutputPort("peak_external_torque", self._peak_torque)
+        self.DeclareVectorOutputPort(
+            "step_peak_contact_force",
+            1,
+            lambda context, output: output.SetAtIndex(0, context.get_discrete_state(self._step_peak).GetAtIndex(1)),
+            prerequisites_of_calc={self.discrete_state_ticket(self._step_peak)},
+        )
+        self.DeclareStateOutputPort("protective_stop", self._stop)
+        self.DeclarePeriodicDiscreteUpdateEvent(contact_period, 0.0, self._update_contact)
         self.DeclarePeriodicDiscreteUpdateEvent(control_period, 0.0, self._update_counts)
 
-    def _update_peak(self, context, discrete_state):
-        force = peg_contact_force(self._contacts.Eval(context), self._peg_geometries, self._peg_body)
+    def _update_contact(self, context, discrete_state):
+        force = float(
+            np.linalg.norm(peg_contact_force(self._contacts.Eval(context), self._peg_geometries, self._peg_body))
+        )
+        torque = np.abs(self._external_torque.Eval(context))
         peak = context.get_discrete_state(self._peak).GetAtIndex(0)
-        discrete_state.get_mutable_vector(self._peak).SetAtIndex(0, max(peak, float(np.linalg.norm(force))))
+        discrete_state.get_mutable_vector(self._peak).SetAtIndex(0, max(peak, force))
+        peak_torque = context.get_discrete_state(self._peak_torque).value()
+        discrete_state.get_mutable_vector(self._peak_torque).SetFromVector(np.maximum(peak_torque, torque))
+        period, step_peak = context.get_discrete_state(self._step_peak).value()
+        now = float(np.floor(context.get_time() / self._policy_period + 1e-9))
+        step_peak = force if now != period else max(step_peak, force)
+        discrete_state.get_mutable_vector(self._step_peak).SetFromVector([now, step_peak])
+        if context.get_discrete_state(self._stop).GetAtIndex(0) < 0:
+            excess = torque - self._torque_limits
+            if force > self._force_limit:
+                discrete_state.get_mutable_vector(self._stop).SetFromVector([7.0, context.get_time(), force])
+            elif np.any(excess > 0):
+                joint = int(np.argmax(excess / self._torque_limits))
+                discrete_state.get_mutable_vector(self._stop).SetFromVector([joint, context.get_time(), torque[joint]])
         return EventStatus.Succeeded()
 
     def _update_counts(self, context, discrete_state):

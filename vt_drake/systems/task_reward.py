@@ -18,6 +18,11 @@ class Stage(enum.IntEnum):
     COMPLETED = 3  # the tip reached the bottom
 
 
+# Every outcome an episode can end in: the furthest stage (best first), or a protective stop that ended it
+# (systems/episode_statistics.py), which counts as none of the stages.
+OUTCOMES = (*(s.name.lower() for s in reversed(Stage)), "stopped")
+
+
 def staged_reward(s, hole_depth: float, config: RewardConfig) -> float:
     """Reward of the peg-tip position s = p_HE (m, hole frame H at the rim's centre, z up).
 
@@ -43,6 +48,24 @@ def staged_reward(s, hole_depth: float, config: RewardConfig) -> float:
         return 2.0 - config.c_a * d - np.tanh(config.height_gain * max(s[2], 0.0))
     lam, c_r = config.lam, config.c_r
     return c_r - c_r / 2 * (np.tanh(lam * np.linalg.norm(s)) + np.tanh(lam * d))
+
+
+def landing_penalty(s, v_down: float, step_force: float, hole_depth: float, half_clearance: float, config) -> float:
+    """The gentle-landing terms of ``config`` (0 in the paper's reward), subtracted from a step's reward.
+
+    ``force_penalty · max(0, F − force_threshold)`` with F = ``step_force``, the largest net contact
+    force on the peg during the step (N); and ``speed_penalty · max(0, v_down − v_allowed(h))`` with
+    v_down the tip's downward speed (m/s) and v_allowed(h) = approach_speed + h / approach_time, h the
+    tip's height above the surface below it: the hole's bottom (s_z = −h_d) when the tip is inside the
+    hole or over it (|s_xy| ≤ ``half_clearance``, where the peg can enter), else the rim (s_z = 0).
+    """
+    s = np.asarray(s, dtype=float)
+    over_hole = s[2] < 0 or float(np.hypot(s[0], s[1])) <= half_clearance
+    height = max(s[2] + hole_depth if over_hole else s[2], 0.0)
+    allowed = config.approach_speed + height / config.approach_time
+    return config.force_penalty * max(step_force - config.force_threshold, 0.0) + config.speed_penalty * max(
+        v_down - allowed, 0.0
+    )
 
 
 def normalized_return(reward_sum: float, steps: int, horizon: int, completed: bool, completion: float) -> float:
@@ -73,7 +96,9 @@ class TaskReward(LeafSystem):
     """Peg pose in the hole frame, the staged reward, and the furthest stage so far.
 
     The hole frame H is fixed on the box body at the rim's centre, z up; E is
-    the peg tip. ``stage`` is discrete state updated every ``period`` (the
+    the peg tip. ``reward`` is the staged reward less the gentle-landing terms of
+    ``config`` (``landing_penalty``; 0 in the paper's reward), which read the
+    tip's velocity and ``step_contact_force``. ``stage`` is discrete state updated every ``period`` (the
     control rate): the maximum of its previous value and the instantaneous
     stage, so it never goes backwards within an episode. "Touched" is any
     contact (hydroelastic or point) between a peg geometry and a box geometry.
@@ -84,7 +109,9 @@ class TaskReward(LeafSystem):
     |-----------------|-----|------|----------------------------------|-------|
     | body_poses      | in  | abstract (plant's per-body RigidTransform) | m | W |
     | contact_results | in  | abstract (plant's ContactResults)          | — | W |
-    | reward          | out | 1    | — (staged_reward)                | —     |
+    | body_spatial_velocities | in | abstract (plant's per-body SpatialVelocity) | m/s | W |
+    | step_contact_force | in | 1  | N (largest net contact force on the peg this policy step) | W |
+    | reward          | out | 1    | — (staged_reward − landing_penalty) | —  |
     | stage           | out | 1    | Stage code 0..3                  | —     |
     | peg_in_hole     | out | 7    | m, quaternion wxyz (p_HE, R_HE; sign: q · q_ref ≥ 0) | H |
     | contact         | out | 1    | 1 if the peg touches anything (ground truth) | — |
@@ -101,6 +128,7 @@ class TaskReward(LeafSystem):
         config: RewardConfig,
         period: float,
         R_HE_reference,
+        half_clearance: float = 0.0,
     ):
         super().__init__()
         self._q_reference = R_HE_reference.ToQuaternion().wxyz()
@@ -112,8 +140,14 @@ class TaskReward(LeafSystem):
         self._box_geometries = frozenset(box_geometries)
         self._pair_bodies = {(self._peg_body, self._box_body), (self._box_body, self._peg_body)}
         self._hole_depth = hole_depth
+        self._half_clearance = half_clearance
         self._config = config
+        self._shaped = config.force_penalty > 0 or config.speed_penalty > 0
         self._poses = self.DeclareAbstractInputPort("body_poses", plant.get_body_poses_output_port().Allocate())
+        self._velocities = self.DeclareAbstractInputPort(
+            "body_spatial_velocities", plant.get_body_spatial_velocities_output_port().Allocate()
+        )
+        self._step_force = self.DeclareVectorInputPort("step_contact_force", 1)
         self._contacts = self.DeclareAbstractInputPort(
             "contact_results", plant.get_contact_results_output_port().Allocate()
         )
@@ -152,7 +186,15 @@ class TaskReward(LeafSystem):
         return self.peg_contacts(context)[0]
 
     def _calc_reward(self, context, output):
-        output.SetAtIndex(0, staged_reward(self.X_HE(context).translation(), self._hole_depth, self._config))
+        s = self.X_HE(context).translation()
+        reward = staged_reward(s, self._hole_depth, self._config)
+        if self._shaped:
+            poses, velocities = self._poses.Eval(context), self._velocities.Eval(context)
+            p_PE_W = poses[self._peg_body].rotation() @ self._X_PE.translation()
+            v_WE = velocities[self._peg_body].Shift(p_PE_W).translational()  # the peg is rigid
+            step_force = self._step_force.Eval(context)[0]
+            reward -= landing_penalty(s, -v_WE[2], step_force, self._hole_depth, self._half_clearance, self._config)
+        output.SetAtIndex(0, reward)
 
     def _calc_peg_in_hole(self, context, output):
         X_HE = self.X_HE(context)
