@@ -375,3 +375,17 @@ def test_a_resumed_run_sees_the_episode_seeds_of_a_run_in_one_stage(tmp_path):
     whole, staged = run(tmp_path / "one", [None]), run(tmp_path / "two", [0.0, None])
     assert len(whole) >= 6 and staged == whole
     assert len({seed for _, _, seed in whole}) == len(whole)
+
+
+def test_gym_make_builds_the_registered_environment():
+    """Importing the package registers vt_drake/PegInsertion-v0; gym.make passes PegInsertionEnv's arguments
+    and the result passes Gymnasium's checker."""
+    import vt_drake
+
+    env = gym.make(vt_drake.ENV_ID, scenario="square", observation="state", max_steps=5)
+    assert isinstance(env.unwrapped, PegInsertionEnv) and env.unwrapped.max_steps == 5
+    check_env(env.unwrapped, skip_render_check=True)
+    observation, _ = env.reset(seed=0)
+    assert observation.shape == (12,)
+    steps = [env.step(np.zeros(3, dtype=np.float32)) for _ in range(5)]
+    assert [s[3] for s in steps] == [False] * 4 + [True]  # truncated at max_steps, by the env itself
