@@ -11,6 +11,7 @@ import contextlib
 import dataclasses
 import sys
 import time
+from pathlib import Path
 
 import cv2
 
@@ -18,6 +19,19 @@ from vt_drake.closed_loop import build_closed_loop, run_episode
 from vt_drake.policies import POLICIES, make_policy
 from vt_drake.recording.recorder import McapSink
 from vt_drake.scenario import load_scenario
+
+
+def write_diagram(diagram, path) -> None:
+    """The diagram as an SVG (Graphviz's dot on ``GetGraphvizString``): the loop, the station's systems and
+    their connections by port name (two levels: the station's inside, not the policy's own)."""
+    import shutil
+    import subprocess
+
+    if shutil.which("dot") is None:
+        raise SystemExit("vt-sim: --diagram needs Graphviz's dot (apt-get install graphviz; setup.sh does it as root)")
+    dot = diagram.GetGraphvizString(max_depth=2)
+    svg = subprocess.run(["dot", "-Tsvg"], input=dot, capture_output=True, text=True, check=True).stdout
+    Path(path).write_text(svg)
 
 
 def main(argv=None):
@@ -32,6 +46,9 @@ def main(argv=None):
     parser.add_argument("--png", help="write the camera's final RGB view to this PNG file")
     parser.add_argument("--record", metavar="LOG.mcap", help="record every topic to this MCAP file")
     parser.add_argument("--overwrite", action="store_true", help="let --record replace an existing file")
+    parser.add_argument(
+        "--diagram", metavar="FILE.svg", help="draw the closed loop's diagram (Graphviz, station level) to this SVG"
+    )
     args = parser.parse_args(argv)
 
     scenario = load_scenario(args.scenario)
@@ -50,6 +67,9 @@ def main(argv=None):
     except (ValueError, FileNotFoundError) as e:
         raise SystemExit(f"vt-sim: --policy: {e}") from None
     loop = build_closed_loop(scenario, policy, meshcat=meshcat, record=bool(args.record))
+    if args.diagram:
+        write_diagram(loop.diagram, args.diagram)
+        print(f"diagram: {args.diagram}")
     duration = scenario.duration
     start = time.perf_counter()
     with contextlib.ExitStack() as stack:

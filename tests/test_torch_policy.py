@@ -169,3 +169,15 @@ def test_vt_sim_runs_and_records_a_policy_checkpoint(state_checkpoint, tmp_path,
         simulate(["--policy", str(tmp_path / "missing.pt")])
     with pytest.raises(SystemExit, match="expected one of"):
         simulate(["--policy", "scripted"])
+
+
+def test_vt_sim_draws_the_diagram(tmp_path):
+    """--diagram: an SVG of the loop with the station's systems (Graphviz's dot, which setup.sh installs)."""
+    from sims.simulate import main as simulate
+
+    path = tmp_path / "diagram.svg"
+    simulate(["--duration", "0.05", "--diagram", str(path)])
+    svg = path.read_text()
+    assert svg.lstrip().startswith("<?xml") and "<svg" in svg
+    for name in ("operational_space_controller", "episode_statistics", "task_reward", "ft_sensor", "policy.action"):
+        assert name in svg, name
