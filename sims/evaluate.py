@@ -12,7 +12,11 @@ contact force (plant ground truth) and the share of saturated torque commands;
 the JSON lists every episode (``per_episode``: seed, outcome, steps, peak force,
 peak external torque per joint, stop reason). ``--perturb occlusion|push|noise|all`` runs the same seeds again
 with the named perturbations (``vt_drake.rl.evaluation.PERTURBATIONS``) and
-prints both rows.
+prints both rows. ``--seed A B C`` evaluates each seed set (episodes A, A+1,
+... and so on; a JSON each, ``-seed<S>`` in its name) and leads with them
+pooled (``-pooled.json``: every episode once, each outcome's share with its
+95 % Wilson interval, and each set's shares beside it). ``--clearance`` (m)
+evaluates with the hole that much larger than the peg (``-<mm>mm`` in the name).
 """
 
 import argparse
@@ -20,8 +24,8 @@ import json
 from pathlib import Path
 
 from vt_drake.policies import LEARNED
-from vt_drake.rl.evaluation import PERTURBATIONS, evaluate_policy, perturbed
-from vt_drake.scenario import load_scenario
+from vt_drake.rl.evaluation import PERTURBATIONS, evaluate_policy, perturbed, pool
+from vt_drake.scenario import load_scenario, with_clearance
 from vt_drake.systems.task_reward import OUTCOMES
 
 
@@ -42,32 +46,57 @@ def main(argv=None):
     parser.add_argument("--scenario", default="square")
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--max-steps", type=int, default=500)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, nargs="+", default=[0], help="first seed of each seed set (default 0)")
+    parser.add_argument(
+        "--clearance", type=float, help="m: the hole this much larger than the peg (default: scenario's)"
+    )
     parser.add_argument("--stochastic", action="store_true", help="sample actions (default: the mean)")
     parser.add_argument("--perturb", choices=sorted(PERTURBATIONS), help="also run the seeds perturbed")
     parser.add_argument("--out", help="folder for the JSON (default: next to the policy checkpoint)")
     args = parser.parse_args(argv)
     policy = LEARNED if args.policy == "learned" else args.policy
     scenario = load_scenario(args.scenario)
+    if args.clearance is not None:
+        scenario = with_clearance(scenario, args.clearance)
     runs = {"unperturbed": scenario}
     if args.perturb:
         runs[args.perturb] = perturbed(scenario, args.perturb)
-    results = {}
-    for name, run_scenario in runs.items():
-        results[name] = evaluate_policy(
-            policy, run_scenario, args.episodes, args.seed, args.max_steps, args.stochastic, progress=True
-        )
-    for name, result in results.items():
-        print(_line(name, result))
     mode = "stochastic" if args.stochastic else "mean"
     checkpoint = Path(policy) if str(policy).endswith(".pt") else None
     folder = Path(args.out) if args.out else (checkpoint.parent if checkpoint else Path("logs"))
     stem = checkpoint.stem if checkpoint else str(policy)
+    clearance = "" if args.clearance is None else f"-{args.clearance * 1000:g}mm"
+    name = f"{stem}.evaluation-{mode}-{args.episodes}{'-' + args.perturb if args.perturb else ''}{clearance}"
+    by_set = {}
+    for seed in args.seed:
+        results = {}
+        for label, run_scenario in runs.items():
+            results[label] = evaluate_policy(
+                policy, run_scenario, args.episodes, seed, args.max_steps, args.stochastic, progress=True
+            )
+        by_set[seed] = results
     folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"{stem}.evaluation-{mode}-{args.episodes}{'-' + args.perturb if args.perturb else ''}.json"
-    unperturbed = results.pop("unperturbed")
-    path.write_text(json.dumps({"args": vars(args), **unperturbed, "perturbed": results}, indent=1))
-    print(f"-> {path}")
+    if len(args.seed) > 1:
+        pooled = {label: pool([by_set[seed][label] for seed in args.seed]) for label in runs}
+        for label, result in pooled.items():
+            print(_line(f"{label}, {len(args.seed)} sets pooled", result))
+            print(
+                "  95 % intervals: "
+                + ", ".join(f"{o} {result[o + '_interval'][0]:.0%}-{result[o + '_interval'][1]:.0%}" for o in OUTCOMES)
+            )
+        unperturbed = pooled.pop("unperturbed")
+        path = folder / f"{name}-pooled.json"
+        path.write_text(json.dumps({"args": vars(args), **unperturbed, "perturbed": pooled}, indent=1))
+        print(f"-> {path}")
+    for seed, results in by_set.items():
+        for label, result in results.items():
+            print(_line(label if len(args.seed) == 1 else f"{label}, seeds {seed}+", result))
+        unperturbed = results.pop("unperturbed")
+        path = folder / (f"{name}.json" if len(args.seed) == 1 else f"{name}-seed{seed}.json")
+        path.write_text(
+            json.dumps({"args": {**vars(args), "seed": seed}, **unperturbed, "perturbed": results}, indent=1)
+        )
+        print(f"-> {path}")
 
 
 if __name__ == "__main__":

@@ -295,3 +295,31 @@ def test_proprio_and_image_noise_reach_the_policy_but_not_the_controllers():
     again_rows, _, again_image, _ = run(noisy_station, 5)  # the noise repeats with the seed
     np.testing.assert_array_equal(again_rows, rows)
     assert np.abs(again_image - image).max() <= 8  # two VTK render contexts: a level or two (test_recording)
+
+
+def test_wilson_interval_closed_form():
+    from vt_drake.rl.evaluation import wilson_interval
+
+    assert wilson_interval(0, 50) == pytest.approx((0.0, 3.8416 / 53.8416))  # z² / (n + z²)
+    assert wilson_interval(50, 50) == pytest.approx((50 / 53.8416, 1.0))
+    low, high = wilson_interval(25, 50)
+    assert low == pytest.approx(1 - high) and low == pytest.approx(0.3664, abs=1e-4)
+
+
+def test_vt_evaluate_pools_seed_sets_at_a_clearance(tmp_path):
+    import json
+
+    from sims.evaluate import main as evaluate
+
+    evaluate(["--policy", "heuristic", "--episodes", "2", "--max-steps", "20", "--seed", "0", "5"]
+             + ["--clearance", "0.001", "--out", str(tmp_path)])  # fmt: skip
+    sets = [json.loads((tmp_path / f"heuristic.evaluation-mean-2-1mm-seed{s}.json").read_text()) for s in (0, 5)]
+    pooled = json.loads((tmp_path / "heuristic.evaluation-mean-2-1mm-pooled.json").read_text())
+    assert [e["seed"] for e in pooled["per_episode"]] == [0, 1, 5, 6] and pooled["episodes"] == 4
+    assert [s["args"]["seed"] for s in sets] == [0, 5] and sets[0]["args"]["clearance"] == 0.001
+    for outcome in OUTCOMES:
+        share = np.mean([s[outcome] for s in sets])
+        assert pooled[outcome] == pytest.approx(share)
+        low, high = pooled[outcome + "_interval"]
+        assert low <= share <= high
+    assert [s["first_seed"] for s in pooled["sets"]] == [0, 5]

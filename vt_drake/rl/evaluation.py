@@ -58,6 +58,37 @@ def summarise(rewards, outcomes) -> dict:
     }
 
 
+def wilson_interval(count: int, total: int, z: float = 1.96) -> tuple[float, float]:
+    """The Wilson score interval (95 % at z = 1.96) of a share ``count`` / ``total`` of independent episodes."""
+    if total <= 0:
+        raise ValueError(f"wilson_interval: total {total} must be positive")
+    p = count / total
+    centre = (p + z * z / (2 * total)) / (1 + z * z / total)
+    half = z * np.sqrt(p * (1 - p) / total + z * z / (4 * total * total)) / (1 + z * z / total)
+    return float(max(centre - half, 0.0)), float(min(centre + half, 1.0))
+
+
+def pool(results: list[dict]) -> dict:
+    """``evaluate_policy`` results of several seed sets as one: every episode counted once (``per_episode``),
+    each outcome's share with its 95 % interval (``wilson_interval``, ``<outcome>_interval``), the peak
+    contact force's median and max, the mean steps to completion, and each set's shares beside them."""
+    episodes = [e for r in results for e in r["per_episode"]]
+    outcomes = [e["outcome"] for e in episodes]
+    peaks = [e["peak_contact_force"] for e in episodes]
+    steps = [e["completion_steps"] for e in episodes if e["outcome"] == "completed"]
+    return {
+        **summarise([e["normalized_reward"] for e in episodes], outcomes),
+        "episodes": len(episodes),
+        **{f"{o}_interval": wilson_interval(outcomes.count(o), len(episodes)) for o in OUTCOMES},
+        "peak_contact_force_median": float(np.median(peaks)),
+        "peak_contact_force_max": float(np.max(peaks)),
+        "saturation_share": float(np.mean([e["saturation_share"] for e in episodes])),
+        "completion_steps_mean": float(np.mean(steps)) if steps else None,
+        "sets": [{o: r[o] for o in OUTCOMES} | {"first_seed": r["per_episode"][0]["seed"]} for r in results],
+        "per_episode": episodes,
+    }
+
+
 def evaluate_network(network, env, episodes: int, seed: int, deterministic: bool, forces: bool = False) -> dict:
     """``summarise`` over seeded episodes of a ``PolicyNetwork`` on an (unwrapped) ``PegInsertionEnv``:
     the mean action, or mean + std · N(0, 1) drawn from ``seed + i``. With ``forces`` also the median and
