@@ -18,27 +18,27 @@ Each row is a Ray task of ``--envs`` CPUs, all rows at once as far as the CPUs
 how long each stage took, on which node, and the worker's peak memory.
 """
 
-import argparse
 import dataclasses
 import time
 
+from sims.cli import Parser, command, count_arg, non_negative_arg
 from vt_drake.policies.observation import OBSERVATIONS
 from vt_drake.rl.ablation import ABLATION_PRESETS, ROWS, outcome_columns, run_ablation
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = Parser(prog="vt-ablation", description=__doc__)
     parser.add_argument("--collection", default="logs/dataset")
     parser.add_argument("--preset", default="small", choices=sorted(ABLATION_PRESETS))
     parser.add_argument("--out", default="logs/ablation")
     parser.add_argument("--modalities", nargs="+", choices=ROWS, help="default: all four and the oracle")
-    parser.add_argument("--representation-epochs", type=int)
-    parser.add_argument("--policy-episodes", type=int)
-    parser.add_argument("--max-steps", type=int, help="policy steps per episode, training and evaluation")
-    parser.add_argument("--evaluation-episodes", type=int)
-    parser.add_argument("--envs", type=int, help="TRPO training environments (worker processes)")
+    parser.add_argument("--representation-epochs", type=count_arg)
+    parser.add_argument("--policy-episodes", type=count_arg)
+    parser.add_argument("--max-steps", type=count_arg, help="policy steps per episode, training and evaluation")
+    parser.add_argument("--evaluation-episodes", type=count_arg)
+    parser.add_argument("--envs", type=count_arg, help="TRPO training environments (worker processes)")
     parser.add_argument(
-        "--max-minutes", type=float, help="end this stage: each row's policy stops that long after the start"
+        "--max-minutes", type=non_negative_arg, help="end this stage: each row's policy stops that long after the start"
     )
     parser.add_argument("--address", help="a running Ray cluster (auto or HOST:PORT); default: a local instance")
     parser.add_argument(
@@ -83,5 +83,7 @@ def main(argv=None):
     print(f"-> {args.out}/ablation.csv, training_curves.png, outcomes.png ({minutes:.0f} min)")
 
 
+cli = command(main, "vt-ablation")
+
 if __name__ == "__main__":
-    main()
+    cli()

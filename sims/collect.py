@@ -7,24 +7,23 @@ run as Ray tasks: on this machine's cores, or with ``--address`` on a cluster
 (the driver writes every file; no shared file system needed).
 """
 
-import argparse
-
+from sims.cli import Parser, command, count_arg, seed_arg, share_arg
 from vt_drake.dataset.collect import collect
 from vt_drake.geometry import SHAPES
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = Parser(prog="vt-collect", description=__doc__)
     parser.add_argument("--out", default="logs/dataset")
     target = parser.add_mutually_exclusive_group(required=True)
-    target.add_argument("--episodes", type=int)
-    target.add_argument("--states", type=int, help="policy steps (the paper: 100000)")
-    parser.add_argument("--workers", type=int, help="CPUs to use (default: all of this machine or the cluster)")
+    target.add_argument("--episodes", type=count_arg)
+    target.add_argument("--states", type=count_arg, help="policy steps (the paper: 100000)")
+    parser.add_argument("--workers", type=count_arg, help="CPUs to use (default: all of this machine or the cluster)")
     parser.add_argument("--address", help="a running Ray cluster (auto or HOST:PORT); default: a local instance")
-    parser.add_argument("--seed", type=int, default=0, help="collection seed")
+    parser.add_argument("--seed", type=seed_arg, default=0, help="collection seed")
     parser.add_argument("--shapes", nargs="+", default=list(SHAPES), choices=SHAPES)
-    parser.add_argument("--random-share", type=float, default=0.5, help="share of random-policy episodes")
-    parser.add_argument("--max-steps", type=int, default=500)
+    parser.add_argument("--random-share", type=share_arg, default=0.5, help="share of random-policy episodes")
+    parser.add_argument("--max-steps", type=count_arg, default=500)
     args = parser.parse_args(argv)
     rows = collect(
         args.out,
@@ -43,5 +42,7 @@ def main(argv=None):
     print(f"{len(rows)} episodes, {sum(r['steps'] for r in rows)} states in {args.out}: {outcomes}")
 
 
+cli = command(main, "vt-collect")
+
 if __name__ == "__main__":
-    main()
+    cli()

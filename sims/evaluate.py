@@ -19,10 +19,10 @@ pooled (``-pooled.json``: every episode once, each outcome's share with its
 evaluates with the hole that much larger than the peg (``-<mm>mm`` in the name).
 """
 
-import argparse
 import json
 from pathlib import Path
 
+from sims.cli import Parser, command, count_arg, positive_arg, seed_arg
 from vt_drake.policies import LEARNED
 from vt_drake.rl.evaluation import PERTURBATIONS, evaluate_policy, perturbed, pool
 from vt_drake.scenario import load_scenario, with_clearance
@@ -41,14 +41,14 @@ def _line(name: str, result: dict) -> str:
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = Parser(prog="vt-evaluate", description=__doc__)
     parser.add_argument("--policy", required=True, help="policy.pt (vt-train-policy), 'learned' or 'heuristic'")
     parser.add_argument("--scenario", default="square")
-    parser.add_argument("--episodes", type=int, default=20)
-    parser.add_argument("--max-steps", type=int, default=500)
-    parser.add_argument("--seed", type=int, nargs="+", default=[0], help="first seed of each seed set (default 0)")
+    parser.add_argument("--episodes", type=count_arg, default=20)
+    parser.add_argument("--max-steps", type=count_arg, default=500)
+    parser.add_argument("--seed", type=seed_arg, nargs="+", default=[0], help="first seed of each seed set (default 0)")
     parser.add_argument(
-        "--clearance", type=float, help="m: the hole this much larger than the peg (default: scenario's)"
+        "--clearance", type=positive_arg, help="m: the hole this much larger than the peg (default: scenario's)"
     )
     parser.add_argument("--stochastic", action="store_true", help="sample actions (default: the mean)")
     parser.add_argument("--perturb", choices=sorted(PERTURBATIONS), help="also run the seeds perturbed")
@@ -99,5 +99,7 @@ def main(argv=None):
         print(f"-> {path}")
 
 
+cli = command(main, "vt-evaluate")
+
 if __name__ == "__main__":
-    main()
+    cli()

@@ -12,31 +12,37 @@ believes in by that distance, in a direction drawn from the episode's seed, so
 it lands on the rim and must search. Each episode is a Ray task (``vt_drake.cluster``).
 """
 
-import argparse
 import json
 import time
 from pathlib import Path
 
 from tqdm import tqdm
 
+from sims.cli import Parser, command, count_arg, non_negative_arg, positive_arg
 from vt_drake.cluster import connect, run
 from vt_drake.geometry import SHAPES
 from vt_drake.heuristic_table import episode, table
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--episodes", type=int, default=20, help="seeds 0..N-1 per shape")
-    parser.add_argument("--clearance", type=float, default=0.002, help="m")
+    parser = Parser(prog="vt-heuristic-table", description=__doc__)
+    parser.add_argument("--episodes", type=count_arg, default=20, help="seeds 0..N-1 per shape")
+    parser.add_argument("--clearance", type=positive_arg, default=0.002, help="m")
     parser.add_argument("--shapes", nargs="+", default=list(SHAPES), choices=SHAPES)
     parser.add_argument("--policy", default="heuristic")
     parser.add_argument(
-        "--belief-error", type=float, default=0.0, help="m: error of the heuristic's hole centre (seeded direction)"
+        "--belief-error",
+        type=non_negative_arg,
+        default=0.0,
+        help="m: error of the heuristic's hole centre (seeded direction)",
     )
     parser.add_argument(
-        "--settle", type=float, default=1.0, help="s simulated after completion (the press at the bottom counts)"
+        "--settle",
+        type=non_negative_arg,
+        default=1.0,
+        help="s simulated after completion (the press at the bottom counts)",
     )
-    parser.add_argument("--workers", type=int, help="CPUs to use (default: all of this machine or the cluster)")
+    parser.add_argument("--workers", type=count_arg, help="CPUs to use (default: all of this machine or the cluster)")
     parser.add_argument("--address", help="a running Ray cluster (auto or HOST:PORT); default: a local instance")
     parser.add_argument("--out", default="logs/heuristic_table.json")
     args = parser.parse_args(argv)
@@ -62,5 +68,7 @@ def main(argv=None):
     out.write_text(json.dumps({"args": vars(args), "table": text, "episodes": rows}, indent=1))
 
 
+cli = command(main, "vt-heuristic-table")
+
 if __name__ == "__main__":
-    main()
+    cli()

@@ -7,7 +7,6 @@ vt-mcap plot LOG --out plot.png [--episode 0]   F/T and end-effector trajectorie
                                                 perturbations (occlusion, pushes) shaded
 """
 
-import argparse
 import json
 import sys
 from pathlib import Path
@@ -15,6 +14,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from sims.cli import Parser, command, count_arg, natural_arg, non_negative_arg
 from vt_drake.recording.reader import NS, LogError, open_log
 from vt_drake.recording.topics import STAGE_NAMES, TOPIC_BY_NAME
 from vt_drake.reporting import pyplot
@@ -204,9 +204,7 @@ def plot(log, args):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(
-        prog="vt-mcap", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = Parser(prog="vt-mcap", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True)
     p = commands.add_parser("info")
     p.add_argument("log")
@@ -214,20 +212,20 @@ def main(argv=None):
     p = commands.add_parser("cat")
     p.add_argument("log")
     p.add_argument("topic")
-    p.add_argument("--start", type=float, help="s")
-    p.add_argument("--end", type=float, help="s")
-    p.add_argument("--limit", type=int)
+    p.add_argument("--start", type=non_negative_arg, help="s")
+    p.add_argument("--end", type=non_negative_arg, help="s")
+    p.add_argument("--limit", type=count_arg)
     p = commands.add_parser("frames")
     p.add_argument("log")
     p.add_argument("--out", required=True)
     p.add_argument("--topic", default="/camera/rgb", choices=["/camera/rgb", "/camera/depth", "/camera/label"])
-    p.add_argument("--start", type=float, help="s")
-    p.add_argument("--end", type=float, help="s")
+    p.add_argument("--start", type=non_negative_arg, help="s")
+    p.add_argument("--end", type=non_negative_arg, help="s")
     p.add_argument("--mp4", action="store_true")
     p = commands.add_parser("plot")
     p.add_argument("log")
     p.add_argument("--out", required=True)
-    p.add_argument("--episode", type=int, default=0)
+    p.add_argument("--episode", type=natural_arg, default=0)
     args = parser.parse_args(argv)
     try:
         log = open_log(args.log)
@@ -240,5 +238,7 @@ def main(argv=None):
     return 0
 
 
+cli = command(main, "vt-mcap")
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(cli())

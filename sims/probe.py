@@ -7,15 +7,15 @@ split, and prints their test errors against the trivial baselines
 ``probe`` to ``DIR/metrics.json`` when that exists (vt-train-repr's output).
 """
 
-import argparse
 import json
 from pathlib import Path
 
+from sims.cli import Parser, command
 from vt_drake.learning.probe import run_probe
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = Parser(prog="vt-probe", description=__doc__)
     parser.add_argument("--collection", required=True)
     parser.add_argument("--representation", required=True)
     parser.add_argument("--out", required=True, help="folder for probe.json (and metrics.json to extend)")
@@ -35,5 +35,7 @@ def main(argv=None):
     print(f"-> {out / 'probe.json'}")
 
 
+cli = command(main, "vt-probe")
+
 if __name__ == "__main__":
-    main()
+    cli()

@@ -6,7 +6,6 @@ models/pretrained/square-full/policy.pt) or the path of a ``policy.pt``
 ``--stochastic``.
 """
 
-import argparse
 import contextlib
 import dataclasses
 import sys
@@ -15,6 +14,7 @@ from pathlib import Path
 
 import cv2
 
+from sims.cli import Parser, command, positive_arg, seed_arg
 from vt_drake.closed_loop import build_closed_loop, run_episode
 from vt_drake.policies import POLICIES, make_policy
 from vt_drake.recording.recorder import McapSink
@@ -35,12 +35,12 @@ def write_diagram(diagram, path) -> None:
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = Parser(prog="vt-sim", description=__doc__)
     parser.add_argument("--scenario", default="square", help="a shipped scenario name or a YAML file")
     parser.add_argument("--policy", default="heuristic", help=f"one of {', '.join(POLICIES)}, or a policy.pt")
     parser.add_argument("--stochastic", action="store_true", help="a learned policy samples its actions")
-    parser.add_argument("--seed", type=int, help="episode seed (default: the scenario's random_seed)")
-    parser.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's duration)")
+    parser.add_argument("--seed", type=seed_arg, help="episode seed (default: the scenario's random_seed)")
+    parser.add_argument("--duration", type=positive_arg, help="simulated seconds (default: the scenario's duration)")
     parser.add_argument("--full", action="store_true", help="keep simulating after the insertion completes")
     parser.add_argument("--meshcat", action="store_true", help="show the scene in Meshcat (localhost only)")
     parser.add_argument("--png", help="write the camera's final RGB view to this PNG file")
@@ -107,5 +107,7 @@ def main(argv=None):
         print(f"camera view: {args.png}")
 
 
+cli = command(main, "vt-sim")
+
 if __name__ == "__main__":
-    main()
+    cli()

@@ -13,26 +13,26 @@ nothing: it measures a trained locator on ``--test`` renders of the scenario
 (seeds 90 000 000 on, after any training's) and prints its errors and bias.
 """
 
-import argparse
 import dataclasses
 import json
 
+from sims.cli import Parser, command, count_arg, seed_arg
 from vt_drake.learning.locator import LocatorTrainConfig, check_locator, train_locator
 
 CHECK_SEED = 9 * 10**7  # --check's first render seed: after the training seeds of any --seed below 9
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = Parser(prog="vt-train-locator", description=__doc__)
     defaults = LocatorTrainConfig()
     parser.add_argument("--representation", default=defaults.representation)
     parser.add_argument("--scenario", default=defaults.scenario)
     parser.add_argument("--out", default=defaults.out)
-    parser.add_argument("--samples", type=int, default=defaults.samples)
-    parser.add_argument("--validation", type=int, default=defaults.validation)
-    parser.add_argument("--test", type=int, default=defaults.test)
-    parser.add_argument("--epochs", type=int, default=defaults.epochs)
-    parser.add_argument("--seed", type=int, default=defaults.seed)
+    parser.add_argument("--samples", type=count_arg, default=defaults.samples)
+    parser.add_argument("--validation", type=count_arg, default=defaults.validation)
+    parser.add_argument("--test", type=count_arg, default=defaults.test)
+    parser.add_argument("--epochs", type=count_arg, default=defaults.epochs)
+    parser.add_argument("--seed", type=seed_arg, default=defaults.seed)
     parser.add_argument("--check", metavar="CHECKPOINT", help="measure this locator on --scenario; train nothing")
     args = parser.parse_args(argv)
     if args.check:
@@ -45,5 +45,7 @@ def main(argv=None):
     print(json.dumps({k: metrics[k] for k in ("test", "test_train_mean_baseline", "samples")}, indent=1))
 
 
+cli = command(main, "vt-train-locator")
+
 if __name__ == "__main__":
-    main()
+    cli()

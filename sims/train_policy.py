@@ -7,9 +7,9 @@ representation, no rendering). Rerunning the same command resumes a stopped
 run; ``--max-minutes`` ends a stage after the first evaluation past that time.
 """
 
-import argparse
 import dataclasses
 
+from sims.cli import Parser, command, count_arg, non_negative_arg, seed_arg
 from vt_drake.policies.observation import OBSERVATIONS
 from vt_drake.rl.trpo import TRPO_PRESETS, train_policy
 
@@ -17,13 +17,16 @@ BUDGET_FIELDS = ("episodes", "max_steps", "eval_every", "eval_trials", "n_steps"
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = Parser(prog="vt-train-policy", description=__doc__)
     parser.add_argument("--preset", default="small", choices=sorted(TRPO_PRESETS))
     parser.add_argument("--representation", help="representation checkpoint (vt-train-repr's last.pt)")
     parser.add_argument("--observation", choices=OBSERVATIONS, default="representation")
     parser.add_argument("--height-gain", type=float, help="training reward's reward.height_gain (1/m); 0: the paper's")
     parser.add_argument(
-        "--hole-error", type=float, default=0.0, help="m: per-episode error of the hole in the state observation"
+        "--hole-error",
+        type=non_negative_arg,
+        default=0.0,
+        help="m: per-episode error of the hole in the state observation",
     )
     parser.add_argument(
         "--reward",
@@ -37,12 +40,14 @@ def main(argv=None):
     )
     parser.add_argument("--scenario", default="square")
     parser.add_argument("--out", default="logs/policy")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--max-minutes", type=float, help="end this stage after the first evaluation past it")
+    parser.add_argument("--seed", type=seed_arg, default=0)
+    parser.add_argument(
+        "--max-minutes", type=non_negative_arg, help="end this stage after the first evaluation past it"
+    )
     parser.add_argument("--vec-env", choices=("subprocess", "ray"), default="subprocess", help="where --envs run")
     parser.add_argument("--address", help="the Ray cluster for --vec-env ray (auto or HOST:PORT)")
     for name in BUDGET_FIELDS:
-        parser.add_argument("--" + name.replace("_", "-"), type=int, help="default: the preset's")
+        parser.add_argument("--" + name.replace("_", "-"), type=count_arg, help="default: the preset's")
     args = parser.parse_args(argv)
     if (args.observation == "state") != (args.representation is None):
         parser.error("--representation is needed for a representation observation, and only for one")
@@ -77,5 +82,7 @@ def main(argv=None):
         print(curve[-1])
 
 
+cli = command(main, "vt-train-policy")
+
 if __name__ == "__main__":
-    main()
+    cli()

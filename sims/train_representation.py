@@ -7,25 +7,25 @@ ablation (full, no_vision, no_haptics, no_vision_no_haptics). Rerunning with
 the same ``--out`` resumes from the last epoch.
 """
 
-import argparse
 import dataclasses
 import json
 
+from sims.cli import Parser, command, count_arg, positive_arg, seed_arg
 from vt_drake.dataset.training import NEGATIVES
 from vt_drake.learning.model import PRESETS
 from vt_drake.learning.train import TRAIN_PRESETS, train
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = Parser(prog="vt-train-repr", description=__doc__)
     parser.add_argument("--collection", default="logs/dataset")
     parser.add_argument("--preset", default="quick", choices=sorted(TRAIN_PRESETS))
     parser.add_argument("--modalities", default="full", choices=sorted(PRESETS))
     parser.add_argument("--out", help="default: logs/representation/<modalities>-<preset>")
-    parser.add_argument("--epochs", type=int)
-    parser.add_argument("--lr", type=float)
+    parser.add_argument("--epochs", type=count_arg)
+    parser.add_argument("--lr", type=positive_arg)
     parser.add_argument("--device", default="auto")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=seed_arg, default=0)
     parser.add_argument(
         "--negatives", default="shifted", choices=NEGATIVES, help="alignment negatives (both are evaluated)"
     )
@@ -46,5 +46,7 @@ def main(argv=None):
     print(json.dumps(result, indent=1))
 
 
+cli = command(main, "vt-train-repr")
+
 if __name__ == "__main__":
-    main()
+    cli()

@@ -15,27 +15,27 @@ one (the preset gives the square's: the shipped one). Rerunning the same command
 ends a stage (no stage starts after it; a policy stops there and continues).
 """
 
-import argparse
 import dataclasses
 import time
 
+from sims.cli import Parser, command, non_negative_arg, positive_arg
 from vt_drake.rl.ablation import outcome_columns
 from vt_drake.rl.transfer import TRANSFER_PRESETS, run_transfer
 from vt_drake.scenario import SHAPES
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = Parser(prog="vt-transfer", description=__doc__)
     parser.add_argument("--preset", default="cpu", choices=sorted(TRANSFER_PRESETS))
     parser.add_argument("--out", default="logs/transfer")
     parser.add_argument("--source", choices=SHAPES, help="default: the preset's (triangular)")
     parser.add_argument("--targets", nargs="+", choices=SHAPES, help="default: the preset's (hexagonal square)")
-    parser.add_argument("--clearances", nargs="+", type=float, help="m; default: the preset's (0.002 0.001)")
+    parser.add_argument("--clearances", nargs="+", type=positive_arg, help="m; default: the preset's (0.002 0.001)")
     for name, what in (("collection", "FOLDER"), ("representation", "CHECKPOINT"), ("locator", "CHECKPOINT")):
         parser.add_argument(
             f"--{name}", action="append", default=[], metavar=f"SHAPE={what}", help=f"a shape's {name} (repeatable)"
         )
-    parser.add_argument("--max-minutes", type=float, help="end this stage: no stage starts after that long")
+    parser.add_argument("--max-minutes", type=non_negative_arg, help="end this stage: no stage starts after that long")
     parser.add_argument("--address", help="a running Ray cluster (auto or HOST:PORT); default: a local instance")
     args = parser.parse_args(argv)
     preset = TRANSFER_PRESETS[args.preset]
@@ -61,5 +61,7 @@ def main(argv=None):
     print(f"-> {args.out}/transfer.csv, transfer.png ({(time.perf_counter() - began) / 60:.0f} min)")
 
 
+cli = command(main, "vt-transfer")
+
 if __name__ == "__main__":
-    main()
+    cli()

@@ -1,18 +1,18 @@
 """Render dataset samples to PNG: ``vt-dataset-viz logs/dataset --episode 0 --steps 5 10 --out viz/``."""
 
-import argparse
 from pathlib import Path
 
+from sims.cli import Parser, command, natural_arg
 from vt_drake.dataset.collect import read_manifest
 from vt_drake.dataset.training import labelled_episode
 from vt_drake.dataset.visualize import sample_figure
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = Parser(prog="vt-dataset-viz", description=__doc__)
     parser.add_argument("collection")
-    parser.add_argument("--episode", type=int, default=0)
-    parser.add_argument("--steps", type=int, nargs="+", default=[0, 10, 20])
+    parser.add_argument("--episode", type=natural_arg, default=0)
+    parser.add_argument("--steps", type=natural_arg, nargs="+", default=[0, 10, 20])
     parser.add_argument("--out", default="logs/viz")
     args = parser.parse_args(argv)
     rows = {r["episode"]: r for r in read_manifest(args.collection)}
@@ -30,5 +30,7 @@ def main(argv=None):
         print(path)
 
 
+cli = command(main, "vt-dataset-viz")
+
 if __name__ == "__main__":
-    main()
+    cli()

@@ -160,9 +160,9 @@ def train_locator(config: LocatorTrainConfig, progress: bool = True) -> dict:
             f" ({config.batch_size}) to train on"
         )
     out = Path(config.out)
-    out.mkdir(parents=True, exist_ok=True)
     model, state = load_checkpoint(config.representation)
     scenario_yaml = dump_scenario(load_scenario(config.scenario))
+    out.mkdir(parents=True, exist_ok=True)  # after the inputs are read: a bad one leaves no folder
     began = time.perf_counter()
     train = render_samples(scenario_yaml, config.tip_low, config.tip_high, config.samples, config.seed * 10**7)
     test = render_samples(

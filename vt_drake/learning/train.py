@@ -169,8 +169,8 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
     torch.manual_seed(config.seed)
     device = _device(config.device)
     out = Path(config.out)
+    cache_info = json.loads((build_cache(config.collection) / "stamp.json").read_text())  # names a bad collection
     out.mkdir(parents=True, exist_ok=True)
-    cache_info = json.loads((build_cache(config.collection) / "stamp.json").read_text())
     dataset_version = cache_info["stamp"]
     loaders = {
         split: make_loader(

@@ -121,6 +121,9 @@ def _inputs(config: AblationConfig) -> tuple[AblationConfig, dict[str, str]]:
         trained = load_checkpoint(given)[0].config.modalities
         if trained != modalities:
             raise ValueError(f"ablation representations[{modalities!r}]: {given} is a {trained!r} representation")
+    trains = [m for m in config.modalities if m != ORACLE and m not in config.representations]
+    if trains and not Path(config.collection, "manifest.jsonl").is_file():
+        raise FileNotFoundError(f"ablation collection {config.collection}: no manifest.jsonl (vt-collect makes one)")
     given = {f"representations[{k!r}]": v for k, v in config.representations.items()}
     for name, path in {"locator": config.locator, **given}.items():
         if config.locator is not None and load_checkpoint(path)[0].locator is None:
@@ -254,6 +257,7 @@ def run_ablation(
     if unknown:
         raise ValueError(f"ablation modalities {unknown}: expected some of {sorted(ROWS)}")
     out = Path(config.out)
+    inputs, links = _inputs(config)  # bad inputs are named before anything is written
     out.mkdir(parents=True, exist_ok=True)
     saved, wanted = out / "config.json", json.loads(json.dumps(dataclasses.asdict(config)))
     if saved.exists():  # the same settings; rows (modalities) may be added or left out, they are independent
@@ -262,7 +266,6 @@ def run_ablation(
         if changed:
             settings = ", ".join(changed)
             raise ValueError(f"{out}: holds an ablation run with other settings ({settings}); use another --out")
-    inputs, links = _inputs(config)
     saved.write_text(json.dumps(wanted, indent=1))
 
     def evaluated(modalities):

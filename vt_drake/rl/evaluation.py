@@ -210,6 +210,8 @@ def evaluate_policy(
     from vt_drake.cluster import connect, run
     from vt_drake.scenario import dump_scenario
 
+    if str(policy).endswith(".pt") and not Path(policy).is_file():  # named before Ray starts
+        raise FileNotFoundError(f"policy {policy}: no such file")
     cpus = connect(address)
     text = dump_scenario(scenario)
     shipped = _shipped(policy)

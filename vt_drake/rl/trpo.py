@@ -132,10 +132,13 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
     from tqdm import tqdm
 
     out = Path(config.out)
-    out.mkdir(parents=True, exist_ok=True)
     wanted = json.loads(json.dumps(dataclasses.asdict(config)))
     if config.representation is not None:  # a representation is its content, wherever its file is
+        if not Path(config.representation).is_file():
+            raise FileNotFoundError(f"policy config representation: {config.representation}: no such file")
         wanted["representation_sha256"] = hashlib.sha256(Path(config.representation).read_bytes()).hexdigest()
+    load_scenario(config.scenario)  # a bad scenario is named before anything is written
+    out.mkdir(parents=True, exist_ok=True)
     saved = out / "config.json"
     if saved.exists():  # a resumed stage: the same settings (a key it lacks has its default), anywhere
         before = {**json.loads(json.dumps(dataclasses.asdict(TrpoConfig()))), **json.loads(saved.read_text())}

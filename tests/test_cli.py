@@ -1,0 +1,50 @@
+"""Every vt-* command on bad input, as a user runs it (a subprocess): one line on stderr naming what was
+wrong, exit status 2, no traceback, and no output file or folder left behind."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+BIN = Path(sys.executable).parent
+
+CASES = [  # (command line, what the one line must name, outputs that must not appear)
+    (["vt-sim", "--scenario", "nosuch"], "'nosuch'", []),
+    (["vt-sim", "--scenario", "misspelt.yaml"], "['shap']", []),
+    (["vt-sim", "--policy", "missing.pt", "--record", "run.mcap"], "missing.pt", ["run.mcap"]),
+    (["vt-sim", "--seed", "-1"], "--seed", []),
+    (["vt-evaluate", "--policy", "missing.pt", "--out", "ev"], "missing.pt", ["ev"]),
+    (["vt-evaluate", "--policy", "heuristic", "--episodes", "0", "--out", "ev"], "--episodes", ["ev"]),
+    (["vt-train-policy", "--representation", "missing.pt", "--out", "tp"], "missing.pt", ["tp"]),
+    (["vt-heuristic-table", "--clearance", "-0.001", "--out", "ht/t.json"], "--clearance", ["ht"]),
+    (["vt-collect", "--out", "col", "--states", "-5"], "--states", ["col"]),
+    (["vt-dataset-viz", "missing_dir", "--out", "viz"], "missing_dir", ["viz"]),
+    (["vt-mcap", "plot", "notes.mcap", "--out", "x.png"], "not an MCAP file", ["x.png"]),
+    (["vt-mcap", "info", "missing.mcap"], "missing.mcap", []),
+    (["vt-train-repr", "--collection", "missing", "--out", "tr"], "missing", ["tr"]),
+    (["vt-probe", "--collection", "missing", "--representation", "missing.pt", "--out", "pr"], "missing", ["pr"]),
+    (["vt-train-locator", "--representation", "missing.pt", "--out", "tl"], "missing.pt", ["tl"]),
+    (["vt-ablation", "--collection", "missing", "--out", "ab"], "missing", ["ab"]),
+    (["vt-transfer", "--out", "tf", "--clearances", "-1"], "--clearances", ["tf"]),
+]
+
+
+@pytest.mark.parametrize("argv, named, outputs", CASES, ids=[" ".join(c[0][:3]) for c in CASES])
+def test_bad_input_is_one_line_and_exit_status_2(tmp_path, argv, named, outputs):
+    (tmp_path / "misspelt.yaml").write_text("peg: {shap: square}\n")
+    (tmp_path / "notes.mcap").write_text("not a log\n")
+    done = subprocess.run([str(BIN / argv[0]), *argv[1:]], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == 2, done.stderr
+    assert len(lines) == 1 and lines[0].startswith(argv[0] + ":") and named in lines[0], done.stderr
+    assert "Traceback" not in done.stderr
+    for output in outputs:
+        assert not (tmp_path / output).exists(), output
+
+
+def test_debug_shows_the_traceback(tmp_path):
+    done = subprocess.run(
+        [str(BIN / "vt-sim"), "--scenario", "nosuch", "--debug"], cwd=tmp_path, capture_output=True, text=True
+    )
+    assert done.returncode != 0 and "Traceback" in done.stderr and "FileNotFoundError" in done.stderr
