@@ -38,6 +38,9 @@ def main(argv=None):
     parser.add_argument(
         "--log-std-init", type=float, help="initial log std of the normalised action (default: preset's)"
     )
+    parser.add_argument(
+        "--action-map", choices=("linear", "cubic"), help="normalised action -> Δx (default: the preset's, linear)"
+    )
     parser.add_argument("--scenario", default="square")
     parser.add_argument("--out", default="logs/policy")
     parser.add_argument("--seed", type=seed_arg, default=0)
@@ -56,6 +59,8 @@ def main(argv=None):
         overrides["height_gain"] = args.height_gain
     if args.log_std_init is not None:
         overrides["log_std_init"] = args.log_std_init
+    if args.action_map is not None:
+        overrides["action_map"] = args.action_map
     reward = {}
     for item in args.reward:
         key, _, value = item.partition("=")

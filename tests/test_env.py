@@ -136,6 +136,16 @@ def test_state_observation_is_the_ground_truth_and_renders_nothing(scenario):
     assert env.timings["render"] == 0
 
 
+class Scripted:
+    """A scripted policy in evaluate_network's interface: ``act(observation, noise)`` -> Δx (m)."""
+
+    def __init__(self, action):
+        self.action = action
+
+    def act(self, observation, noise=None):
+        return self.action(observation)
+
+
 def test_env_evaluation_reports_the_plants_peak_contact_force(scenario):
     """Held still, the peg touches nothing (peak 0); steered onto the box top 2 cm beside the hole and
     pressed down at full speed, it lands hard (the paper's task; under the protective stop that landing
@@ -143,7 +153,7 @@ def test_env_evaluation_reports_the_plants_peak_contact_force(scenario):
     from vt_drake.rl.evaluation import evaluate_network
 
     stopped = evaluate_network(
-        lambda o: (torch.clamp(torch.tensor([[0.02, 0.0, -0.05]]) - o[:, :3], -0.01, 0.01), torch.zeros(1, 3)),
+        Scripted(lambda o: np.clip(np.array([0.02, 0.0, -0.05]) - o[:3], -0.01, 0.01)),
         PegInsertionEnv(scenario, max_steps=40, observation="state"),
         1,
         0,
@@ -157,12 +167,9 @@ def test_env_evaluation_reports_the_plants_peak_contact_force(scenario):
         dataclasses.replace(scenario, safety=SafetyConfig(enabled=False)), max_steps=40, observation="state"
     )
 
-    def still(observation):
-        return torch.zeros(1, 3), torch.zeros(1, 3)
-
-    def press_beside_the_hole(observation):  # observation[:, :3] is p_HE (H is parallel to W)
-        goal = torch.tensor([[0.02, 0.0, -0.05]])
-        return torch.clamp(goal - observation[:, :3], -0.01, 0.01), torch.zeros(1, 3)
+    still = Scripted(lambda observation: np.zeros(3))
+    # observation[:3] is p_HE (H is parallel to W)
+    press_beside_the_hole = Scripted(lambda o: np.clip(np.array([0.02, 0.0, -0.05]) - o[:3], -0.01, 0.01))
 
     resting = evaluate_network(still, env, 1, 0, True, forces=True)
     pressed = evaluate_network(press_beside_the_hole, env, 1, 0, True, forces=True)

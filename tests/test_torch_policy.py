@@ -181,3 +181,32 @@ def test_vt_sim_draws_the_diagram(tmp_path):
     assert svg.lstrip().startswith("<?xml") and "<svg" in svg
     for name in ("operational_space_controller", "episode_statistics", "task_reward", "ft_sensor", "policy.action"):
         assert name in svg, name
+
+
+def test_the_cubic_action_map_in_training_and_deployment(scenario, tmp_path):
+    """Δx = max_action · clip(a)³: the env wrapper training sees and PolicyNetwork.act (what TorchPolicy and the
+    evaluations run) agree, and policy.pt keeps the map."""
+    from vt_drake.policies.torch_policy import PolicyNetwork, load_policy, save_policy
+    from vt_drake.rl.env import PegInsertionEnv, normalised_actions
+
+    env = normalised_actions(PegInsertionEnv(scenario, max_steps=3, observation="state"), "cubic")
+    env.reset(seed=0)
+    inner = env.unwrapped
+    env.step(np.array([0.5, -1.5, 0.0], dtype=np.float32))
+    applied = inner._source.get_source_value(inner._source_context).get_value()
+    np.testing.assert_allclose(applied, [0.01 * 0.125, -0.01, 0.0], rtol=1e-6)  # 0.5³ and a clipped -1
+    torch.manual_seed(0)
+    network = PolicyNetwork(12, 8, 0.01, "cubic")
+    observation, noise = np.linspace(-1, 1, 12).astype(np.float32), np.array([0.3, -2.0, 1.0])
+    with torch.no_grad():
+        mean, std = network(torch.from_numpy(observation)[None])
+        a = (mean[0].numpy() + std[0].numpy() * noise) / 0.01
+        np.testing.assert_allclose(network.act(observation, noise), 0.01 * np.clip(a, -1, 1) ** 3, rtol=1e-6)
+        np.testing.assert_allclose(network.act(observation), 0.01 * np.clip(mean[0].numpy() / 0.01, -1, 1) ** 3)
+    save_policy(tmp_path / "policy.pt", None, network, "state")
+    again = load_policy(tmp_path / "policy.pt")[0]
+    assert again.action_map == "cubic"
+    with torch.no_grad():
+        np.testing.assert_array_equal(again.act(observation, noise), network.act(observation, noise))
+    with pytest.raises(ValueError, match="action_map 'square'"):
+        PolicyNetwork(12, 8, 0.01, "square")

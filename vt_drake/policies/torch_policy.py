@@ -14,6 +14,10 @@ from vt_drake.policies.base import PolicySystem
 from vt_drake.policies.observation import hole_memory, observation_ports, observation_size, observe
 
 PORT_SIZES = {"ft.window": 32 * 6, "robot.ee_pose": 7, "robot.ee_velocity": 6, "task.peg_in_hole": 7}
+# How a normalised action a in [-1, 1]^3 becomes Δx (m): ``max_action · map(a)`` after clipping a.
+# "cubic" makes slow steps easy to command and exploration noise small near a = 0 (a departure from
+# the paper's linear map, for the gentle landing the protective stop asks for: docs/policy.md).
+ACTION_MAPS = {"linear": lambda a: a, "cubic": lambda a: a**3}
 
 
 class PolicyNetwork(nn.Module):
@@ -24,12 +28,16 @@ class PolicyNetwork(nn.Module):
     sb3's ``VecNormalize`` when training normalised observations: ``obs_mean``, ``obs_std`` and
     ``obs_clip`` are its statistics (identity by default), applied as it applies them.
     ``forward`` returns mean and std in metres, the normalised values times ``max_action``.
-    A sampled or mean action is then clipped to ±max_action, as sb3's ``predict`` clips it.
+    ``act`` is the action the policy takes (m): the normalised mean, plus std times ``noise`` when given,
+    clipped to [-1, 1] as sb3's ``predict`` clips it, through ``action_map`` (``ACTION_MAPS``), times
+    ``max_action``; with the linear map that is the clipped mean (+ std · noise) in metres.
     """
 
-    def __init__(self, obs_dim: int = 128, hidden: int = 64, max_action: float = 0.01):
+    def __init__(self, obs_dim: int = 128, hidden: int = 64, max_action: float = 0.01, action_map: str = "linear"):
         super().__init__()
-        self.max_action = max_action
+        if action_map not in ACTION_MAPS:
+            raise ValueError(f"action_map {action_map!r}: expected one of {sorted(ACTION_MAPS)}")
+        self.max_action, self.action_map = max_action, action_map
         self.policy_net = nn.Sequential(nn.Linear(obs_dim, hidden), nn.Tanh(), nn.Linear(hidden, hidden), nn.Tanh())
         self.action_net = nn.Linear(hidden, 3)
         self.log_std = nn.Parameter(torch.zeros(3))  # sb3's initial value
@@ -43,12 +51,20 @@ class PolicyNetwork(nn.Module):
         mean = self.action_net(self.policy_net(x))
         return self.max_action * mean, self.max_action * self.log_std.exp().expand(len(observation), 3)
 
+    def act(self, observation: np.ndarray, noise: np.ndarray | None = None) -> np.ndarray:
+        """Δx (m) for one observation: the mean action, or a sample with standard-normal ``noise`` (3)."""
+        mean, std = self(torch.from_numpy(np.asarray(observation, dtype=np.float32))[None])
+        a = mean[0].numpy().astype(float) / self.max_action
+        if noise is not None:
+            a = a + std[0].numpy().astype(float) / self.max_action * np.asarray(noise, dtype=float)
+        return self.max_action * ACTION_MAPS[self.action_map](np.clip(a, -1.0, 1.0))
+
     @classmethod
-    def from_sb3(cls, policy, max_action: float, normalizer=None) -> "PolicyNetwork":
+    def from_sb3(cls, policy, max_action: float, normalizer=None, action_map: str = "linear") -> "PolicyNetwork":
         """The actor of a trained sb3 ``ActorCriticPolicy`` (``model.policy``) with net_arch [h, h],
         with the observation statistics of a ``VecNormalize`` (``normalizer``) if it trained behind one."""
         first = policy.mlp_extractor.policy_net[0]
-        network = cls(first.in_features, first.out_features, max_action)
+        network = cls(first.in_features, first.out_features, max_action, action_map)
         network.policy_net.load_state_dict(policy.mlp_extractor.policy_net.state_dict())
         network.action_net.load_state_dict(policy.action_net.state_dict())
         with torch.no_grad():
@@ -71,6 +87,7 @@ def save_policy(path, representation_checkpoint, network: PolicyNetwork, observa
     state["policy"] = {
         "state": network.state_dict(),
         "max_action": network.max_action,
+        "action_map": network.action_map,
         "hidden": network.action_net.in_features,
         "obs_dim": network.policy_net[0].in_features,
         "observation": observation,
@@ -85,7 +102,9 @@ def load_policy(path) -> tuple[PolicyNetwork, object, str]:
         raise ValueError(f"{path}: not a policy checkpoint (no 'policy' entry; vt-train-policy writes policy.pt)")
     policy = state["policy"]
     model = load_checkpoint(path)[0].eval() if "model" in state else None
-    network = PolicyNetwork(policy["obs_dim"], policy["hidden"], policy["max_action"])
+    network = PolicyNetwork(
+        policy["obs_dim"], policy["hidden"], policy["max_action"], policy.get("action_map", "linear")
+    )
     network.load_state_dict(policy["state"])
     return network.eval(), model, policy["observation"]
 
@@ -141,11 +160,7 @@ class TorchPolicy(PolicySystem):
         state.get_mutable_discrete_state(self._features_state).SetFromVector(features.astype(float))
         if memory is not None:
             state.get_mutable_discrete_state(self._memory_state).SetFromVector(memory.ravel().astype(float))
-        mean, std = self.network(torch.from_numpy(features)[None])
-        action = mean[0].numpy().astype(float)
-        if self.stochastic:
-            action = action + std[0].numpy() * self._noise.Eval(context)
-        return np.clip(action, -self.network.max_action, self.network.max_action)
+        return self.network.act(features, self._noise.Eval(context) if self.stochastic else None)
 
 
 def make_torch_policy(checkpoint, scenario, stochastic: bool = False):

@@ -198,11 +198,20 @@ class PegInsertionEnv(gym.Env):
         return None
 
 
-def normalised_actions(env: PegInsertionEnv) -> gym.Env:
-    """The env with actions in [-1, 1]^3 (times ``control.max_action`` = Δx in m), the scale sb3's Gaussian
-    policies assume: their initial std is 1, which in metres would be a hundred times the action bound."""
+def normalised_actions(env: PegInsertionEnv, action_map: str = "linear") -> gym.Env:
+    """The env with actions a in [-1, 1]^3, Δx = ``control.max_action`` · map(a) (m; ``torch_policy.ACTION_MAPS``:
+    linear, or cubic), the scale sb3's Gaussian policies assume: their initial std is 1, which in metres
+    would be a hundred times the action bound."""
+    from vt_drake.policies.torch_policy import ACTION_MAPS
+
     one = np.ones(3, dtype=np.float32)
-    return gym.wrappers.RescaleAction(env, -one, one)
+    rescaled = gym.wrappers.RescaleAction(env, -one, one)
+    if action_map == "linear":
+        return rescaled
+    mapped = ACTION_MAPS[action_map]
+    return gym.wrappers.TransformAction(
+        rescaled, lambda a: mapped(np.clip(a, -1.0, 1.0)).astype(np.float32), rescaled.action_space
+    )
 
 
 def episode_seed(seed: int, worker: int, episode: int) -> int:
@@ -225,14 +234,14 @@ class EpisodeSeeds(gym.Wrapper):
         return observation, info
 
 
-def training_env(normalised: bool, episode_seeds=None, worker: int = 0, **kwargs):
+def training_env(normalised: bool, episode_seeds=None, worker: int = 0, action_map: str = "linear", **kwargs):
     """One environment on one core; ``episode_seeds`` = (seed, each worker's first episode number) wraps it in
     ``EpisodeSeeds`` as worker ``worker``."""
     torch.set_num_threads(1)  # one core per worker: torch's own threads would fight over them
     env = PegInsertionEnv(**kwargs)
     if episode_seeds is not None:
         env = EpisodeSeeds(env, episode_seeds[0], worker, episode_seeds[1][worker])
-    return normalised_actions(env) if normalised else env
+    return normalised_actions(env, action_map) if normalised else env
 
 
 def make_vector_env(count: int, normalised: bool = False, backend: str = "subprocess", address=None, **kwargs):

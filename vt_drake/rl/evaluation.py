@@ -101,8 +101,7 @@ def evaluate_network(network, env, episodes: int, seed: int, deterministic: bool
         done, steps = False, 0
         while not done:
             with torch.no_grad():
-                mean, std = network(torch.from_numpy(observation)[None])
-            action = mean[0].numpy() + (0 if deterministic else std[0].numpy() * rng.standard_normal(3))
+                action = network.act(observation, None if deterministic else rng.standard_normal(3))
             observation, _, terminated, truncated, info = env.step(action.astype(np.float32))
             done, steps = terminated or truncated, steps + 1
         rewards.append(info["normalized_reward"])

@@ -65,6 +65,7 @@ class TrpoConfig:
     address: str | None = None  # the Ray cluster for vec_env "ray"; None: a local instance
     seed: int = 0
     hole_error: float = 0.0  # m: the state observation's per-episode error of the hole position (rl.env)
+    action_map: str = "linear"  # normalised action -> Δx: "linear" (the paper's) or "cubic" (torch_policy)
 
 
 # Settings a resumed run may change, since they do not change its results: where it runs, and where its
@@ -119,7 +120,7 @@ def export_policy(config: TrpoConfig, out) -> None:
         with open(out / "vecnormalize.pkl", "rb") as f:  # the statistics alone, without environments
             normalizer = pickle.load(f)
     max_action = load_scenario(config.scenario).control.max_action
-    network = PolicyNetwork.from_sb3(model.policy, max_action, normalizer)
+    network = PolicyNetwork.from_sb3(model.policy, max_action, normalizer, config.action_map)
     save_policy(out / "policy.pt", config.representation, network, config.observation)
 
 
@@ -167,10 +168,18 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
     }
     seeds = (config.seed, worker_episodes)
     if config.envs > 1:
-        env = make_vector_env(config.envs, True, config.vec_env, config.address, episode_seeds=seeds, **env_args)
+        env = make_vector_env(
+            config.envs,
+            True,
+            config.vec_env,
+            config.address,
+            episode_seeds=seeds,
+            action_map=config.action_map,
+            **env_args,
+        )
     else:  # the env runs here, on one core (as each worker does): torch's own threads would fight over it
         torch.set_num_threads(1)
-        env = DummyVecEnv([lambda: training_env(True, episode_seeds=seeds, **env_args)])
+        env = DummyVecEnv([lambda: training_env(True, seeds, action_map=config.action_map, **env_args)])
     evaluation_env = PegInsertionEnv(
         **{**env_args, "scenario": config.scenario, "end_at_completion": True}, render_mode=None
     )
@@ -207,7 +216,7 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
     began, seconds_before = time.perf_counter(), done["seconds"]
 
     def network():
-        return PolicyNetwork.from_sb3(model.policy, max_action, env if config.normalize else None)
+        return PolicyNetwork.from_sb3(model.policy, max_action, env if config.normalize else None, config.action_map)
 
     def save(episodes):
         model.save(out / "trpo.zip")
