@@ -23,9 +23,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from vt_drake.learning.checkpoint import save_checkpoint
 from vt_drake.learning.locator import HoleLocator
 from vt_drake.learning.model import ModelConfig, MultimodalModel
-from vt_drake.learning.train import save_checkpoint
 from vt_drake.policies.torch_policy import PolicyNetwork
 from vt_drake.rl.env import PegInsertionEnv, make_vector_env
 

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from vt_drake.dataset.collect import read_manifest
 from vt_drake.dataset.labels import contact_accuracy, contact_label
+from vt_drake.dataset.manifest import read_manifest
 from vt_drake.recording.reader import open_log
 
 

@@ -17,7 +17,7 @@ import dataclasses
 import json
 
 from sims.cli import Parser, command, count_arg, seed_arg
-from vt_drake.learning.locator import LocatorTrainConfig, check_locator, train_locator
+from vt_drake.learning.locator_training import LocatorTrainConfig, check_locator, train_locator
 
 CHECK_SEED = 9 * 10**7  # --check's first render seed: after the training seeds of any --seed below 9
 

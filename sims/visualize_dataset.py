@@ -3,7 +3,7 @@
 from pathlib import Path
 
 from sims.cli import Parser, command, natural_arg
-from vt_drake.dataset.collect import read_manifest
+from vt_drake.dataset.manifest import read_manifest
 from vt_drake.dataset.training import labelled_episode
 from vt_drake.dataset.visualize import sample_figure
 

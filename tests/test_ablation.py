@@ -9,9 +9,10 @@ import pytest
 import torch
 
 from vt_drake.cluster import connect
+from vt_drake.learning.checkpoint import load_checkpoint, save_checkpoint
 from vt_drake.learning.locator import HoleLocator
 from vt_drake.learning.model import MultimodalModel
-from vt_drake.learning.train import TrainConfig, load_checkpoint, save_checkpoint
+from vt_drake.learning.train import TrainConfig
 from vt_drake.reporting import read_csv
 from vt_drake.rl.ablation import AblationConfig, outcomes_figure, run_ablation, training_curves_figure
 from vt_drake.rl.trpo import TrpoConfig

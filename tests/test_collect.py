@@ -10,7 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from vt_drake.dataset.collect import MANIFEST, collect, episode_spec, read_manifest
+from vt_drake.dataset.collect import collect, episode_spec
+from vt_drake.dataset.manifest import MANIFEST, read_manifest
 
 
 def test_plan_is_deterministic_and_mixes_policies():

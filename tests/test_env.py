@@ -8,8 +8,8 @@ import pytest
 import torch
 from gymnasium.utils.env_checker import check_env
 
+from vt_drake.learning.checkpoint import save_checkpoint
 from vt_drake.learning.model import MultimodalModel
-from vt_drake.learning.train import save_checkpoint
 from vt_drake.rl.env import PegInsertionEnv
 from vt_drake.scenario import SafetyConfig
 from vt_drake.systems.task_reward import OUTCOMES

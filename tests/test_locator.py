@@ -11,16 +11,10 @@ from pydrake.common import RandomGenerator
 from pydrake.common.schema import UniformVector
 
 from vt_drake.dataset.renders import render_samples
-from vt_drake.learning.locator import (
-    HoleLocator,
-    LocatorTrainConfig,
-    SpatialSoftmax,
-    check_locator,
-    train_locator,
-    with_memory,
-)
+from vt_drake.learning.checkpoint import load_checkpoint, save_checkpoint
+from vt_drake.learning.locator import HoleLocator, SpatialSoftmax
+from vt_drake.learning.locator_training import LocatorTrainConfig, check_locator, train_locator, with_memory
 from vt_drake.learning.model import ModelConfig, MultimodalModel
-from vt_drake.learning.train import load_checkpoint, save_checkpoint
 from vt_drake.policies.observation import hole_memory, observation_ports, observation_size, observe
 from vt_drake.rl.env import PegInsertionEnv
 from vt_drake.scenario import dump_scenario

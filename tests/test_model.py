@@ -108,7 +108,7 @@ def test_overfitting_one_batch_lowers_the_loss():
 
 
 def test_checkpoint_round_trip_gives_identical_features(tmp_path):
-    from vt_drake.learning.train import load_checkpoint, save_checkpoint
+    from vt_drake.learning.checkpoint import load_checkpoint, save_checkpoint
 
     torch.manual_seed(0)
     model = MultimodalModel(ModelConfig(modalities="no_haptics"))

@@ -35,7 +35,7 @@ def test_logistic_separates_a_linear_boundary():
 
 
 def test_tip_in_hole_follows_the_cache_order(collection):
-    from vt_drake.dataset.collect import read_manifest
+    from vt_drake.dataset.manifest import read_manifest
     from vt_drake.dataset.training import build_cache
     from vt_drake.recording.reader import open_log
 
@@ -53,10 +53,10 @@ def test_a_checkpoint_with_a_locator_adds_the_located_row(collection, tmp_path):
     import torch
 
     from vt_drake.dataset.training import build_cache
+    from vt_drake.learning.checkpoint import save_checkpoint
     from vt_drake.learning.locator import HoleLocator
     from vt_drake.learning.model import MultimodalModel
     from vt_drake.learning.probe import run_probe
-    from vt_drake.learning.train import save_checkpoint
 
     torch.manual_seed(0)
     model = MultimodalModel()

@@ -6,8 +6,8 @@ import torch
 from pydrake.systems.analysis import Simulator
 
 from vt_drake.closed_loop import build_closed_loop, run_episode
+from vt_drake.learning.checkpoint import save_checkpoint
 from vt_drake.learning.model import MultimodalModel
-from vt_drake.learning.train import save_checkpoint
 from vt_drake.policies.torch_policy import PolicyNetwork, TorchPolicy, make_torch_policy, save_policy
 
 

@@ -6,7 +6,8 @@ import json
 import numpy as np
 import pytest
 
-from vt_drake.learning.train import TRAIN_PRESETS, f1_score, load_checkpoint, train
+from vt_drake.learning.checkpoint import load_checkpoint
+from vt_drake.learning.train import TRAIN_PRESETS, f1_score, train
 
 
 def test_f1_score_closed_form():

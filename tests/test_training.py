@@ -6,8 +6,8 @@ import h5py
 import numpy as np
 import pytest
 
-from vt_drake.dataset.collect import read_manifest
 from vt_drake.dataset.hdf5 import export_hdf5
+from vt_drake.dataset.manifest import read_manifest
 from vt_drake.dataset.training import (
     NEGATIVE_FT_DIFFERENCE,
     STD_FLOOR,

@@ -23,9 +23,8 @@ import numpy as np
 from tqdm import tqdm
 
 from vt_drake.cluster import connect, run
+from vt_drake.dataset.manifest import MANIFEST, read_manifest
 from vt_drake.geometry import SHAPES
-
-MANIFEST = "manifest.jsonl"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -97,20 +96,6 @@ def recorded_episode(spec: EpisodeSpec) -> tuple[dict, bytes]:
         # A Ray task's node; outside Ray (a plain process pool) asking would start a Ray instance.
         row["node"] = ray.get_runtime_context().get_node_id()[:12] if ray.is_initialized() else "local"
         return row, (Path(folder) / spec.file).read_bytes()
-
-
-def read_manifest(folder) -> list[dict]:
-    path = Path(folder) / MANIFEST
-    if not path.exists():
-        return []
-    rows = []
-    for number, line in enumerate(path.read_text().splitlines(), 1):
-        if line.strip():
-            try:
-                rows.append(json.loads(line))
-            except json.JSONDecodeError as e:
-                raise ValueError(f"{path}:{number}: not a JSON manifest row ({e})") from None
-    return rows
 
 
 def collect(

@@ -35,8 +35,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from vt_drake.dataset.collect import read_manifest
 from vt_drake.dataset.labels import CONTACT_FORCE
+from vt_drake.dataset.manifest import read_manifest
 from vt_drake.dataset.training import labelled_episode
 
 ROWS = 50  # rows per file, as their loader reads them

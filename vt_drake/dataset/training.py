@@ -38,8 +38,8 @@ from pathlib import Path
 
 import numpy as np
 
-from vt_drake.dataset.collect import read_manifest
 from vt_drake.dataset.labels import CONTACT_FORCE, CameraModel, contact_label, optical_flow
+from vt_drake.dataset.manifest import read_manifest
 from vt_drake.recording.reader import open_log
 
 FORMAT = 2

@@ -21,10 +21,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from vt_drake.dataset.collect import read_manifest
+from vt_drake.dataset.manifest import read_manifest
 from vt_drake.dataset.training import build_cache
+from vt_drake.learning.checkpoint import load_checkpoint
 from vt_drake.learning.locator import locate_all
-from vt_drake.learning.train import f1_score, load_checkpoint
+from vt_drake.learning.train import f1_score
 from vt_drake.recording.reader import open_log
 
 RIDGE = (1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0)

@@ -17,6 +17,7 @@ import torch
 from torch.nn import functional as F
 from tqdm import tqdm
 
+from vt_drake.learning.checkpoint import save_checkpoint
 from vt_drake.learning.model import ModelConfig, MultimodalModel
 from vt_drake.reporting import pyplot, write_csv
 
@@ -126,34 +127,6 @@ def evaluate(model, loader, device) -> dict:
         "alignment_accuracy": float(np.mean(ap == at)),
         "alignment_chance_baseline": float(max(at.mean(), 1 - at.mean())),
     }
-
-
-def save_checkpoint(path, model, optimizer, epoch: int, extra: dict | None = None) -> None:
-    torch.save(
-        {
-            "model": model.state_dict(),
-            "model_config": dataclasses.asdict(model.config),
-            "locator_config": None if model.locator is None else dataclasses.asdict(model.locator.config),
-            "optimizer": optimizer.state_dict() if optimizer is not None else None,
-            "epoch": epoch,
-            "extra": extra or {},
-        },
-        path,
-    )
-
-
-def load_checkpoint(path, device="cpu"):
-    """(model, the checkpoint's dict); the model is rebuilt from the saved config, with its hole locator
-    (``learning.locator``) when the checkpoint has one."""
-    state = torch.load(path, map_location=device, weights_only=False)
-    model = MultimodalModel(ModelConfig(**state["model_config"]))
-    if state.get("locator_config") is not None:
-        from vt_drake.learning.locator import HoleLocator, LocatorConfig
-
-        model.locator = HoleLocator(LocatorConfig(**state["locator_config"]))
-    model.load_state_dict(state["model"])
-    model.to(device)
-    return model, state
 
 
 def _device(name: str):

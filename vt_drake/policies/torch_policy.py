@@ -9,7 +9,7 @@ from pydrake.systems.primitives import RandomSource
 from pydrake.systems.sensors import ImageRgb8U
 from torch import nn
 
-from vt_drake.learning.train import load_checkpoint
+from vt_drake.learning.checkpoint import load_checkpoint
 from vt_drake.policies.base import PolicySystem
 from vt_drake.policies.observation import hole_memory, observation_ports, observation_size, observe
 

@@ -25,8 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
+from vt_drake.learning.checkpoint import load_checkpoint
 from vt_drake.learning.model import PRESETS
-from vt_drake.learning.train import TRAIN_PRESETS, TrainConfig, load_checkpoint
+from vt_drake.learning.train import TRAIN_PRESETS, TrainConfig
 from vt_drake.reporting import append_csv, pyplot, read_csv, write_csv
 from vt_drake.rl.trpo import TRPO_PRESETS, TrpoConfig, plot_reward_curve
 from vt_drake.systems.task_reward import OUTCOMES as ALL_OUTCOMES
@@ -167,7 +168,7 @@ def _row(item) -> tuple[dict[str, bytes], list[dict], str | None]:
     import ray
     import torch
 
-    from vt_drake.learning.locator import attach_locator
+    from vt_drake.learning.locator_training import attach_locator
     from vt_drake.learning.train import train
     from vt_drake.rl.evaluation import evaluate_policy
     from vt_drake.rl.trpo import train_policy

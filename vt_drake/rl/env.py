@@ -40,7 +40,7 @@ import torch
 from gymnasium import spaces
 
 from vt_drake.closed_loop import build_closed_loop
-from vt_drake.learning.train import load_checkpoint
+from vt_drake.learning.checkpoint import load_checkpoint
 from vt_drake.policies import make_constant_policy
 from vt_drake.policies.observation import hole_memory, observation_ports, observation_size, observe
 from vt_drake.scenario import Scenario, load_scenario

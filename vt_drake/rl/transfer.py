@@ -39,7 +39,7 @@ import json
 import time
 from pathlib import Path
 
-from vt_drake.learning.locator import LocatorTrainConfig
+from vt_drake.learning.locator_training import LocatorTrainConfig
 from vt_drake.learning.train import TrainConfig
 from vt_drake.reporting import append_csv, write_csv
 from vt_drake.rl.ablation import (
@@ -181,7 +181,7 @@ def run_transfer(
     """Runs the stages not yet done (see the module docstring); returns the table's rows, those done."""
     from vt_drake.cluster import connect
     from vt_drake.dataset.collect import collect
-    from vt_drake.learning.locator import train_locator
+    from vt_drake.learning.locator_training import train_locator
     from vt_drake.rl.evaluation import evaluate_policy
     from vt_drake.scenario import SHAPES
 
