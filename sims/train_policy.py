@@ -11,6 +11,7 @@ import dataclasses
 
 from sims.cli import Parser, command, count_arg, non_negative_arg, seed_arg
 from vt_drake.policies.observation import OBSERVATIONS
+from vt_drake.policies.torch_policy import ACTION_MAPS
 from vt_drake.rl.trpo import TRPO_PRESETS, train_policy
 
 BUDGET_FIELDS = ("episodes", "max_steps", "eval_every", "eval_trials", "n_steps", "envs")
@@ -39,7 +40,7 @@ def main(argv=None):
         "--log-std-init", type=float, help="initial log std of the normalised action (default: preset's)"
     )
     parser.add_argument(
-        "--action-map", choices=("linear", "cubic"), help="normalised action -> Δx (default: the preset's, linear)"
+        "--action-map", choices=sorted(ACTION_MAPS), help="normalised action -> Δx (default: the preset's, linear)"
     )
     parser.add_argument("--scenario", default="square")
     parser.add_argument("--out", default="logs/policy")

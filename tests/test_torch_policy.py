@@ -210,3 +210,7 @@ def test_the_cubic_action_map_in_training_and_deployment(scenario, tmp_path):
         np.testing.assert_array_equal(again.act(observation, noise), network.act(observation, noise))
     with pytest.raises(ValueError, match="action_map 'square'"):
         PolicyNetwork(12, 8, 0.01, "square")
+    from vt_drake.policies.torch_policy import ACTION_MAPS
+
+    mixed = ACTION_MAPS["mixed"]  # a / 4 + 3 a³ / 4: slope 1/4 at 0, the full step at 1
+    assert mixed(0.5) == pytest.approx(0.125 + 0.75 * 0.125) and mixed(1.0) == 1.0 and mixed(-1.0) == -1.0

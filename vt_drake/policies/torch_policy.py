@@ -15,9 +15,10 @@ from vt_drake.policies.observation import hole_memory, observation_ports, observ
 
 PORT_SIZES = {"ft.window": 32 * 6, "robot.ee_pose": 7, "robot.ee_velocity": 6, "task.peg_in_hole": 7}
 # How a normalised action a in [-1, 1]^3 becomes Δx (m): ``max_action · map(a)`` after clipping a.
-# "cubic" makes slow steps easy to command and exploration noise small near a = 0 (a departure from
-# the paper's linear map, for the gentle landing the protective stop asks for: docs/policy.md).
-ACTION_MAPS = {"linear": lambda a: a, "cubic": lambda a: a**3}
+# "cubic" and "mixed" make slow steps easy to command and exploration noise small near a = 0 (departures
+# from the paper's linear map, for the gentle landing the protective stop asks for: docs/policy.md);
+# "mixed" keeps a slope of 1/4 at 0 (a³ alone has none there, and a policy starting at a ≈ 0 barely moves).
+ACTION_MAPS = {"linear": lambda a: a, "cubic": lambda a: a**3, "mixed": lambda a: 0.25 * a + 0.75 * a**3}
 
 
 class PolicyNetwork(nn.Module):

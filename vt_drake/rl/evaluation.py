@@ -131,8 +131,8 @@ def episode_record(seed, outcome, stage, steps, peak_force, peak_torque, stop, *
         "outcome": outcome,
         "stage": stage,
         "steps": int(steps),
-        "peak_contact_force": round(float(peak_force), 2),
-        "peak_external_torque": [round(float(t), 2) for t in peak_torque],
+        "peak_contact_force": float(peak_force),  # unrounded: summaries are computed from these
+        "peak_external_torque": [round(float(t), 3) for t in peak_torque],
         "stop": stop,
         **more,
     }
@@ -183,8 +183,8 @@ def _episode(item) -> dict:
         result.peak_contact_force,
         result.peak_external_torque,
         result.stop,
-        normalized_reward=round(result.normalized_reward, 5),
-        saturation_share=round(result.saturation_share, 6),
+        normalized_reward=result.normalized_reward,
+        saturation_share=result.saturation_share,
         completion_steps=completion,
     )
 

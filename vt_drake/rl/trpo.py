@@ -65,7 +65,7 @@ class TrpoConfig:
     address: str | None = None  # the Ray cluster for vec_env "ray"; None: a local instance
     seed: int = 0
     hole_error: float = 0.0  # m: the state observation's per-episode error of the hole position (rl.env)
-    action_map: str = "linear"  # normalised action -> Δx: "linear" (the paper's) or "cubic" (torch_policy)
+    action_map: str = "linear"  # normalised action -> Δx: "linear" (the paper's), "cubic", "mixed" (torch_policy)
 
 
 # Settings a resumed run may change, since they do not change its results: where it runs, and where its
