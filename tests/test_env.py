@@ -310,10 +310,10 @@ def test_a_finished_run_remakes_its_missing_policy_file(tmp_path):
         n_steps=16,
     )
     train_policy(config, progress=False)
-    saved = torch.load(tmp_path / "policy.pt", weights_only=False)["policy"]
+    saved = torch.load(tmp_path / "policy.pt", weights_only=True)["policy"]
     (tmp_path / "policy.pt").unlink()
     train_policy(config, progress=False)
-    remade = torch.load(tmp_path / "policy.pt", weights_only=False)["policy"]
+    remade = torch.load(tmp_path / "policy.pt", weights_only=True)["policy"]
     assert saved.keys() == remade.keys() and saved["state"].keys() == remade["state"].keys()
     assert {k: v for k, v in saved.items() if k != "state"} == {k: v for k, v in remade.items() if k != "state"}
     assert all(torch.equal(saved["state"][k], remade["state"][k]) for k in saved["state"])

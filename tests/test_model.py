@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import torch
 
+from vt_drake.learning.checkpoint import save_checkpoint
 from vt_drake.learning.model import PRESETS, CausalConv1d, ForceEncoder, ModelConfig, MultimodalModel
 
 
@@ -164,3 +165,34 @@ def test_encode_observation_is_encode_of_the_port_values():
         torch.from_numpy(np.concatenate([pose, velocity]).astype(np.float32))[None],
     )[0].numpy()
     np.testing.assert_allclose(model.encode_observation(rgb, ft, pose, velocity), expected, rtol=1e-5, atol=1e-6)
+
+
+def test_checkpoints_load_without_executing_code_and_refuse_a_foreign_file(tmp_path):
+    """Every checkpoint reads with torch.load(weights_only=True) (the shipped ones were written before the
+    format key: version 0, the same layout); a pickle of an object, a newer format or another file is a
+    named error."""
+    import pickle
+
+    from vt_drake.learning.checkpoint import FORMAT_VERSION, read_checkpoint
+    from vt_drake.policies import LEARNED
+
+    shipped = read_checkpoint(LEARNED)
+    assert "format" not in shipped and {"model", "model_config", "policy"} <= set(shipped)
+    save_checkpoint(tmp_path / "new.pt", MultimodalModel(), None, 0)
+    assert read_checkpoint(tmp_path / "new.pt")["format"] == FORMAT_VERSION
+    torch.save({"model": {}, "format": FORMAT_VERSION + 1}, tmp_path / "future.pt")
+    with pytest.raises(ValueError, match="newer than this reader"):
+        read_checkpoint(tmp_path / "future.pt")
+
+    class Payload:
+        def __reduce__(self):
+            return (print, ("executed",))
+
+    (tmp_path / "evil.pt").write_bytes(pickle.dumps({"model": Payload()}, protocol=2))
+    with pytest.raises(ValueError, match="not a vt_drake checkpoint"):
+        read_checkpoint(tmp_path / "evil.pt")
+    torch.save({"weights": torch.zeros(2)}, tmp_path / "other.pt")
+    with pytest.raises(ValueError, match="no 'model' or 'policy' entry"):
+        read_checkpoint(tmp_path / "other.pt")
+    with pytest.raises(FileNotFoundError, match="missing.pt: no such file"):
+        read_checkpoint(tmp_path / "missing.pt")

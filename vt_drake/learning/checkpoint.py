@@ -1,8 +1,21 @@
-"""The representation checkpoint: the model's weights and config, its hole locator's, and training state.
+"""The checkpoint format of representations, hole locators and policies, and its one reader.
+
+A checkpoint is a ``torch.save`` of a dict of tensors and plain values (no pickled objects), read with
+``torch.load(weights_only=True)`` (``read_checkpoint``), so loading one never executes code:
+
+| key            | what                                                                        |
+|----------------|-----------------------------------------------------------------------------|
+| format         | FORMAT_VERSION (absent in files written before it existed: version 0, the same layout) |
+| model          | the representation's state dict (``MultimodalModel``)                       |
+| model_config   | ``ModelConfig`` as a dict                                                   |
+| locator_config | ``LocatorConfig`` as a dict, or None (the locator's weights are in ``model``) |
+| optimizer      | the optimiser's state dict (training checkpoints), or None                 |
+| epoch, extra   | training progress; ``extra``: the dataset version, history, normalisation  |
+| policy         | (policy.pt only) the actor's state dict, max_action, action_map, sizes, observation kind |
 
 ``save_checkpoint`` writes what ``train`` and ``train_locator`` make; ``load_checkpoint`` rebuilds the model
-(with its locator when the file has one). Deployed code (policies, the env) reads checkpoints through here,
-not through the training loops.
+(with its locator when the file has one); ``torch_policy.save_policy`` / ``load_policy`` add and read the
+``policy`` entry. Deployed code (policies, the env) reads checkpoints through here, not the training loops.
 """
 
 import dataclasses
@@ -12,10 +25,28 @@ import torch
 from vt_drake.learning.locator import HoleLocator, LocatorConfig
 from vt_drake.learning.model import ModelConfig, MultimodalModel
 
+FORMAT_VERSION = 1
+
+
+def read_checkpoint(path, device="cpu") -> dict:
+    """A checkpoint's dict, loaded without executing pickled code; a file that is not one is a named error."""
+    try:
+        state = torch.load(path, map_location=device, weights_only=True)
+    except FileNotFoundError:
+        raise FileNotFoundError(f"checkpoint {path}: no such file") from None
+    except Exception as error:  # an unpickling error, a truncated or foreign file
+        raise ValueError(f"checkpoint {path}: not a vt_drake checkpoint ({type(error).__name__}: {error})") from None
+    if not isinstance(state, dict) or not ({"model", "policy"} & set(state)):
+        raise ValueError(f"checkpoint {path}: not a vt_drake checkpoint (no 'model' or 'policy' entry)")
+    if state.get("format", 0) > FORMAT_VERSION:
+        raise ValueError(f"checkpoint {path}: format {state['format']} is newer than this reader's {FORMAT_VERSION}")
+    return state
+
 
 def save_checkpoint(path, model, optimizer, epoch: int, extra: dict | None = None) -> None:
     torch.save(
         {
+            "format": FORMAT_VERSION,
             "model": model.state_dict(),
             "model_config": dataclasses.asdict(model.config),
             "locator_config": None if model.locator is None else dataclasses.asdict(model.locator.config),
@@ -30,7 +61,7 @@ def save_checkpoint(path, model, optimizer, epoch: int, extra: dict | None = Non
 def load_checkpoint(path, device="cpu"):
     """(model, the checkpoint's dict); the model is rebuilt from the saved config, with its hole locator
     (``learning.locator``) when the checkpoint has one."""
-    state = torch.load(path, map_location=device, weights_only=False)
+    state = read_checkpoint(path, device)
     model = MultimodalModel(ModelConfig(**state["model_config"]))
     if state.get("locator_config") is not None:
         model.locator = HoleLocator(LocatorConfig(**state["locator_config"]))

@@ -17,7 +17,7 @@ import torch
 from torch.nn import functional as F
 from tqdm import tqdm
 
-from vt_drake.learning.checkpoint import save_checkpoint
+from vt_drake.learning.checkpoint import read_checkpoint, save_checkpoint
 from vt_drake.learning.model import ModelConfig, MultimodalModel
 from vt_drake.reporting import pyplot, write_csv
 
@@ -157,7 +157,7 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
     start_epoch, history = 0, []
     last = out / "last.pt"
     if last.exists():
-        state = torch.load(last, map_location=device, weights_only=False)
+        state = read_checkpoint(last, device)
         if state["extra"].get("dataset") != dataset_version:
             raise ValueError(f"{last}: trained on another dataset version; use another --out")
         model.load_state_dict(state["model"])

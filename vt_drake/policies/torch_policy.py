@@ -9,7 +9,7 @@ from pydrake.systems.primitives import RandomSource
 from pydrake.systems.sensors import ImageRgb8U
 from torch import nn
 
-from vt_drake.learning.checkpoint import load_checkpoint
+from vt_drake.learning.checkpoint import FORMAT_VERSION, load_checkpoint, read_checkpoint
 from vt_drake.policies.base import PolicySystem
 from vt_drake.policies.observation import hole_memory, observation_ports, observation_size, observe
 
@@ -84,7 +84,8 @@ def save_policy(path, representation_checkpoint, network: PolicyNetwork, observa
     kind (``policies.observation``) and the policy network."""
     state = {}
     if representation_checkpoint is not None:
-        state = torch.load(representation_checkpoint, map_location="cpu", weights_only=False)
+        state = read_checkpoint(representation_checkpoint)
+    state["format"] = FORMAT_VERSION
     state["policy"] = {
         "state": network.state_dict(),
         "max_action": network.max_action,
@@ -98,7 +99,7 @@ def save_policy(path, representation_checkpoint, network: PolicyNetwork, observa
 
 def load_policy(path) -> tuple[PolicyNetwork, object, str]:
     """(network, representation model or None, observation kind) of a ``save_policy`` checkpoint."""
-    state = torch.load(path, map_location="cpu", weights_only=False)
+    state = read_checkpoint(path)
     if "policy" not in state:
         raise ValueError(f"{path}: not a policy checkpoint (no 'policy' entry; vt-train-policy writes policy.pt)")
     policy = state["policy"]
