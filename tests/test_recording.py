@@ -15,7 +15,7 @@ from vt_drake.closed_loop import build_closed_loop, run_episode
 from vt_drake.policies import make_constant_policy
 from vt_drake.recording.reader import LogError, RecoveredLogWarning, open_log
 from vt_drake.recording.recorder import McapSink
-from vt_drake.recording.topics import PERTURBATION_TOPICS, TOPICS, encode_json
+from vt_drake.recording.topics import PERTURBATION_TOPICS, SCENE_TOPIC, TOPICS, encode_json
 from vt_drake.scenario import dump_scenario, load_scenario_string
 
 
@@ -24,9 +24,11 @@ def test_topics_schemas_and_counts(recorded):
     topics = log.topics()
     # A heuristic policy has no features to record; perturbations that are off record nothing.
     expected = [t for t in TOPICS if not t.optional and t.name not in PERTURBATION_TOPICS]
-    assert set(topics) == {t.name for t in expected}
-    assert {name: schema for name, (schema, _) in topics.items()} == {t.name: t.schema_name for t in expected}
+    assert set(topics) == {t.name for t in expected} | {SCENE_TOPIC}  # and the scene, once an episode
+    schemas = {name: schema for name, (schema, _) in topics.items()}
+    assert schemas == {t.name: t.schema_name for t in expected} | {SCENE_TOPIC: "foxglove.SceneUpdate"}
     counts = {name: count for name, (_, count) in topics.items()}
+    assert counts[SCENE_TOPIC] == 1
     for name in ["/camera/rgb", "/camera/depth", "/camera/label", "/task/reward", "/task/stage", "/tf"]:
         assert counts[name] == 21  # t = 0, 0.05, ..., 1.0
     for name in ["/robot/joint_states", "/robot/ee", "/control/desired", "/control/torque", "/task/contact"]:

@@ -13,8 +13,9 @@ from pydrake.systems.primitives import LogVectorOutput
 from vt_drake.events import due_but_not_dispatched
 from vt_drake.policies import make_policy
 from vt_drake.recording.recorder import McapRecorder
+from vt_drake.recording.topics import encode_scene
 from vt_drake.scenario import Scenario, load_scenario_string
-from vt_drake.station import build_station
+from vt_drake.station import build_station, scene_geometry
 from vt_drake.systems.episode_statistics import stop_reason
 from vt_drake.systems.task_reward import Stage, normalized_return
 
@@ -99,7 +100,8 @@ def build_closed_loop(scenario: Scenario, policy="heuristic", meshcat=None, reco
         ports = {name: station.diagram.GetOutputPort(name) for name in station_outputs} | policy_outputs
         plant = station.plant
         bodies = {i: plant.get_body(BodyIndex(i)).name() for i in range(1, plant.num_bodies())}
-        recorder = builder.AddNamedSystem("recorder", McapRecorder(ports, scenario, bodies))
+        scene = encode_scene(scene_geometry(station), 0)
+        recorder = builder.AddNamedSystem("recorder", McapRecorder(ports, scenario, bodies, scene))
         for i in range(recorder.num_input_ports()):
             port = recorder.get_input_port(i)
             builder.Connect(ports[port.get_name()], port)
@@ -204,6 +206,8 @@ def run_episode(
         loop.recorder.sink = sink
         sink.describe_bodies(loop.recorder.body_names)
         sink.begin_episode(seed)
+        if loop.recorder.scene is not None:
+            sink.write_scene(loop.recorder.scene)
     try:
         simulator.Initialize()
         simulator.AdvanceTo(duration)

@@ -379,6 +379,45 @@ def add_sensor_noise(builder, scenario: Scenario, ft, proprio) -> dict:
     return ports
 
 
+def scene_geometry(station: "Station") -> list[dict]:
+    """The station's visual geometry as plain data, for a viewer that draws it on the bodies' frames (the
+    recorder's ``/scene``): per geometry its body's name, ``shape`` (cylinder, sphere, box, or triangles for a
+    convex shape: its hull, three vertices a triangle), ``size`` (m: the bounding box, a cylinder along z),
+    ``pose`` in the body (x y z, quaternion w x y z) and ``rgba``."""
+    from pydrake.geometry import Box, Convex, Cylinder, Sphere
+
+    inspector = station.diagram.GetSubsystemByName("scene_graph").model_inspector()
+    out = []
+    for geometry in inspector.GetGeometryIds(GeometrySet(inspector.GetAllFrameIds()), Role.kIllustration):
+        body = station.plant.GetBodyFromFrameId(inspector.GetFrameId(geometry))
+        shape, X_BG = inspector.GetShape(geometry), inspector.GetPoseInFrame(geometry)
+        colour = inspector.GetIllustrationProperties(geometry).GetPropertyOrDefault("phong", "diffuse", None)
+        item = {
+            "body": body.name(),
+            "pose": [*X_BG.translation(), *X_BG.rotation().ToQuaternion().wxyz()],
+            "rgba": [0.7, 0.7, 0.7, 1.0] if colour is None else [colour.r(), colour.g(), colour.b(), colour.a()],
+        }
+        if isinstance(shape, Cylinder):
+            item |= {"shape": "cylinder", "size": [2 * shape.radius(), 2 * shape.radius(), shape.length()]}
+        elif isinstance(shape, Sphere):
+            item |= {"shape": "sphere", "size": [2 * shape.radius()] * 3}
+        elif isinstance(shape, Box):
+            item |= {"shape": "box", "size": [shape.width(), shape.depth(), shape.height()]}
+        elif isinstance(shape, Convex):
+            hull = shape.GetConvexHull()
+            vertices = []
+            for f in range(hull.num_faces()):
+                face = hull.element(f)
+                corners = [hull.vertex(face.vertex(k)) for k in range(face.num_vertices())]
+                for k in range(1, len(corners) - 1):  # a fan of triangles over the convex polygon
+                    vertices += [corners[0].tolist(), corners[k].tolist(), corners[k + 1].tolist()]
+            item |= {"shape": "triangles", "vertices": vertices}
+        else:
+            raise ValueError(f"scene_geometry: no drawing for a {type(shape).__name__} ({inspector.GetName(geometry)})")
+        out.append(item)
+    return out
+
+
 def safety_limits(scenario: Scenario) -> tuple[np.ndarray, float]:
     """The protective stop's joint-torque limits (N·m) and net contact-force limit (N); inf where off."""
     safety = scenario.safety

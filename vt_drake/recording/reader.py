@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
+from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Channel, Chunk, Message, Metadata, Schema
@@ -48,7 +49,8 @@ _IMAGE_DTYPES = {"rgb8": (np.uint8, 3), "32FC1": (np.float32, None), "16UC1": (n
 
 
 def decode(schema_name: str, data: bytes):
-    """A message as Python values: images as numpy arrays, transforms as dicts, JSON as dicts."""
+    """A message as Python values: images as numpy arrays, transforms as dicts, the scene as its primitives
+    per body, JSON as dicts."""
     if schema_name == "foxglove.RawImage":
         image = RawImage.FromString(data)
         dtype, channels = _IMAGE_DTYPES[image.encoding]
@@ -61,6 +63,10 @@ def decode(schema_name: str, data: bytes):
             + [t.rotation.w, t.rotation.x, t.rotation.y, t.rotation.z]
             for t in message.transforms
         }
+    if schema_name == "foxglove.SceneUpdate":  # per body: its primitives' kinds and counts
+        message = SceneUpdate.FromString(data)
+        kinds = ("cylinders", "spheres", "cubes", "triangles")
+        return {e.frame_id: {k: len(getattr(e, k)) for k in kinds if len(getattr(e, k))} for e in message.entities}
     return json.loads(data)
 
 

@@ -16,6 +16,7 @@ from vt_drake.recording.topics import (
     IMAGE_ENCODINGS,
     PERTURBATION_TOPICS,
     PROTOBUF_CLASSES,
+    SCENE_TOPIC,
     TOPIC_BY_NAME,
     TOPICS,
     encode_image,
@@ -105,6 +106,17 @@ class McapSink:
         self._last_time_ns = max(self._last_time_ns, log_time)
         self._writer.add_message(self._channel(topic), log_time=log_time, data=data, publish_time=log_time)
 
+    def write_scene(self, data: bytes) -> None:
+        """The episode's scene geometry (``topics.encode_scene``) at its start, on ``/scene``."""
+        if SCENE_TOPIC not in self._channels:
+            schema = self._writer.register_schema(
+                "foxglove.SceneUpdate", "protobuf", file_descriptor_set(PROTOBUF_CLASSES["foxglove.SceneUpdate"])
+            )
+            self._channels[SCENE_TOPIC] = self._writer.register_channel(SCENE_TOPIC, "protobuf", schema)
+        time_ns = self.time_offset_ns
+        self._last_time_ns = max(self._last_time_ns, time_ns)
+        self._writer.add_message(self._channels[SCENE_TOPIC], log_time=time_ns, data=data, publish_time=time_ns)
+
     def describe_bodies(self, body_names: dict[int, str]) -> None:
         """Writes, once, which body index (= render label id) each /tf frame name is."""
         if not self._bodies_described:
@@ -184,10 +196,12 @@ class McapRecorder(LeafSystem):
     | plant.body_poses     | in  | abstract             | m              | W     |
     """
 
-    def __init__(self, ports: dict, scenario: Scenario, body_names: dict[int, str]):
-        """``ports``: output port by name, for every port the enabled topics read."""
+    def __init__(self, ports: dict, scenario: Scenario, body_names: dict[int, str], scene: bytes | None = None):
+        """``ports``: output port by name, for every port the enabled topics read; ``scene``: the scene's
+        geometry (``topics.encode_scene``), written at each episode's start."""
         super().__init__()
         self.sink = None
+        self.scene = scene
         self._rates = topic_rates(scenario)
         self.body_names = dict(body_names)
         self._policy_period = scenario.control.policy_period

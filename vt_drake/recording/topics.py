@@ -21,6 +21,7 @@ import math
 import numpy as np
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
+from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from google.protobuf import descriptor_pb2
 
 IMAGE_ENCODINGS = {"camera.rgb": ("rgb8", 3), "camera.depth": ("32FC1", 4), "camera.label": ("16UC1", 2)}
@@ -200,7 +201,14 @@ def file_descriptor_set(message_class) -> bytes:
     return files.SerializeToString()
 
 
-PROTOBUF_CLASSES = {"foxglove.RawImage": RawImage, "foxglove.FrameTransforms": FrameTransforms}
+PROTOBUF_CLASSES = {
+    "foxglove.RawImage": RawImage,
+    "foxglove.FrameTransforms": FrameTransforms,
+    "foxglove.SceneUpdate": SceneUpdate,
+}
+# The scene's geometry, once per episode at its start (``encode_scene``), so that Foxglove's 3D panel shows
+# the arm, the peg and the box on the /tf frames; not a periodic topic of TOPICS.
+SCENE_TOPIC = "/scene"
 
 
 def _stamp(message_timestamp, time_ns: int):
@@ -227,6 +235,38 @@ def encode_transforms(poses, names, time_ns: int) -> bytes:
         q = X.rotation().ToQuaternion()
         transform.translation.x, transform.translation.y, transform.translation.z = p
         transform.rotation.w, transform.rotation.x, transform.rotation.y, transform.rotation.z = q.wxyz()
+    return message.SerializeToString()
+
+
+def encode_scene(geometries: list[dict], time_ns: int) -> bytes:
+    """A ``foxglove.SceneUpdate``: one entity per body, on the body's /tf frame, with a primitive per visual
+    geometry (``station.scene_geometry``: cylinders, spheres and boxes as such, convex shapes as triangles)."""
+    message = SceneUpdate()
+    entities = {}
+    for g in geometries:
+        if g["body"] not in entities:
+            entity = message.entities.add(frame_id=g["body"], id=g["body"], frame_locked=True)
+            _stamp(entity.timestamp, time_ns)
+            entities[g["body"]] = entity
+        entity = entities[g["body"]]
+        kind = {
+            "cylinder": entity.cylinders,
+            "sphere": entity.spheres,
+            "box": entity.cubes,
+            "triangles": entity.triangles,
+        }
+        primitive = kind[g["shape"]].add()
+        p, q = g["pose"][:3], g["pose"][3:]
+        primitive.pose.position.x, primitive.pose.position.y, primitive.pose.position.z = p
+        o = primitive.pose.orientation
+        o.w, o.x, o.y, o.z = q
+        primitive.color.r, primitive.color.g, primitive.color.b, primitive.color.a = g["rgba"]
+        if g["shape"] == "triangles":
+            for vertex in g["vertices"]:
+                point = primitive.points.add()
+                point.x, point.y, point.z = vertex
+        else:
+            primitive.size.x, primitive.size.y, primitive.size.z = g["size"]
     return message.SerializeToString()
 
 
