@@ -5,6 +5,8 @@ vt-mcap cat LOG TOPIC [--start S --end S --limit N]   messages as JSON lines (im
 vt-mcap frames LOG --out DIR [--topic /camera/rgb --start S --end S --mp4]   PNG frames (+ MP4)
 vt-mcap plot LOG --out plot.png [--episode 0]   F/T and end-effector trajectories, stage changes marked,
                                                 perturbations (occlusion, pushes) shaded
+vt-mcap html LOG --out ep.html [--episode 0]   the episode as a Meshcat page that works offline from the file:
+                                                the scene animated from the logged poses (no re-simulation)
 """
 
 import json
@@ -203,6 +205,15 @@ def plot(log, args):
     print(f"plot -> {args.out}")
 
 
+def replay(log, args):
+    from vt_drake.replay import replay_html
+
+    page = replay_html(log, args.episode)
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(page)
+    print(f"replay -> {args.out} ({len(page) / 1e6:.1f} MB; open it in a browser)")
+
+
 def main(argv=None):
     parser = Parser(prog="vt-mcap", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True)
@@ -226,10 +237,14 @@ def main(argv=None):
     p.add_argument("log")
     p.add_argument("--out", required=True)
     p.add_argument("--episode", type=natural_arg, default=0)
+    p = commands.add_parser("html")
+    p.add_argument("log")
+    p.add_argument("--out", required=True)
+    p.add_argument("--episode", type=natural_arg, default=0)
     args = parser.parse_args(argv)
     try:
         log = open_log(args.log)
-        {"info": info, "cat": cat, "frames": frames, "plot": plot}[args.command](log, args)
+        {"info": info, "cat": cat, "frames": frames, "plot": plot, "html": replay}[args.command](log, args)
     except LogError as e:
         print(f"vt-mcap: {e}", file=sys.stderr)
         return 2

@@ -8,7 +8,9 @@ models/pretrained/square-full/policy.pt) or the path of a ``policy.pt``
 
 import contextlib
 import dataclasses
+import shutil
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -24,7 +26,6 @@ from vt_drake.scenario import load_scenario
 def write_diagram(diagram, path) -> None:
     """The diagram as an SVG (Graphviz's dot on ``GetGraphvizString``): the loop, the station's systems and
     their connections by port name (two levels: the station's inside, not the policy's own)."""
-    import shutil
     import subprocess
 
     if shutil.which("dot") is None:
@@ -47,6 +48,9 @@ def main(argv=None):
     parser.add_argument("--record", metavar="LOG.mcap", help="record every topic to this MCAP file")
     parser.add_argument("--overwrite", action="store_true", help="let --record replace an existing file")
     parser.add_argument(
+        "--html", metavar="FILE.html", help="write the episode as a replay page (vt-mcap html; works offline)"
+    )
+    parser.add_argument(
         "--diagram", metavar="FILE.svg", help="draw the closed loop's diagram (Graphviz, station level) to this SVG"
     )
     args = parser.parse_args(argv)
@@ -66,7 +70,11 @@ def main(argv=None):
         policy = make_policy(args.policy, scenario, args.stochastic)
     except (ValueError, FileNotFoundError) as e:
         raise SystemExit(f"vt-sim: --policy: {e}") from None
-    loop = build_closed_loop(scenario, policy, meshcat=meshcat, record=bool(args.record))
+    record = args.record
+    if args.html and not record:  # the page is made from a log: a temporary one unless --record keeps it
+        scratch = tempfile.mkdtemp(prefix="vt-sim-")
+        record = str(Path(scratch) / "episode.mcap")
+    loop = build_closed_loop(scenario, policy, meshcat=meshcat, record=bool(record))
     if args.diagram:
         write_diagram(loop.diagram, args.diagram)
         print(f"diagram: {args.diagram}")
@@ -74,7 +82,7 @@ def main(argv=None):
     start = time.perf_counter()
     with contextlib.ExitStack() as stack:
         try:
-            sink = stack.enter_context(McapSink(args.record, scenario, args.overwrite)) if args.record else None
+            sink = stack.enter_context(McapSink(record, scenario, args.overwrite)) if record else None
         except FileExistsError as e:
             raise SystemExit(f"vt-sim: --record {e}") from None
         try:
@@ -100,6 +108,14 @@ def main(argv=None):
     print(f"wall time {wall:.2f} s  (real-time factor {result.final_time / wall:.2f})")
     if args.record:
         print(f"log: {args.record}  (inspect with: vt-mcap info {args.record})")
+    if args.html:
+        from vt_drake.recording.reader import open_log
+        from vt_drake.replay import replay_html
+
+        Path(args.html).write_text(replay_html(open_log(record), 0))
+        print(f"replay page: {args.html}")
+        if not args.record:
+            shutil.rmtree(scratch, ignore_errors=True)
     if args.png:
         image = result.station_output(loop, "camera.rgb").data
         if not cv2.imwrite(args.png, cv2.cvtColor(image, cv2.COLOR_RGB2BGR)):
