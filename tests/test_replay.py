@@ -12,6 +12,7 @@ import pytest
 
 from sims.mcap_cli import main as mcap
 from sims.simulate import main as simulate
+from vt_drake.recording.reader import RecoveredLogWarning
 
 CHROMIUM = shutil.which("chromium")
 pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium (setup.sh installs it as root)")
@@ -86,3 +87,20 @@ def test_vt_mcap_html_writes_the_same_page_from_the_log(tmp_path, recorded):
     text = out.read_text()
     assert "MeshCat.Viewer" in text and "VT_OVERLAY" in text and "golden.mcap: episode 0" in text
     assert mcap(["html", str(recorded[0]), "--out", str(out), "--episode", "3"]) == 2  # no such episode
+
+
+def test_a_truncated_log_replays_what_it_holds_and_a_stub_is_one_line(tmp_path, recorded):
+    """A log cut off by a killed process replays what was recorded (with the reader's recovery warning); a
+    file cut inside its header is an error naming it."""
+    data = recorded[0].read_bytes()
+    (tmp_path / "cut.mcap").write_bytes(data[: len(data) // 2])
+    (tmp_path / "stub.mcap").write_bytes(data[:20])
+    with pytest.warns(RecoveredLogWarning):
+        assert mcap(["html", str(tmp_path / "cut.mcap"), "--out", str(tmp_path / "cut.html")]) == 0
+    assert "MeshCat.Viewer" in (tmp_path / "cut.html").read_text()
+    done = subprocess.run(
+        [str(Path(sys.executable).parent / "vt-mcap"), "html", "stub.mcap", "--out", "stub.html"],
+        cwd=tmp_path, capture_output=True, text=True,
+    )  # fmt: skip
+    assert done.returncode == 2 and done.stderr.count("\n") == 1 and "stub.mcap" in done.stderr
+    assert not (tmp_path / "stub.html").exists()
