@@ -42,6 +42,7 @@ def main(argv=None):
     parser.add_argument(
         "--action-map", choices=sorted(ACTION_MAPS), help="normalised action -> Δx (default: the preset's, linear)"
     )
+    parser.add_argument("--init-from", metavar="RUN", help="a policy run folder to start from (fine-tuning)")
     parser.add_argument("--scenario", default="square")
     parser.add_argument("--out", default="logs/policy")
     parser.add_argument("--seed", type=seed_arg, default=0)
@@ -62,6 +63,8 @@ def main(argv=None):
         overrides["log_std_init"] = args.log_std_init
     if args.action_map is not None:
         overrides["action_map"] = args.action_map
+    if args.init_from is not None:
+        overrides["init_from"] = args.init_from
     reward = {}
     for item in args.reward:
         key, _, value = item.partition("=")

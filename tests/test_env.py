@@ -1,6 +1,7 @@
 """The Gymnasium environment: API checks, seeding, episode ends, and a short TRPO run."""
 
 import dataclasses
+import json
 
 import gymnasium as gym
 import numpy as np
@@ -396,3 +397,28 @@ def test_gym_make_builds_the_registered_environment():
     assert observation.shape == (12,)
     steps = [env.step(np.zeros(3, dtype=np.float32)) for _ in range(5)]
     assert [s[3] for s in steps] == [False] * 4 + [True]  # truncated at max_steps, by the env itself
+
+
+def test_a_run_can_start_from_another_runs_policy(tmp_path):
+    """init_from: the new run starts from the other run's policy, critic and normaliser (fine-tuning), under
+    its own settings (here another reward), and counts its own episodes."""
+    from vt_drake.rl.trpo import TrpoConfig, train_policy
+
+    tiny = dict(observation="state", representation=None, normalize=True, episodes=2, max_steps=6, eval_every=2,
+                eval_trials=1, n_steps=12)  # fmt: skip
+    train_policy(TrpoConfig(out=str(tmp_path / "first"), **tiny), progress=False)
+    config = TrpoConfig(
+        out=str(tmp_path / "tuned"), init_from=str(tmp_path / "first"), reward={"speed_penalty": 50.0}, **tiny
+    )
+    train_policy(config, progress=False)
+    import pickle
+
+    def seen(run):  # observations the run's normaliser has counted
+        with open(tmp_path / run / "vecnormalize.pkl", "rb") as f:
+            return pickle.load(f).obs_rms.count
+
+    assert seen("tuned") >= seen("first") + 10  # it went on from the first run's statistics
+    assert json.loads((tmp_path / "tuned" / "progress.json").read_text())["episodes"] == 2
+    assert "speed_penalty: 50.0" in (tmp_path / "tuned" / "scenario.yaml").read_text()
+    with pytest.raises(FileNotFoundError, match="has no trpo.zip"):
+        train_policy(dataclasses.replace(config, out=str(tmp_path / "other"), init_from=str(tmp_path)), progress=False)

@@ -66,6 +66,9 @@ class TrpoConfig:
     seed: int = 0
     hole_error: float = 0.0  # m: the state observation's per-episode error of the hole position (rl.env)
     action_map: str = "linear"  # normalised action -> Δx: "linear" (the paper's), "cubic", "mixed" (torch_policy)
+    # A finished or stopped run's folder whose policy, critic and normaliser start this run (fine-tuning; its
+    # observation, network and action map must be this run's); None: from scratch. episodes counts this run's.
+    init_from: str | None = None
 
 
 # Settings a resumed run may change, since they do not change its results: where it runs, and where its
@@ -185,9 +188,12 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
     )
     max_action = evaluation_env.scenario.control.max_action
     resumed = (out / "trpo.zip").exists() and done["episodes"] > 0
+    start = out if resumed else (Path(config.init_from) if config.init_from else None)  # the model to load
+    if start is not None and not (start / "trpo.zip").is_file():
+        raise FileNotFoundError(f"policy config init_from: {start} has no trpo.zip")
     if config.normalize:
-        if resumed:
-            env = VecNormalize.load(str(out / "vecnormalize.pkl"), env)
+        if start is not None:
+            env = VecNormalize.load(str(start / "vecnormalize.pkl"), env)
         else:
             env = VecNormalize(env, norm_obs=True, norm_reward=True, gamma=config.gamma)
     hyperparameters = {
@@ -199,8 +205,8 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
         "gamma": config.gamma,
         "target_kl": config.target_kl,
     }
-    if resumed:
-        model = TRPO.load(out / "trpo.zip", env=env, **hyperparameters)
+    if start is not None:
+        model = TRPO.load(start / "trpo.zip", env=env, **hyperparameters)
     else:
         model = TRPO(
             "MlpPolicy",
