@@ -41,3 +41,17 @@ def test_quick_training_runs_writes_outputs_and_resumes(collection, tmp_path):
     assert state["epoch"] == 2 and state["extra"]["dataset"]["episodes"] == 4
     train(dataclasses.replace(config, epochs=3), progress=False)  # resumes at epoch 3
     assert [h["epoch"] for h in json.loads((out / "metrics.json").read_text())["history"]] == [1, 2, 3]
+
+
+def test_append_csv_adds_new_columns_without_shifting_cells(tmp_path):
+    import csv
+
+    from vt_drake.reporting import append_csv
+
+    path = tmp_path / "rows.csv"
+    append_csv(path, [{"a": 1, "b": 2}])
+    append_csv(path, [{"a": 3, "b": 4, "c": 5}])  # a column the file lacks
+    append_csv(path, [{"b": 6, "a": 7}])  # the columns in another order
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert rows == [{"a": "1", "b": "2", "c": ""}, {"a": "3", "b": "4", "c": "5"}, {"a": "7", "b": "6", "c": ""}]

@@ -13,10 +13,26 @@ def write_csv(path: Path, rows: list[dict]) -> None:
 
 
 def append_csv(path: Path, rows: list[dict]) -> None:
-    """Rows appended to a ``write_csv`` file of the same columns (created with its header if new)."""
-    new = not Path(path).exists()
+    """Rows appended to a ``write_csv`` file (created with its header if new). Rows with columns the file
+    lacks rewrite it with the new columns added (empty in the rows before), so no cell lands under
+    another column's header."""
+    path = Path(path)
+    columns = list(dict.fromkeys(k for row in rows for k in row))
+    if path.exists():
+        with open(path, newline="") as f:
+            before = csv.DictReader(f)
+            header = before.fieldnames or []
+            if set(columns) - set(header):
+                old = list(before)
+                header = header + [c for c in columns if c not in header]
+                with open(path, "w", newline="") as out:
+                    writer = csv.DictWriter(out, fieldnames=header)
+                    writer.writeheader()
+                    writer.writerows(old)
+        columns = header
+    new = not path.exists()
     with open(path, "a", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer = csv.DictWriter(f, fieldnames=columns)
         if new:
             writer.writeheader()
         writer.writerows(rows)

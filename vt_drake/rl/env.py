@@ -179,6 +179,7 @@ class PegInsertionEnv(gym.Env):
             "stage": stage.name.lower(),
             "outcome": "stopped" if stop else stage.name.lower(),
             "episode_seed": self._episode_seed,
+            "steps": self._steps,
         }
         if stop:
             info["stop"] = stop

@@ -254,6 +254,7 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
                         "episode": worker_episodes[worker],
                         "episode_seed": info.get("episode_seed"),
                         "outcome": info.get("outcome"),
+                        "steps": info.get("steps"),
                         "normalized_reward": round(info.get("normalized_reward", float("nan")), 5),
                     }
                 )
