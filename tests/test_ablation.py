@@ -124,10 +124,17 @@ def _checkpoint_with_a_locator(path):
 
 @pytest.mark.slow
 def test_a_failed_row_keeps_the_other_rows_work(tmp_path):
-    """The rows needing a representation fail (no collection); the oracle's row still trains, is written, and
-    the failure names the row after every row has returned."""
+    """The rows needing a representation fail (a broken collection: its manifest is not JSON); the oracle's row
+    still trains, is written, and the failure names the row after every row has returned. (A missing
+    collection is refused before any row starts.)"""
+    broken = tmp_path / "broken-collection"
+    broken.mkdir()
+    (broken / "manifest.jsonl").write_text("not a manifest row\n")
+    with pytest.raises(FileNotFoundError, match="no manifest.jsonl"):
+        run_ablation(AblationConfig(collection=str(tmp_path / "none"), out=str(tmp_path / "refused")), progress=False)
+    assert not (tmp_path / "refused").exists()
     config = AblationConfig(
-        collection=str(tmp_path / "no-such-collection"),
+        collection=str(broken),
         out=str(tmp_path / "run"),
         modalities=["full", "state"],
         policy=TrpoConfig(episodes=1, max_steps=8, eval_every=1, eval_trials=1, n_steps=16),

@@ -1,7 +1,10 @@
+import dataclasses
+
 import pytest
 
 from vt_drake.geometry import SHAPES
 from vt_drake.scenario import (
+    SafetyConfig,
     Scenario,
     dump_scenario,
     load_scenario,
@@ -12,7 +15,12 @@ from vt_drake.scenario import (
 
 
 def test_one_shipped_scenario_per_shape():
-    assert sorted(shipped_scenarios()) == sorted(SHAPES)
+    # One per shape, and the paper's task without the protective stop on the square peg.
+    assert sorted(shipped_scenarios()) == sorted([*SHAPES, "square_no_stop"])
+    assert load_scenario("square").safety.enabled and not load_scenario("square_no_stop").safety.enabled
+    assert dump_scenario(load_scenario("square_no_stop")) == dump_scenario(
+        dataclasses.replace(load_scenario("square"), safety=SafetyConfig(enabled=False))
+    )
     for name in SHAPES:
         scenario = load_scenario(name)
         assert scenario.peg.shape == name
