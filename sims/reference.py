@@ -75,7 +75,9 @@ def _default_text(value) -> str:
 
 def _dataclass(cls) -> list[str]:
     comments = _comments(cls)
-    rows = [f"### `{cls.__module__}.{cls.__name__}`", "", (inspect.getdoc(cls) or "").split("\n\n")[0], ""]
+    doc = inspect.getdoc(cls) or ""
+    doc = "" if doc.startswith(f"{cls.__name__}(") else doc.split("\n\n")[0]  # dataclass's own signature: none
+    rows = [f"### `{cls.__module__}.{cls.__name__}`", "", *([doc, ""] if doc else [])]
     rows += ["| field | type | default | note |", "|---|---|---|---|"]
     for field in dataclasses.fields(cls):
         if field.default is not dataclasses.MISSING:
