@@ -71,14 +71,19 @@ def test_the_replay_shows_the_peg_above_the_box_then_in_the_hole(page):
     assert len(end_peg) < 0.8 * len(start_peg)  # and part of it is hidden in the hole
 
 
+def refused(folder: Path, log: str, named: str) -> None:
+    """``vt-mcap html LOG`` as a user runs it refuses ``log``: one line naming ``named``, exit 2, no page."""
+    done = subprocess.run(
+        [str(Path(sys.executable).parent / "vt-mcap"), "html", log, "--out", "ep.html"],
+        cwd=folder, capture_output=True, text=True,
+    )  # fmt: skip
+    assert done.returncode == 2 and done.stderr.count("\n") == 1 and named in done.stderr
+    assert not (folder / "ep.html").exists()
+
+
 def test_vt_mcap_html_of_a_foreign_file_is_one_line(tmp_path):
     (tmp_path / "notes.mcap").write_text("not a log")
-    done = subprocess.run(
-        [str(Path(sys.executable).parent / "vt-mcap"), "html", "notes.mcap", "--out", "ep.html"],
-        cwd=tmp_path, capture_output=True, text=True,
-    )  # fmt: skip
-    assert done.returncode == 2 and done.stderr.count("\n") == 1 and "not an MCAP file" in done.stderr
-    assert not (tmp_path / "ep.html").exists()
+    refused(tmp_path, "notes.mcap", "not an MCAP file")
 
 
 def test_vt_mcap_html_writes_the_same_page_from_the_log(tmp_path, recorded):
@@ -98,9 +103,4 @@ def test_a_truncated_log_replays_what_it_holds_and_a_stub_is_one_line(tmp_path, 
     with pytest.warns(RecoveredLogWarning):
         assert mcap(["html", str(tmp_path / "cut.mcap"), "--out", str(tmp_path / "cut.html")]) == 0
     assert "MeshCat.Viewer" in (tmp_path / "cut.html").read_text()
-    done = subprocess.run(
-        [str(Path(sys.executable).parent / "vt-mcap"), "html", "stub.mcap", "--out", "stub.html"],
-        cwd=tmp_path, capture_output=True, text=True,
-    )  # fmt: skip
-    assert done.returncode == 2 and done.stderr.count("\n") == 1 and "stub.mcap" in done.stderr
-    assert not (tmp_path / "stub.html").exists()
+    refused(tmp_path, "stub.mcap", "stub.mcap")

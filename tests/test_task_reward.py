@@ -93,8 +93,8 @@ def test_stage_boundaries():
     assert stage_of([0, 0, -(H_D - C.eps_bottom)], True, H_D, C) == Stage.COMPLETED
 
 
-def reward_rig(station):
-    """(system, context, poses, place): the TaskReward on fixed poses; ``place(X_HE)`` puts the peg tip there."""
+def reward_rig(station, config=C, half_clearance=0.0):
+    """(system, context, place): the TaskReward on fixed poses; ``place(X_HE)`` puts the peg tip there."""
     plant = station.plant
     system = TaskReward(
         plant,
@@ -103,9 +103,10 @@ def reward_rig(station):
         [],
         [],
         H_D,
-        C,
+        config,
         station.scenario.control.control_period,
         R_HE_INSERTED,
+        half_clearance,
     )
     context = system.CreateDefaultContext()
     plant_context = plant.CreateDefaultContext()
@@ -180,24 +181,14 @@ def test_the_system_reward_subtracts_the_landing_terms(station):
     from pydrake.multibody.math import SpatialVelocity
 
     gentle = RewardConfig(speed_penalty=50.0, force_penalty=0.2, force_threshold=10.0)
-    plant = station.plant
-    system = TaskReward(
-        plant, station.arm.frame_E, station.box.frame_H, [], [], H_D, gentle, 0.005, R_HE_INSERTED, 0.001
-    )  # fmt: skip
-    context = system.CreateDefaultContext()
-    plant_context = plant.CreateDefaultContext()
-    poses = list(plant.get_body_poses_output_port().Eval(plant_context))
-    X_WH = station.box.frame_H.CalcPoseInWorld(plant_context)
-    X_PE = station.arm.frame_E.GetFixedPoseInBodyFrame()
-    peg = int(station.arm.peg_body.index())
+    system, context, place = reward_rig(station, gentle, 0.001)
     s = [0.005, 0.0, 0.01]
-    poses[peg] = X_WH @ RigidTransform(R_HE_INSERTED, s) @ X_PE.inverse()
-    velocities = [SpatialVelocity(np.zeros(6)) for _ in poses]
+    place(RigidTransform(R_HE_INSERTED, s))
+    peg = int(station.arm.peg_body.index())
+    velocities = [SpatialVelocity(np.zeros(6)) for _ in range(station.plant.num_bodies())]
     # Turning about the peg body's origin at 1 rad/s about W's y, plus 0.1 m/s down: the tip, 8 cm from
     # the origin along the peg (pointing down), moves ω × p = (0, 1, 0) × (0, 0, −0.08) = (−0.08, 0, 0).
     velocities[peg] = SpatialVelocity(w=[0.0, 1.0, 0.0], v=[0.0, 0.0, -0.1])
-    system.GetInputPort("contact_results").FixValue(context, ContactResults())
-    system.GetInputPort("body_poses").FixValue(context, poses)
     system.GetInputPort("body_spatial_velocities").FixValue(context, velocities)
     system.GetInputPort("step_contact_force").FixValue(context, [25.0])
     expected = staged_reward(s, H_D, gentle) - landing_penalty(s, 0.1, 25.0, H_D, 0.001, gentle)
