@@ -29,29 +29,6 @@ class ClosedLoop:
     simulator: object  # the loop's one Simulator: every episode reuses it and its Context (below)
     recorder: object = None  # McapRecorder, when built with record=True
 
-    def install_monitor(self, stop_on_completion: bool = False, settle: float = 0.0) -> list:
-        """The simulator's monitor: the episode ends at once when the protective stop trips, and (with
-        ``stop_on_completion``) ``settle`` s after the insertion completes. Returns the list that receives
-        the completion time."""
-        stage_port = self.diagram.GetOutputPort("task.stage")
-        stop_port = self.diagram.GetOutputPort("task.protective_stop")
-        completed_at = []
-
-        def monitor(root_context):
-            stop = stop_port.Eval(root_context)
-            if stop[0] >= 0:
-                return EventStatus.ReachedTermination(self.diagram, f"protective stop ({stop_reason(stop)})")
-            if not stop_on_completion:
-                return EventStatus.DidNothing()
-            if not completed_at and stage_port.Eval(root_context)[0] >= Stage.COMPLETED:
-                completed_at.append(root_context.get_time())
-            if completed_at and root_context.get_time() >= completed_at[0] + settle - 1e-9:
-                return EventStatus.ReachedTermination(self.diagram, "insertion completed")
-            return EventStatus.DidNothing()
-
-        self.simulator.set_monitor(monitor)
-        return completed_at
-
     def reset(self, root_context, seed: int) -> None:
         """Time 0 and a fresh random state drawn from ``seed`` (same seed, same state).
 
@@ -199,7 +176,19 @@ def run_episode(
     if configure is not None:
         configure(context)
     stage_port = loop.diagram.GetOutputPort("task.stage")
-    completed_at = loop.install_monitor(stop_on_completion, settle)  # the simulation's time of completion
+    completed_at = []  # simulation time of the first step that ended completed
+    if stop_on_completion:
+
+        def monitor(root_context):
+            if not completed_at and stage_port.Eval(root_context)[0] >= Stage.COMPLETED:
+                completed_at.append(root_context.get_time())
+            if completed_at and root_context.get_time() >= completed_at[0] + settle - 1e-9:
+                return EventStatus.ReachedTermination(loop.diagram, "insertion completed")
+            return EventStatus.DidNothing()
+
+        simulator.set_monitor(monitor)
+    else:
+        simulator.clear_monitor()
     if sink is not None:
         if loop.recorder is None:
             raise ValueError("run_episode: a sink needs a loop built with record=True")

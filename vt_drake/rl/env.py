@@ -94,7 +94,6 @@ class PegInsertionEnv(gym.Env):
         self._loop = build_closed_loop(self.scenario, policy)
         self._source = policy.GetSubsystemByName("constant_action")
         self._simulator = self._loop.simulator
-        self._loop.install_monitor()  # a protective stop ends the simulation where it trips
         self._context = self._simulator.get_mutable_context()
         self._source_context = self._source.GetMyMutableContextFromRoot(self._context)
         self._steps, self._reward_sum, self._memory, self._episode_seed = 0, 0.0, None, None

@@ -50,7 +50,8 @@ class EpisodeStatistics(LeafSystem):
     The first sample whose |external torque| exceeds a joint's limit (``torque_limits``,
     N·m; inf: none), or whose net contact force exceeds ``force_limit`` (N; inf:
     none), trips the protective stop: which limit, when, and the value, kept for the
-    rest of the episode. Every control period it counts the samples whose torque
+    rest of the episode; the update that trips it returns ``ReachedTermination``, so the
+    simulation ends there (``Simulator.AdvanceTo`` returns). Every control period it counts the samples whose torque
     command was scaled at a limit (``saturation`` > 0). Reset with the Context.
 
     | port                    | dir | size | units                                   | frame |
@@ -125,11 +126,15 @@ class EpisodeStatistics(LeafSystem):
         discrete_state.get_mutable_vector(self._step_peak).SetFromVector([now, step_peak])
         if context.get_discrete_state(self._stop).GetAtIndex(0) < 0:
             excess = torque - self._torque_limits
+            stop = None
             if force > self._force_limit:
-                discrete_state.get_mutable_vector(self._stop).SetFromVector([7.0, context.get_time(), force])
+                stop = [7.0, context.get_time(), force]
             elif np.any(excess > 0):
                 joint = int(np.argmax(excess / self._torque_limits))
-                discrete_state.get_mutable_vector(self._stop).SetFromVector([joint, context.get_time(), torque[joint]])
+                stop = [joint, context.get_time(), torque[joint]]
+            if stop is not None:  # the simulation ends here: the simulator returns from AdvanceTo
+                discrete_state.get_mutable_vector(self._stop).SetFromVector(stop)
+                return EventStatus.ReachedTermination(self, f"protective stop ({stop_reason(stop)})")
         return EventStatus.Succeeded()
 
     def _update_counts(self, context, discrete_state):
