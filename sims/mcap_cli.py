@@ -5,7 +5,7 @@ vt-mcap cat LOG TOPIC [--start S --end S --limit N]   messages as JSON lines (im
 vt-mcap frames LOG --out DIR [--topic /camera/rgb --start S --end S --mp4]   PNG frames (+ MP4)
 vt-mcap plot LOG --out plot.png [--episode 0]   F/T and end-effector trajectories, stage changes marked,
                                                 perturbations (occlusion, pushes) shaded
-vt-mcap html LOG --out ep.html [--episode 0]   the episode as a Meshcat page that works offline from the file:
+vt-mcap html LOG --out ep.html [--episode 0] [--frames DIR]   the episode as an offline Meshcat page:
                                                 the scene animated from the logged poses (no re-simulation)
 """
 
@@ -212,6 +212,11 @@ def replay(log, args):
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(page)
     print(f"replay -> {args.out} ({len(page) / 1e6:.1f} MB; open it in a browser)")
+    if args.frames:
+        from vt_drake.replay import screenshot_frames
+
+        shots, errors, _ = screenshot_frames(args.out, args.frames)
+        print(f"frames -> {', '.join(str(p) for p in shots.values())}" + (f"; page errors: {errors}" if errors else ""))
 
 
 def main(argv=None):
@@ -240,6 +245,9 @@ def main(argv=None):
     p = commands.add_parser("html")
     p.add_argument("log")
     p.add_argument("--out", required=True)
+    p.add_argument(
+        "--frames", metavar="DIR", help="also its first and last frame as PNG (headless Chromium, playwright)"
+    )
     p.add_argument("--episode", type=natural_arg, default=0)
     args = parser.parse_args(argv)
     try:

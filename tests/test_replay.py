@@ -27,28 +27,11 @@ def page(tmp_path_factory):
 
 
 def screenshots(path: Path) -> tuple[dict[str, np.ndarray], list[str], float]:
-    from playwright.sync_api import sync_playwright
-
-    errors, shots = [], {}
-    with sync_playwright() as p:
-        browser = p.chromium.launch(
-            executable_path=CHROMIUM, args=["--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox"]
-        )
-        tab = browser.new_page(viewport={"width": 800, "height": 600})
-        tab.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
-        tab.on("pageerror", lambda e: errors.append(str(e)))
-        tab.goto(path.resolve().as_uri())
-        tab.wait_for_function("typeof viewer !== 'undefined' && viewer.animator.actions.length > 0", timeout=30000)
-        end = tab.evaluate("viewer.animator.pause(); Math.max(...viewer.animator.actions.map(a => a._clip.duration))")
-        for name, t in (("start", 0.0), ("end", end)):
-            tab.evaluate(f"viewer.animator.seek({t}); viewer.animator.display_progress({t})")
-            tab.wait_for_timeout(400)
-            png = path.with_name(f"{name}.png")
-            tab.screenshot(path=png)
-            shots[name] = png
-        browser.close()
     import cv2
 
+    from vt_drake.replay import screenshot_frames
+
+    shots, errors, end = screenshot_frames(path, path.parent, CHROMIUM)
     return {k: cv2.cvtColor(cv2.imread(str(v)), cv2.COLOR_BGR2RGB) / 255.0 for k, v in shots.items()}, errors, end
 
 

@@ -10,6 +10,7 @@ reading go into the page's title and a small overlay, per 20 Hz step, as text.
 
 import html
 import json
+from pathlib import Path
 
 import numpy as np
 
@@ -90,3 +91,35 @@ def replay_html(log: McapLog, index: int = 0) -> str:
         f'background:#ffffffcc;padding:4px">{html.escape(title)}<br><span id="vt-state"></span></div>\n'
     )
     return page.replace("</body>", script + "</body>", 1)
+
+
+def screenshot_frames(page, out_dir, chromium: str | None = None) -> tuple[dict[str, Path], list[str], float]:
+    """The replay page ``page`` opened in headless Chromium (playwright, a dev dependency; ``chromium``: the
+    browser's executable, default ``chromium`` on the PATH) and paused at its start and its end:
+    ``out_dir/start.png`` and ``end.png``, the page's console errors, and the animation's length (s)."""
+    import shutil
+
+    from playwright.sync_api import sync_playwright
+
+    chromium = chromium or shutil.which("chromium")
+    if chromium is None:
+        raise FileNotFoundError("replay frames: no chromium on the PATH (setup.sh installs Debian's as root)")
+    errors, shots, out_dir = [], {}, Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with sync_playwright() as p:
+        browser = p.chromium.launch(
+            executable_path=chromium, args=["--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox"]
+        )
+        tab = browser.new_page(viewport={"width": 800, "height": 600})
+        tab.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+        tab.on("pageerror", lambda e: errors.append(str(e)))
+        tab.goto(Path(page).resolve().as_uri())
+        tab.wait_for_function("typeof viewer !== 'undefined' && viewer.animator.actions.length > 0", timeout=30000)
+        end = tab.evaluate("viewer.animator.pause(); Math.max(...viewer.animator.actions.map(a => a._clip.duration))")
+        for name, t in (("start", 0.0), ("end", end)):
+            tab.evaluate(f"viewer.animator.seek({t}); viewer.animator.display_progress({t})")
+            tab.wait_for_timeout(400)
+            shots[name] = out_dir / f"{name}.png"
+            tab.screenshot(path=shots[name])
+        browser.close()
+    return shots, errors, end
