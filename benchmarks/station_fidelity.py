@@ -10,11 +10,13 @@
 3. the same press 2 mm off-centre at 2 mm clearance: whether the rim pushes the peg in.
 """
 
+import dataclasses
+
 import numpy as np
 
 from vt_drake.policies.base import ActionSequencePolicy
 from vt_drake.probes import box_top, fixed_scenario, run_logged
-from vt_drake.scenario import load_scenario
+from vt_drake.scenario import SafetyConfig, load_scenario
 
 CORNERS = [[0.52, -0.12, 0.14], [0.68, 0.12, 0.2], [0.6, 0.0, 0.17], [0.68, -0.12, 0.14]]
 EFFORT = np.array([320, 320, 176, 176, 110, 40, 40], dtype=float)  # iiwa14.md, N·m
@@ -58,7 +60,8 @@ def press(scenario, offset_x, label):
     start = [0.6 + offset_x, 0.0, box_top(scenario) + 0.003]
     policy = ActionSequencePolicy(scenario.control.policy_period, [[0.0, 0.0, -0.003]] * 400)
     ports = ["robot.ee_pose", "ft.wrench", "task.peak_contact_force"]
-    _, _, log = run_logged(fixed_scenario(scenario, start), policy, 1.5, ports)
+    unstopped = dataclasses.replace(scenario, safety=SafetyConfig(enabled=False))  # a 6 cm/s landing trips it
+    _, _, log = run_logged(fixed_scenario(unstopped, start), policy, 1.5, ports)
     p, f = log["robot.ee_pose"][:, :3], log["ft.wrench"][:, :3]
     touched = int(np.argmax(-f[:, 2] > 1.0))
     late = slice(touched + 100, None)

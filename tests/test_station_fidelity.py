@@ -16,7 +16,7 @@ from vt_drake.closed_loop import build_closed_loop, run_episode
 from vt_drake.policies.base import ActionSequencePolicy
 from vt_drake.policies.heuristic import HeuristicPolicy
 from vt_drake.probes import box_top, fixed_scenario, run_logged
-from vt_drake.scenario import with_clearance
+from vt_drake.scenario import SafetyConfig, with_clearance
 from vt_drake.systems.episode_statistics import peg_contact_force
 
 EFFORT = np.array([320, 320, 176, 176, 110, 40, 40], dtype=float)  # iiwa14.md, N·m
@@ -74,10 +74,12 @@ def test_no_start_up_transient(scenario):
 
 
 def press(scenario, offset_x, duration, **peg):
-    """The tip starts 3 mm above the box top, ``offset_x`` from the hole's centre, and pushes down 3 mm a step."""
+    """The tip starts 3 mm above the box top, ``offset_x`` from the hole's centre, and pushes down 3 mm a step:
+    the station's press physics, on the paper's task (a 6 cm/s landing trips the protective stop)."""
     start = [0.6 + offset_x, 0.0, box_top(scenario) + 0.003]
     policy = ActionSequencePolicy(scenario.control.policy_period, [[0.0, 0.0, -0.003]] * 400)
-    loop, context, log = run_logged(fixed_scenario(scenario, start, **peg), policy, duration, ["robot.ee_pose"])
+    unstopped = dataclasses.replace(scenario, safety=SafetyConfig(enabled=False))
+    loop, context, log = run_logged(fixed_scenario(unstopped, start, **peg), policy, duration, ["robot.ee_pose"])
     return loop, context, log["robot.ee_pose"][:, :3]
 
 
