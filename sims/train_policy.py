@@ -5,6 +5,8 @@ the flags below override its fields, and ``config.json`` in ``--out`` records
 what ran. ``--observation state`` trains the privileged-state oracle (no
 representation, no rendering). Rerunning the same command resumes a stopped
 run; ``--max-minutes`` ends a stage after the first evaluation past that time.
+``--demonstrations N`` clones the policy from N episodes of the scripted heuristic before TRPO
+(``vt_drake.rl.demonstrations``; a departure from the paper, which starts from scratch).
 """
 
 import dataclasses
@@ -14,7 +16,10 @@ from vt_drake.policies.observation import OBSERVATIONS
 from vt_drake.policies.torch_policy import ACTION_MAPS
 from vt_drake.rl.trpo import TRPO_PRESETS, train_policy
 
-BUDGET_FIELDS = ("episodes", "max_steps", "eval_every", "eval_trials", "n_steps", "envs")
+BUDGET_FIELDS = (
+    *("episodes", "max_steps", "eval_every", "eval_trials", "n_steps", "envs"),
+    *("demonstrations", "dagger", "clone_epochs"),
+)
 
 
 def main(argv=None):
@@ -29,6 +34,12 @@ def main(argv=None):
         default=0.0,
         help="m: per-episode error of the hole in the state observation",
     )
+    parser.add_argument(
+        "--expert-error",
+        type=non_negative_arg,
+        help="m: std of the heuristic's per-episode belief error in --demonstrations (its search)",
+    )
+    parser.add_argument("--end-at-completion", action="store_true", help="training episodes end at completion (rl.env)")
     parser.add_argument(
         "--reward",
         nargs="+",
@@ -65,6 +76,10 @@ def main(argv=None):
         overrides["action_map"] = args.action_map
     if args.init_from is not None:
         overrides["init_from"] = args.init_from
+    if args.expert_error is not None:
+        overrides["expert_error"] = args.expert_error
+    if args.end_at_completion:
+        overrides["end_at_completion"] = True
     reward = {}
     for item in args.reward:
         key, _, value = item.partition("=")

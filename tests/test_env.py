@@ -422,3 +422,29 @@ def test_a_run_can_start_from_another_runs_policy(tmp_path):
     assert "speed_penalty: 50.0" in (tmp_path / "tuned" / "scenario.yaml").read_text()
     with pytest.raises(FileNotFoundError, match="has no trpo.zip"):
         train_policy(dataclasses.replace(config, out=str(tmp_path / "other"), init_from=str(tmp_path)), progress=False)
+
+
+def test_the_heuristic_expert_drives_or_labels_the_same_actions(scenario):
+    """expert="drives": the heuristic drives and info["expert_action"] is what it commanded; replayed as the
+    actions of an env where it only labels (expert="labels", its target read from the station), the episode
+    is the same and each label is the action that drove that step (within float rounding)."""
+    drives = PegInsertionEnv(scenario, observation="state", max_steps=60, expert="drives", end_at_completion=True)
+    observations, actions = [drives.reset(seed=3)[0]], []
+    done = False
+    while not done:
+        observation, _, terminated, truncated, info = drives.step(np.full(3, 0.01))  # ignored: the expert drives
+        observations.append(observation), actions.append(info["expert_action"])
+        done = terminated or truncated
+    assert info["outcome"] == "completed" and 20 < len(actions) < 60
+    labels = PegInsertionEnv(scenario, observation="state", max_steps=60, expert="labels", end_at_completion=True)
+    np.testing.assert_array_equal(labels.reset(seed=3)[0], observations[0])
+    for k, action in enumerate(actions):
+        observation, _, terminated, _, info = labels.step(action)
+        np.testing.assert_allclose(observation, observations[k + 1], atol=1e-6)
+        np.testing.assert_allclose(info["expert_action"], action, atol=1e-8)
+    assert terminated and info["outcome"] == "completed"
+    assert "expert_action" not in PegInsertionEnv(scenario, observation="state", max_steps=1).step(np.zeros(3))[4]
+    with pytest.raises(ValueError, match="expert 'oracle'"):
+        PegInsertionEnv(scenario, observation="state", expert="oracle")
+    with pytest.raises(ValueError, match="expert_error needs an expert"):
+        PegInsertionEnv(scenario, observation="state", expert_error=0.001)

@@ -91,6 +91,7 @@ def test_unfinished_motion_carries_over(rig):
     system.GetInputPort("action").FixValue(context, np.zeros(3))
     simulator.AdvanceTo(12 * T + 1e-9)
     np.testing.assert_allclose(system.target(context), x0 + [0.1, 0, 0], atol=1e-12)
+    np.testing.assert_array_equal(system.GetOutputPort("target").Eval(context), system.target(context))
     np.testing.assert_allclose(desired(system, context), np.concatenate([x0 + [0.1, 0, 0], np.zeros(6)]), atol=1e-12)
 
 

@@ -41,7 +41,9 @@ class ClosedLoop:
         self.station.sample_initial_state(root_context, generator)
 
 
-def build_closed_loop(scenario: Scenario, policy="heuristic", meshcat=None, record: bool = False) -> ClosedLoop:
+def build_closed_loop(
+    scenario: Scenario, policy="heuristic", meshcat=None, record: bool = False, shadow=None
+) -> ClosedLoop:
     """Station + policy: every policy input is wired from the station output of the same name.
 
     The loop diagram exports every station output and the policy's action
@@ -51,7 +53,9 @@ def build_closed_loop(scenario: Scenario, policy="heuristic", meshcat=None, reco
     ``policy`` is a name of ``vt_drake.policies.POLICIES`` or a System; ``meshcat``
     (optional) visualises the station; ``record`` adds an ``McapRecorder``
     (topics and rates from ``scenario.recording``) that writes to the sink
-    given to ``run_episode``.
+    given to ``run_episode``. A ``shadow`` policy System reads the station as the policy does, but its
+    action drives nothing: it is exported as ``shadow.action`` (an expert labelling what the policy
+    does: ``rl.env``).
     """
     builder = DiagramBuilder()
     station = build_station(scenario, meshcat=meshcat)
@@ -59,11 +63,16 @@ def build_closed_loop(scenario: Scenario, policy="heuristic", meshcat=None, reco
     policy_system = make_policy(policy, scenario) if isinstance(policy, str) else policy
     builder.AddNamedSystem("policy", policy_system)
     station_outputs = {station.diagram.get_output_port(i).get_name() for i in range(station.diagram.num_output_ports())}
-    for i in range(policy_system.num_input_ports()):
-        port = policy_system.get_input_port(i)
-        if port.get_name() not in station_outputs:
-            raise ValueError(f"policy input {port.get_name()!r} names no station output ({sorted(station_outputs)})")
-        builder.Connect(station.diagram.GetOutputPort(port.get_name()), port)
+    readers = [policy_system]
+    if shadow is not None:
+        readers.append(builder.AddNamedSystem("shadow", shadow))
+    for reader in readers:
+        for i in range(reader.num_input_ports()):
+            port = reader.get_input_port(i)
+            if port.get_name() not in station_outputs:
+                known = sorted(station_outputs)
+                raise ValueError(f"policy input {port.get_name()!r} names no station output ({known})")
+            builder.Connect(station.diagram.GetOutputPort(port.get_name()), port)
     builder.Connect(policy_system.GetOutputPort("action"), station.diagram.GetInputPort("policy.action"))
     for name in sorted(station_outputs):  # the loop exports every station output under its own name
         builder.ExportOutput(station.diagram.GetOutputPort(name), name)
@@ -72,6 +81,8 @@ def build_closed_loop(scenario: Scenario, policy="heuristic", meshcat=None, reco
         policy_outputs["policy.features"] = policy_system.GetOutputPort("features")
     for name, port in policy_outputs.items():
         builder.ExportOutput(port, name)
+    if shadow is not None:
+        builder.ExportOutput(shadow.GetOutputPort("action"), "shadow.action")
     recorder = None
     if record:
         ports = {name: station.diagram.GetOutputPort(name) for name in station_outputs} | policy_outputs

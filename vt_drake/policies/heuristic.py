@@ -53,12 +53,18 @@ class HeuristicPolicy(PolicySystem):
     | task.peg_in_hole | in  | 7    | m, quaternion wxyz (p_HE, R_HE) | H     |
     | robot.ee_pose    | in  | 7    | m, quaternion wxyz (p_WE, R_WE) | W     |
     | ft.wrench        | in  | 6    | N, N·m                          | S     |
+    | control.target   | in  | 3    | m (only with ``follow_target``) | W     |
     | action           | out | 3    | m (Δx per step)                 | W     |
+
+    With ``follow_target`` T is read from the station instead (``control.target``, the trajectory
+    generator's target in W, moved into H): so the heuristic can label the steps of another policy
+    that drives the station (``rl.env``'s ``expert="labels"``: what it would command there); then the
+    descent may also begin below the hover point, once above the believed centre.
 
     State: [phase, search step count, started, T (3, m, H)]. Parameter: the belief error (2, m, H).
     """
 
-    def __init__(self, scenario, belief_error=(0.0, 0.0)):
+    def __init__(self, scenario, belief_error=(0.0, 0.0), follow_target: bool = False):
         """``belief_error``: offset (m, in H's xy) of the hole centre the policy believes in;
         zero is the exact privileged pose, a few mm makes it land on the rim and search."""
         super().__init__(scenario.control.policy_period)
@@ -70,6 +76,7 @@ class HeuristicPolicy(PolicySystem):
         self._pose = self.DeclareVectorInputPort("robot.ee_pose", 7)
         self._wrench = self.DeclareVectorInputPort("ft.wrench", 6)
         self._memory = self.DeclareDiscreteState(6)
+        self._target = self.DeclareVectorInputPort("control.target", 3) if follow_target else None
 
     def set_belief_error(self, root_context, belief_error) -> None:
         """Sets the believed centre's offset (m, H's xy) of one episode (after ``ClosedLoop.reset``, which
@@ -113,12 +120,18 @@ class HeuristicPolicy(PolicySystem):
         memory = context.get_discrete_state(self._memory).value()
         phase, steps = Phase(int(memory[0])), int(memory[1])
         target = memory[3:].copy() if memory[2] else s.copy()  # the generator starts at the tip
+        if self._target is not None:  # p_WT − p_WH in H, with p_WH = p_WE − R_WH s
+            p_WE = self._pose.Eval(context)[:3]
+            target = R_WH.inverse() @ (self._target.Eval(context) - p_WE) + s
         centre = np.array([*context.get_numeric_parameter(self._belief).value(), 0.0])
 
         if phase == Phase.REACH:
             goal = centre + [0.0, 0.0, c.hover]
             setpoint = target + c.gain * (goal - target)
-            if np.hypot(*(s - goal)[:2]) < c.aligned and abs(s[2] - goal[2]) < 0.002:
+            # Labelling another policy's steps, the descent may begin anywhere below the hover point too:
+            # a policy that does not stop at the hover height would otherwise be told to climb back to it.
+            height = s[2] - goal[2] if self._target is not None else abs(s[2] - goal[2])
+            if np.hypot(*(s - goal)[:2]) < c.aligned and height < 0.002:
                 phase = Phase.DESCEND
         else:
             above = s[2] > -c.entry_depth

@@ -28,6 +28,15 @@ Drake seed from the env's generator. A reset whose start state fails (an IK
 or solver error) is retried with the next seed, and a step whose simulation
 fails ends the episode (truncated, ``info["error"]``), each with a logged
 warning, so that hours of training survive one bad episode.
+
+An ``expert`` (the scripted heuristic) gives, in ``info["expert_action"]``, the Δx (m, W) it commands
+for each step, decided from the observations at the step's start as a learned action is, beside the
+same observation, reward and outcome a learned policy gets (``rl.demonstrations``): with
+``"drives"`` it drives the loop (``step`` ignores its argument: demonstrations); with ``"labels"`` the
+actions drive and the heuristic only reads the station (its target the generator's, ``follow_target``):
+what the expert would do where the learner goes (DAgger). ``expert_error`` (m) is the std (x and y,
+H) of a per-episode error of the expert's belief of the hole (``HeuristicPolicy.set_belief_error``),
+drawn at reset: demonstrations of its compliant search.
 """
 
 import collections
@@ -42,6 +51,7 @@ from gymnasium import spaces
 from vt_drake.closed_loop import build_closed_loop
 from vt_drake.learning.checkpoint import load_checkpoint
 from vt_drake.policies import make_constant_policy
+from vt_drake.policies.heuristic import HeuristicPolicy
 from vt_drake.policies.observation import hole_memory, observation_ports, observation_size, observe
 from vt_drake.scenario import Scenario, load_scenario
 from vt_drake.systems.episode_statistics import stop_reason
@@ -49,6 +59,7 @@ from vt_drake.systems.task_reward import Stage, normalized_return
 
 LOG = logging.getLogger(__name__)
 RESET_ATTEMPTS = 10
+EXPERT_MODES = (None, "drives", "labels")  # where the heuristic expert is (docstring)
 
 
 class PegInsertionEnv(gym.Env):
@@ -64,6 +75,8 @@ class PegInsertionEnv(gym.Env):
         end_at_completion: bool = False,
         gamma: float = 0.99,
         hole_error: float = 0.0,
+        expert: str | None = None,
+        expert_error: float = 0.0,
     ):
         self.scenario = load_scenario(scenario) if isinstance(scenario, str) else scenario
         self.max_steps, self.render_mode = max_steps, render_mode
@@ -73,6 +86,11 @@ class PegInsertionEnv(gym.Env):
         if hole_error and observation != "state":
             raise ValueError("hole_error applies to the state observation only")
         self.hole_error, self._believed_offset = hole_error, np.zeros(3)
+        if expert not in EXPERT_MODES:
+            raise ValueError(f"expert {expert!r}: expected one of {EXPERT_MODES}")
+        if expert_error and expert is None:
+            raise ValueError("expert_error needs an expert")
+        self.expert, self.expert_error = expert, expert_error
         bound = self.scenario.control.max_action
         self.action_space = spaces.Box(-bound, bound, shape=(3,), dtype=np.float32)
         self.encoder = load_checkpoint(checkpoint)[0] if checkpoint is not None else None
@@ -90,12 +108,15 @@ class PegInsertionEnv(gym.Env):
             self._ports = observation_ports(self.observation_kind, self.encoder)
             size = observation_size(self.observation_kind, self.encoder)
             self.observation_space = spaces.Box(-np.inf, np.inf, shape=(size,), dtype=np.float32)
-        policy = make_constant_policy(np.zeros(3))
-        self._loop = build_closed_loop(self.scenario, policy)
-        self._source = policy.GetSubsystemByName("constant_action")
+        drives = expert == "drives"
+        policy = HeuristicPolicy(self.scenario) if drives else make_constant_policy(np.zeros(3))
+        shadow = HeuristicPolicy(self.scenario, follow_target=True) if expert == "labels" else None
+        self._loop = build_closed_loop(self.scenario, policy, shadow=shadow)
+        self._expert = {"drives": (policy, "policy.action"), "labels": (shadow, "shadow.action")}.get(expert)
         self._simulator = self._loop.simulator
         self._context = self._simulator.get_mutable_context()
-        self._source_context = self._source.GetMyMutableContextFromRoot(self._context)
+        self._source = None if drives else policy.GetSubsystemByName("constant_action")
+        self._source_context = None if drives else self._source.GetMyMutableContextFromRoot(self._context)
         self._steps, self._reward_sum, self._memory, self._episode_seed = 0, 0.0, None, None
         self.timings = collections.Counter()  # seconds spent in physics, render, encoder (for benchmarks)
 
@@ -134,7 +155,10 @@ class PegInsertionEnv(gym.Env):
             episode_seed = int(self.np_random.integers(2**31 - 1))
             try:
                 self._loop.reset(self._context, episode_seed)
-                self._source.get_mutable_source_value(self._source_context).set_value(np.zeros(3))
+                self._set_action(np.zeros(3))
+                if self.expert_error:
+                    belief = self.np_random.normal(0.0, self.expert_error, 2)
+                    self._expert[0].set_belief_error(self._context, belief)
                 self._simulator.Initialize()
                 break
             except RuntimeError as error:  # the start posture's IK, or the first step's solver
@@ -149,9 +173,13 @@ class PegInsertionEnv(gym.Env):
         self._episode_seed = episode_seed
         return self._observation(), {"stage": self._stage().name.lower(), "episode_seed": episode_seed}
 
+    def _set_action(self, action) -> None:
+        if self._source is not None:  # else the expert decides
+            self._source.get_mutable_source_value(self._source_context).set_value(action)
+
     def step(self, action):
         action = np.clip(np.asarray(action, dtype=float), self.action_space.low, self.action_space.high)
-        self._source.get_mutable_source_value(self._source_context).set_value(action)
+        self._set_action(action)
         self._steps += 1
         start = time.perf_counter()
         try:
@@ -180,6 +208,8 @@ class PegInsertionEnv(gym.Env):
             "episode_seed": self._episode_seed,
             "steps": self._steps,
         }
+        if self._expert:  # the expert's action for this step, decided at its start (PolicySystem)
+            info["expert_action"] = np.array(self._port(self._expert[1]), dtype=float)
         if stop:
             info["stop"] = stop
         if terminated or truncated:

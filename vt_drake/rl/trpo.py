@@ -69,6 +69,14 @@ class TrpoConfig:
     # A finished or stopped run's folder whose policy, critic and normaliser start this run (fine-tuning; its
     # observation, network and action map must be this run's); None: from scratch. episodes counts this run's.
     init_from: str | None = None
+    # Episodes of the scripted heuristic that the policy and critic are cloned from before TRPO starts
+    # (rl.demonstrations, a departure from the paper; 0: from scratch, the paper's), with ``expert_error``
+    # (m) the std of the expert's per-episode belief error of the hole, and ``clone_epochs`` passes over them.
+    # ``dagger`` further rounds of as many episodes, driven by the clone and labelled by the heuristic.
+    demonstrations: int = 0
+    dagger: int = 0
+    expert_error: float = 0.0
+    clone_epochs: int = 200
 
 
 # Settings a resumed run may change, since they do not change its results: where it runs, and where its
@@ -216,6 +224,8 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
             verbose=0,
             **hyperparameters,
         )
+    if config.demonstrations and start is None:
+        _clone_demonstrations(config, model, env if config.normalize else None, env_args, out)
     curve, training_episodes = [], []  # training_episodes: rows for training_episodes.csv since the last save
     if resumed and (out / "curve.csv").exists():  # the rows so far (episodes read back as floats)
         curve = [{**row, "episodes": int(row["episodes"])} for row in read_csv(out / "curve.csv")]
@@ -236,6 +246,10 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
             training_episodes.clear()
         seconds = seconds_before + time.perf_counter() - began
         state.write_text(json.dumps({"episodes": episodes, "seconds": seconds, "worker_episodes": worker_episodes}))
+
+    if config.demonstrations and not resumed:  # the cloned policy before any TRPO update: curve row 0
+        curve.append({"episodes": 0, **evaluate_network(network(), evaluation_env, config.eval_trials, 10**6, False)})
+        save(0)
 
     bar = tqdm(total=config.episodes, initial=done["episodes"], unit="episode", disable=not progress)
 
@@ -281,6 +295,61 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
     env.close()
     _write_curve(out, curve)
     return curve
+
+
+def _clone_demonstrations(config: TrpoConfig, model, normalizer, env_args: dict, out: Path) -> None:
+    """Clones ``model`` from ``config.demonstrations`` heuristic episodes and ``config.dagger`` DAgger rounds
+    of as many (rl.demonstrations), collected once into out/demonstrations.npz (a resumed run reads them
+    back and refits); out/demonstrations.json says what each round's driver did (outcomes, steps, peak
+    forces: round 0 the heuristic's, then each clone's) and how well the last clone fits them all."""
+    from vt_drake.rl.demonstrations import clone, collect_demonstrations
+
+    path, rounds = out / "demonstrations.npz", []
+    max_action = load_scenario(config.scenario).control.max_action
+
+    def fit(demonstrations):
+        return clone(model, demonstrations, normalizer, config.clone_epochs, seed=config.seed)
+
+    if path.exists():
+        with np.load(path) as saved:
+            demonstrations = dict(saved)
+        losses = fit(demonstrations)
+        rounds = json.loads((out / "demonstrations.json").read_text())["rounds"]
+    else:
+        demonstrations = {}
+        for index in range(config.dagger + 1):
+            student = None
+            if index:
+                student = PolicyNetwork.from_sb3(model.policy, max_action, normalizer, config.action_map)
+            new = collect_demonstrations(
+                env_args,
+                config.demonstrations,
+                config.seed,
+                config.action_map,
+                config.expert_error,
+                student,
+                first=index * config.demonstrations,
+            )
+            rounds.append(_round_summary(index, new))
+            demonstrations = {k: np.concatenate([demonstrations.get(k, v[:0]), v]) for k, v in new.items()}
+            losses = fit(demonstrations)
+        np.savez_compressed(path, **demonstrations)
+    summary = {"episodes": len(demonstrations["steps"]), "env_steps": int(demonstrations["steps"].sum())}
+    (out / "demonstrations.json").write_text(json.dumps({**summary, **losses, "rounds": rounds}, indent=1))
+
+
+def _round_summary(index: int, demonstrations: dict) -> dict:
+    outcomes, counts = np.unique(demonstrations["outcome"], return_counts=True)
+    peaks = demonstrations["peak_contact_force"]
+    return {
+        "round": index,
+        "driver": "heuristic" if index == 0 else "clone",
+        "episodes": len(peaks),
+        "env_steps": int(demonstrations["steps"].sum()),
+        "outcomes": {str(o): int(c) for o, c in zip(outcomes, counts, strict=True)},
+        "peak_contact_force_median": float(np.median(peaks)),
+        "peak_contact_force_max": float(np.max(peaks)),
+    }
 
 
 def plot_reward_curve(axis, curve: list[dict], label=None) -> None:

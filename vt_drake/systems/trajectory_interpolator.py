@@ -65,6 +65,7 @@ class TrajectoryInterpolator(LeafSystem):
     | action        | in  | 3    | m (Δx per policy step)             | W     |
     | ee_pose       | in  | 7    | m, quaternion wxyz (p_WE, R_WE)    | W     |
     | desired_state | out | 9    | m, m/s, m/s² (x_des, v_des, a_des) | W     |
+    | target        | out | 3    | m (the target after the last step) | W     |
     """
 
     def __init__(
@@ -93,6 +94,12 @@ class TrajectoryInterpolator(LeafSystem):
             9,
             self._calc_desired,
             prerequisites_of_calc={self.xd_ticket(), self.time_ticket(), self._ee_pose.ticket()},
+        )
+        self.DeclareVectorOutputPort(
+            "target",
+            3,
+            lambda context, output: output.SetFromVector(self.target(context)),
+            prerequisites_of_calc={self.xd_ticket()},
         )
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(policy_period, 0.0, self._on_policy_step)

@@ -1,0 +1,51 @@
+"""Demonstrations and DAgger: the expert's actions in the policy's normalised space, the returns a critic
+learns, and a run that clones its policy from the heuristic before TRPO."""
+
+import json
+
+import numpy as np
+import pytest
+
+from vt_drake.policies.torch_policy import ACTION_MAPS
+from vt_drake.rl.demonstrations import discounted, normalised_action
+
+
+@pytest.mark.parametrize("action_map", sorted(ACTION_MAPS))
+def test_normalised_action_inverts_each_action_map(action_map):
+    a = np.array([-1.0, -0.37, 0.0, 0.05, 0.8, 1.0])
+    delta = 0.01 * ACTION_MAPS[action_map](a)
+    np.testing.assert_allclose(normalised_action(delta, 0.01, action_map), a, atol=1e-6)
+    np.testing.assert_array_equal(normalised_action([0.02, -0.5], 0.01, action_map), [1.0, -1.0])  # clipped
+
+
+def test_discounted_sums_restart_at_each_episode():
+    rewards, done = np.array([1.0, 2.0, 4.0, 1.0, 1.0]), np.array([False, False, True, False, True])
+    np.testing.assert_allclose(discounted(rewards, done, 0.5, backward=True), [3.0, 4.0, 4.0, 1.5, 1.0])
+    np.testing.assert_allclose(discounted(rewards, done, 0.5, backward=False), [1.0, 2.5, 5.25, 1.0, 1.5])
+
+
+def test_a_run_clones_the_heuristic_and_dagger_relabels_the_clones_episodes(tmp_path):
+    """demonstrations=2, dagger=1: the heuristic's two episodes (completed, no contact: it knows the hole),
+    then two driven by the clone and labelled by the heuristic; the curve's first row is the clone before
+    any TRPO update, and a resumed run reads the demonstrations back instead of collecting them again."""
+    from vt_drake.rl.trpo import TrpoConfig, train_policy
+
+    config = TrpoConfig(
+        observation="state", representation=None, normalize=True, out=str(tmp_path), episodes=1, max_steps=60,
+        eval_every=1, eval_trials=1, n_steps=8, end_at_completion=True, demonstrations=2, dagger=1,
+        clone_epochs=20,
+    )  # fmt: skip
+    curve = train_policy(config, progress=False)
+    summary = json.loads((tmp_path / "demonstrations.json").read_text())
+    first, second = summary["rounds"]
+    assert (first["driver"], first["outcomes"], first["peak_contact_force_max"]) == ("heuristic", {"completed": 2}, 0)
+    assert second["driver"] == "clone" and second["episodes"] == 2
+    assert summary["env_steps"] == first["env_steps"] + second["env_steps"]
+    with np.load(tmp_path / "demonstrations.npz") as saved:
+        assert len(saved["observation"]) == len(saved["action"]) == summary["env_steps"]
+        assert np.all(np.abs(saved["action"]) <= 1)
+    assert [row["episodes"] for row in curve][:1] == [0]
+    collected = (tmp_path / "demonstrations.npz").stat().st_mtime_ns
+    (tmp_path / "progress.json").unlink()  # as if it had stopped before its first TRPO update: starts over
+    train_policy(config, progress=False)
+    assert (tmp_path / "demonstrations.npz").stat().st_mtime_ns == collected
