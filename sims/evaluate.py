@@ -52,6 +52,11 @@ def main(argv=None):
     )
     parser.add_argument("--stochastic", action="store_true", help="sample actions (default: the mean)")
     parser.add_argument("--perturb", choices=sorted(PERTURBATIONS), help="also run the seeds perturbed")
+    parser.add_argument(
+        "--locator-memory",
+        type=count_arg,
+        help="policy steps: the located hole is the median of the episode's last K estimates (default: the file's)",
+    )
     parser.add_argument("--out", help="folder for the JSON (default: next to the policy checkpoint)")
     args = parser.parse_args(argv)
     policy = LEARNED if args.policy == "learned" else args.policy
@@ -66,13 +71,21 @@ def main(argv=None):
     folder = Path(args.out) if args.out else (checkpoint.parent if checkpoint else Path("logs"))
     stem = checkpoint.stem if checkpoint else str(policy)
     clearance = "" if args.clearance is None else f"-{args.clearance * 1000:g}mm"
-    name = f"{stem}.evaluation-{mode}-{args.episodes}{'-' + args.perturb if args.perturb else ''}{clearance}"
+    memory = "" if args.locator_memory is None else f"-memory{args.locator_memory}"
+    name = f"{stem}{memory}.evaluation-{mode}-{args.episodes}{'-' + args.perturb if args.perturb else ''}{clearance}"
     by_set = {}
     for seed in args.seed:
         results = {}
         for label, run_scenario in runs.items():
             results[label] = evaluate_policy(
-                policy, run_scenario, args.episodes, seed, args.max_steps, args.stochastic, progress=True
+                policy,
+                run_scenario,
+                args.episodes,
+                seed,
+                args.max_steps,
+                args.stochastic,
+                progress=True,
+                locator_memory=args.locator_memory,
             )
         by_set[seed] = results
     folder.mkdir(parents=True, exist_ok=True)

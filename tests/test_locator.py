@@ -13,7 +13,7 @@ from pydrake.common.schema import UniformVector
 from vt_drake.dataset.renders import render_samples
 from vt_drake.learning.checkpoint import load_checkpoint, save_checkpoint
 from vt_drake.learning.locator import HoleLocator, SpatialSoftmax
-from vt_drake.learning.locator_training import LocatorTrainConfig, check_locator, train_locator, with_memory
+from vt_drake.learning.locator_training import LocatorTrainConfig, check_locator, train_locator
 from vt_drake.learning.model import ModelConfig, MultimodalModel
 from vt_drake.policies.observation import hole_memory, observation_ports, observation_size, observe
 from vt_drake.rl.env import PegInsertionEnv
@@ -125,11 +125,13 @@ def test_train_locator_writes_a_representation_the_env_reads(scenario, tmp_path)
 
 
 def test_with_memory_the_hole_is_the_median_of_the_episodes_estimates(tmp_path, samples):
+    """The memory is a load-time option: the file keeps its own (1), the loaded locator has the given one."""
     model = _located_model()
     save_checkpoint(tmp_path / "located.pt", model, None, 0)
-    with_memory(tmp_path / "located.pt", 3, tmp_path / "memory.pt")
-    model = load_checkpoint(tmp_path / "memory.pt")[0]
-    assert model.locator.config.memory == 3
+    written = (tmp_path / "located.pt").read_bytes()
+    model = load_checkpoint(tmp_path / "located.pt", locator_memory=3)[0]
+    assert model.locator.config.memory == 3 and (tmp_path / "located.pt").read_bytes() == written
+    assert load_checkpoint(tmp_path / "located.pt")[0].locator.config.memory == 1
     memory = hole_memory("representation_located", model)
     assert memory.shape == (3, 2) and np.isnan(memory).all()
     estimates = model.locator.locate(samples["image"])
@@ -144,7 +146,10 @@ def test_with_memory_the_hole_is_the_median_of_the_episodes_estimates(tmp_path, 
         observation = observe("representation_located", values, model, memory)
         np.testing.assert_allclose(observation[128:130], pose[:2] - believed[:2], atol=1e-7)
     with pytest.raises(ValueError, match="at least 1"):
-        with_memory(tmp_path / "located.pt", 0, tmp_path / "bad.pt")
+        load_checkpoint(tmp_path / "located.pt", locator_memory=0)
+    save_checkpoint(tmp_path / "plain.pt", MultimodalModel(), None, 0)
+    with pytest.raises(ValueError, match="has no hole locator"):
+        load_checkpoint(tmp_path / "plain.pt", locator_memory=3)
 
 
 def test_deployed_located_policy_with_memory_sees_what_the_env_sees(scenario, tmp_path, features_alongside):
@@ -156,12 +161,14 @@ def test_deployed_located_policy_with_memory_sees_what_the_env_sees(scenario, tm
     from vt_drake.policies.torch_policy import PolicyNetwork, make_torch_policy, save_policy
 
     save_checkpoint(tmp_path / "located.pt", _located_model(), None, 0)
-    with_memory(tmp_path / "located.pt", 3, tmp_path / "memory.pt")
-    save_policy(tmp_path / "policy.pt", tmp_path / "memory.pt", PolicyNetwork(140), "representation_located")
-    loop = build_closed_loop(scenario, make_torch_policy(tmp_path / "policy.pt", scenario))
+    save_policy(tmp_path / "policy.pt", tmp_path / "located.pt", PolicyNetwork(140), "representation_located")
+    loop = build_closed_loop(scenario, make_torch_policy(tmp_path / "policy.pt", scenario, locator_memory=3))
     simulator = Simulator(loop.diagram)
     context = simulator.get_mutable_context()
-    env = PegInsertionEnv(scenario, checkpoint=tmp_path / "memory.pt", observation="representation_located")
+    env = PegInsertionEnv(
+        scenario, checkpoint=tmp_path / "located.pt", observation="representation_located", locator_memory=3
+    )
+    assert env.encoder.locator.config.memory == 3
     for episode in range(2):
         loop.reset(context, 7 + episode)
         simulator.Initialize()

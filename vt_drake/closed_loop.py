@@ -107,13 +107,15 @@ def build_closed_loop(
 
 
 @functools.lru_cache(maxsize=10)  # every shape with two policies; an evicted loop is not freed (above)
-def shared_loop(scenario_yaml: str, policy: str, stochastic: bool = False, record: bool = False) -> ClosedLoop:
+def shared_loop(
+    scenario_yaml: str, policy: str, stochastic: bool = False, record: bool = False, locator_memory: int | None = None
+) -> ClosedLoop:
     """This process's loop for a scenario (as ``dump_scenario`` YAML) and a policy name of
     ``policies.make_policy``: built on first use, then reused by every episode that asks for the same,
     so that a worker running many episodes (a Ray task worker) builds each loop once and stays in
     constant memory. Per-episode values go through ``run_episode``'s seed and ``configure``."""
     scenario = load_scenario_string(scenario_yaml)
-    return build_closed_loop(scenario, make_policy(policy, scenario, stochastic), record=record)
+    return build_closed_loop(scenario, make_policy(policy, scenario, stochastic, locator_memory), record=record)
 
 
 @dataclasses.dataclass(frozen=True)

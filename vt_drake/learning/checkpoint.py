@@ -14,7 +14,8 @@ A checkpoint is a ``torch.save`` of a dict of tensors and plain values (no pickl
 | policy         | (policy.pt only) the actor's state dict, max_action, action_map, sizes, observation kind |
 
 ``save_checkpoint`` writes what ``train`` and ``train_locator`` make; ``load_checkpoint`` rebuilds the model
-(with its locator when the file has one); ``torch_policy.save_policy`` / ``load_policy`` add and read the
+(with its locator when the file has one; ``locator_memory`` sets the locator's memory at load time, the
+file unchanged); ``torch_policy.save_policy`` / ``load_policy`` add and read the
 ``policy`` entry. Deployed code (policies, the env) reads checkpoints through here, not the training loops.
 """
 
@@ -58,13 +59,22 @@ def save_checkpoint(path, model, optimizer, epoch: int, extra: dict | None = Non
     )
 
 
-def load_checkpoint(path, device="cpu"):
+def load_checkpoint(path, device="cpu", locator_memory: int | None = None):
     """(model, the checkpoint's dict); the model is rebuilt from the saved config, with its hole locator
-    (``learning.locator``) when the checkpoint has one."""
+    (``learning.locator``) when the checkpoint has one. ``locator_memory`` (policy steps, ≥ 1) replaces the
+    locator's ``memory`` (``policies.observation``: the hole is the median of the episode's last K
+    estimates); None keeps the file's."""
     state = read_checkpoint(path, device)
     model = MultimodalModel(ModelConfig(**state["model_config"]))
-    if state.get("locator_config") is not None:
-        model.locator = HoleLocator(LocatorConfig(**state["locator_config"]))
+    locator_config = state.get("locator_config")
+    if locator_memory is not None:
+        if locator_config is None:
+            raise ValueError(f"checkpoint {path}: locator memory {locator_memory} given, but it has no hole locator")
+        if locator_memory < 1:
+            raise ValueError(f"locator memory {locator_memory}: expected at least 1 policy step")
+        locator_config = {**locator_config, "memory": int(locator_memory)}
+    if locator_config is not None:
+        model.locator = HoleLocator(LocatorConfig(**locator_config))
     model.load_state_dict(state["model"])
     model.to(device)
     return model, state

@@ -12,7 +12,7 @@ from torch.nn import functional as F
 from tqdm import tqdm
 
 from vt_drake.dataset.renders import render_samples
-from vt_drake.learning.checkpoint import load_checkpoint, read_checkpoint, save_checkpoint
+from vt_drake.learning.checkpoint import load_checkpoint, save_checkpoint
 from vt_drake.learning.locator import HoleLocator, LocatorConfig, errors_mm, locate_all
 from vt_drake.scenario import dump_scenario, load_scenario
 
@@ -115,14 +115,3 @@ def attach_locator(representation, source, out) -> None:
         raise ValueError(f"{source}: no hole locator to attach (vt-train-locator makes one)")
     Path(out).parent.mkdir(parents=True, exist_ok=True)
     save_checkpoint(out, model, None, state["epoch"], state.get("extra"))
-
-
-def with_memory(checkpoint, memory: int, out) -> None:
-    """Writes ``out``: the checkpoint (a representation's or a policy's) with its locator's ``memory`` set."""
-    if memory < 1:
-        raise ValueError(f"locator memory {memory}: expected at least 1 policy step")
-    state = read_checkpoint(checkpoint)
-    if state.get("locator_config") is None:
-        raise ValueError(f"{checkpoint}: no hole locator (vt-train-locator makes one)")
-    state["locator_config"] = {**state["locator_config"], "memory": memory}
-    torch.save(state, out)

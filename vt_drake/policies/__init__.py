@@ -18,9 +18,10 @@ POLICIES = ("heuristic", "random", "learned")
 LEARNED = Path(__file__).resolve().parents[2] / "models" / "pretrained" / "square-full" / "policy.pt"
 
 
-def make_policy(name: str, scenario, stochastic: bool = False):
+def make_policy(name: str, scenario, stochastic: bool = False, locator_memory: int | None = None):
     """The named policy for ``scenario``, or the learned policy of a checkpoint file (``policy.pt``, the
-    mean action unless ``stochastic``); ``learned`` is the shipped one (``LEARNED``)."""
+    mean action unless ``stochastic``, its locator's memory ``locator_memory`` if given:
+    ``load_checkpoint``); ``learned`` is the shipped one (``LEARNED``)."""
     if name == "heuristic":
         return HeuristicPolicy(scenario)
     if name == "random":
@@ -31,7 +32,7 @@ def make_policy(name: str, scenario, stochastic: bool = False):
             raise FileNotFoundError(f"policy {name!r}: no checkpoint at {path}")
         from vt_drake.policies.torch_policy import make_torch_policy
 
-        return make_torch_policy(path, scenario, stochastic)
+        return make_torch_policy(path, scenario, stochastic, locator_memory)
     raise ValueError(f"policy {name!r}: expected one of {POLICIES} or a policy checkpoint (.pt)")
 
 

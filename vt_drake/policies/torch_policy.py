@@ -97,13 +97,14 @@ def save_policy(path, representation_checkpoint, network: PolicyNetwork, observa
     torch.save(state, path)
 
 
-def load_policy(path) -> tuple[PolicyNetwork, object, str]:
-    """(network, representation model or None, observation kind) of a ``save_policy`` checkpoint."""
+def load_policy(path, locator_memory: int | None = None) -> tuple[PolicyNetwork, object, str]:
+    """(network, representation model or None, observation kind) of a ``save_policy`` checkpoint;
+    ``locator_memory``: ``load_checkpoint``'s."""
     state = read_checkpoint(path)
     if "policy" not in state:
         raise ValueError(f"{path}: not a policy checkpoint (no 'policy' entry; vt-train-policy writes policy.pt)")
     policy = state["policy"]
-    model = load_checkpoint(path)[0].eval() if "model" in state else None
+    model = load_checkpoint(path, locator_memory=locator_memory)[0].eval() if "model" in state else None
     network = PolicyNetwork(
         policy["obs_dim"], policy["hidden"], policy["max_action"], policy.get("action_map", "linear")
     )
@@ -134,9 +135,9 @@ class TorchPolicy(PolicySystem):
     recording it (``/policy/features``) shows exactly what the policy saw.
     """
 
-    def __init__(self, checkpoint, period: float, stochastic: bool = False):
+    def __init__(self, checkpoint, period: float, stochastic: bool = False, locator_memory: int | None = None):
         super().__init__(period)
-        self.network, self.model, self.observation = load_policy(checkpoint)
+        self.network, self.model, self.observation = load_policy(checkpoint, locator_memory)
         self.stochastic = stochastic
         self._inputs = {}
         for name in observation_ports(self.observation, self.model):
@@ -165,12 +166,13 @@ class TorchPolicy(PolicySystem):
         return self.network.act(features, self._noise.Eval(context) if self.stochastic else None)
 
 
-def make_torch_policy(checkpoint, scenario, stochastic: bool = False):
-    """Diagram: Drake RandomSource (Gaussian, re-drawn every policy period) -> TorchPolicy."""
+def make_torch_policy(checkpoint, scenario, stochastic: bool = False, locator_memory: int | None = None):
+    """Diagram: Drake RandomSource (Gaussian, re-drawn every policy period) -> TorchPolicy (``locator_memory``:
+    ``load_checkpoint``'s)."""
     period = scenario.control.policy_period
     builder = DiagramBuilder()
     noise = builder.AddNamedSystem("noise", RandomSource(RandomDistribution.kGaussian, 3, period))
-    policy = builder.AddNamedSystem("torch_policy", TorchPolicy(checkpoint, period, stochastic))
+    policy = builder.AddNamedSystem("torch_policy", TorchPolicy(checkpoint, period, stochastic, locator_memory))
     builder.Connect(noise.get_output_port(), policy.GetInputPort("noise"))
     for name in policy._inputs:
         builder.ExportInput(policy.GetInputPort(name), name)

@@ -77,6 +77,7 @@ class PegInsertionEnv(gym.Env):
         hole_error: float = 0.0,
         expert: str | None = None,
         expert_error: float = 0.0,
+        locator_memory: int | None = None,
     ):
         self.scenario = load_scenario(scenario) if isinstance(scenario, str) else scenario
         self.max_steps, self.render_mode = max_steps, render_mode
@@ -93,7 +94,9 @@ class PegInsertionEnv(gym.Env):
         self.expert, self.expert_error = expert, expert_error
         bound = self.scenario.control.max_action
         self.action_space = spaces.Box(-bound, bound, shape=(3,), dtype=np.float32)
-        self.encoder = load_checkpoint(checkpoint)[0] if checkpoint is not None else None
+        self.encoder = None  # locator_memory: load_checkpoint's (the median of the episode's last K hole estimates)
+        if checkpoint is not None:
+            self.encoder = load_checkpoint(checkpoint, locator_memory=locator_memory)[0]
         self.observation_kind = observation or ("representation" if checkpoint is not None else "raw")
         if self.observation_kind == "raw":
             self._ports = ("camera.rgb", "ft.window", "robot.ee_pose", "robot.ee_velocity")

@@ -166,11 +166,11 @@ def _local(policy) -> str:
 
 def _episode(item) -> dict:
     """One seeded evaluation episode (a Ray task): item = (``_shipped`` policy, scenario YAML, seed, max
-    steps, stochastic)."""
+    steps, stochastic, locator memory)."""
     from vt_drake.closed_loop import run_episode, shared_loop
 
-    policy, text, seed, max_steps, stochastic = item
-    loop = shared_loop(text, _local(policy), stochastic)  # built once per worker
+    policy, text, seed, max_steps, stochastic, locator_memory = item
+    loop = shared_loop(text, _local(policy), stochastic, locator_memory=locator_memory)  # built once per worker
     scenario = loop.station.scenario
     result = run_episode(loop, seed, max_steps * scenario.control.policy_period, settle=SETTLE)
     period = scenario.control.policy_period
@@ -198,6 +198,7 @@ def evaluate_policy(
     stochastic: bool = False,
     progress: bool = False,
     address: str | None = None,
+    locator_memory: int | None = None,
 ) -> dict:
     """``summarise`` over episodes seed, seed+1, ... of a policy in the closed loop (a ``policy.pt``, or a
     name of ``policies.make_policy``: ``heuristic``, ``random``, ``learned``), with the
@@ -205,7 +206,7 @@ def evaluate_policy(
     mean saturated share, the mean policy steps to completion (over the completed episodes; None: none) and
     ``per_episode`` (``episode_record``: the outcome and what it took, per seed).
     Each episode is a Ray task (``vt_drake.cluster``: this machine's cores, or the cluster at ``address``); a
-    checkpoint travels to the workers with the tasks."""
+    checkpoint travels to the workers with the tasks; ``locator_memory`` is ``load_checkpoint``'s."""
     from vt_drake.cluster import connect, run
     from vt_drake.scenario import dump_scenario
 
@@ -214,7 +215,7 @@ def evaluate_policy(
     cpus = connect(address)
     text = dump_scenario(scenario)
     shipped = _shipped(policy)
-    items = [(shipped, text, seed + i, max_steps, stochastic) for i in range(episodes)]
+    items = [(shipped, text, seed + i, max_steps, stochastic, locator_memory) for i in range(episodes)]
     done = dict(tqdm(run(_episode, items, 2 * cpus), total=episodes, unit="episode", disable=not progress))
     results = [done[item] for item in items]  # in seed order
     peaks = [r["peak_contact_force"] for r in results]
