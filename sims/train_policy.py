@@ -41,6 +41,9 @@ def main(argv=None):
     )
     parser.add_argument("--end-at-completion", action="store_true", help="training episodes end at completion (rl.env)")
     parser.add_argument(
+        "--dagger-stochastic", action="store_true", help="DAgger's clone drives with its exploration noise"
+    )
+    parser.add_argument(
         "--reward",
         nargs="+",
         default=[],
@@ -80,6 +83,8 @@ def main(argv=None):
         overrides["expert_error"] = args.expert_error
     if args.end_at_completion:
         overrides["end_at_completion"] = True
+    if args.dagger_stochastic:
+        overrides["dagger_stochastic"] = True
     reward = {}
     for item in args.reward:
         key, _, value = item.partition("=")

@@ -26,14 +26,15 @@ def test_discounted_sums_restart_at_each_episode():
 
 def test_a_run_clones_the_heuristic_and_dagger_relabels_the_clones_episodes(tmp_path):
     """demonstrations=2, dagger=1: the heuristic's two episodes (completed, no contact: it knows the hole),
-    then two driven by the clone and labelled by the heuristic; the curve's first row is the clone before
+    then two driven by the clone (with its exploration noise) and labelled by the heuristic; the curve's first row is the clone before
     any TRPO update, and a resumed run reads the demonstrations back instead of collecting them again."""
+    from vt_drake.policies.torch_policy import load_policy
     from vt_drake.rl.trpo import TrpoConfig, train_policy
 
     config = TrpoConfig(
         observation="state", representation=None, normalize=True, out=str(tmp_path), episodes=1, max_steps=60,
         eval_every=1, eval_trials=1, n_steps=8, end_at_completion=True, demonstrations=2, dagger=1,
-        clone_epochs=20,
+        dagger_stochastic=True, clone_epochs=20,
     )  # fmt: skip
     curve = train_policy(config, progress=False)
     summary = json.loads((tmp_path / "demonstrations.json").read_text())
@@ -45,6 +46,7 @@ def test_a_run_clones_the_heuristic_and_dagger_relabels_the_clones_episodes(tmp_
         assert len(saved["observation"]) == len(saved["action"]) == summary["env_steps"]
         assert np.all(np.abs(saved["action"]) <= 1)
     assert [row["episodes"] for row in curve][:1] == [0]
+    assert load_policy(tmp_path / "clone.pt")[2] == "state"  # the clone before TRPO, kept beside policy.pt
     collected = (tmp_path / "demonstrations.npz").stat().st_mtime_ns
     (tmp_path / "progress.json").unlink()  # as if it had stopped before its first TRPO update: starts over
     train_policy(config, progress=False)

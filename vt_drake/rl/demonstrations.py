@@ -46,22 +46,29 @@ def collect_demonstrations(
     expert_error: float = 0.0,
     student=None,
     first: int = 0,
+    stochastic: bool = False,
 ):
     """``episodes`` episodes in ``PegInsertionEnv(**env_args)`` labelled by the heuristic: driven by it, or by
-    ``student`` (a ``PolicyNetwork``, its mean action: DAgger's step). A dict of arrays, one row per step
-    (``observation``, the expert's normalised ``action``, ``reward``, ``episode``, ``done``) and one per
-    episode (``outcome``, ``steps``, ``peak_contact_force``). Episode i resets with ``episode_seed(seed,
-    DEMONSTRATION_WORKER, first + i)``: none is a training or held-out episode."""
+    ``student`` (a ``PolicyNetwork``: DAgger's step; its mean action, or with ``stochastic`` a sample of
+    its Gaussian, the noise drawn from the episode's seed: the states TRPO's exploration visits). A dict
+    of arrays, one row per step (``observation``, the expert's normalised ``action``, ``reward``,
+    ``episode``, ``done``) and one per episode (``outcome``, ``steps``, ``peak_contact_force``). Episode i
+    resets with ``episode_seed(seed, DEMONSTRATION_WORKER, first + i)``: none is a training or held-out
+    episode."""
     env = PegInsertionEnv(**env_args, expert="drives" if student is None else "labels", expert_error=expert_error)
     max_action = env.scenario.control.max_action
     rows = {"observation": [], "action": [], "reward": [], "episode": [], "done": []}
     outcomes, steps, peaks = [], [], []
     for i in range(first, first + episodes):
         observation, _ = env.reset(seed=episode_seed(seed, DEMONSTRATION_WORKER, i))
+        noise = np.random.default_rng(episode_seed(seed, DEMONSTRATION_WORKER, i)) if stochastic else None
         done = False
         while not done:
             with torch.no_grad():
-                action = np.zeros(3) if student is None else student.act(observation)
+                if student is None:
+                    action = np.zeros(3)
+                else:
+                    action = student.act(observation, None if noise is None else noise.standard_normal(3))
             following, reward, terminated, truncated, info = env.step(action.astype(np.float32))
             done = terminated or truncated
             label = normalised_action(info["expert_action"], max_action, action_map)

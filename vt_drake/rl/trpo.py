@@ -73,8 +73,11 @@ class TrpoConfig:
     # (rl.demonstrations, a departure from the paper; 0: from scratch, the paper's), with ``expert_error``
     # (m) the std of the expert's per-episode belief error of the hole, and ``clone_epochs`` passes over them.
     # ``dagger`` further rounds of as many episodes, driven by the clone and labelled by the heuristic.
+    # ``dagger_stochastic``: the clone drives with its exploration noise (the states TRPO will visit), not its
+    # mean action.
     demonstrations: int = 0
     dagger: int = 0
+    dagger_stochastic: bool = False
     expert_error: float = 0.0
     clone_epochs: int = 200
 
@@ -300,8 +303,9 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
 def _clone_demonstrations(config: TrpoConfig, model, normalizer, env_args: dict, out: Path) -> None:
     """Clones ``model`` from ``config.demonstrations`` heuristic episodes and ``config.dagger`` DAgger rounds
     of as many (rl.demonstrations), collected once into out/demonstrations.npz (a resumed run reads them
-    back and refits); out/demonstrations.json says what each round's driver did (outcomes, steps, peak
-    forces: round 0 the heuristic's, then each clone's) and how well the last clone fits them all."""
+    back and refits); out/clone.pt is the policy cloned, before TRPO; out/demonstrations.json says what
+    each round's driver did (outcomes, steps, peak forces: round 0 the heuristic's, then each clone's)
+    and how well the last clone fits them all."""
     from vt_drake.rl.demonstrations import clone, collect_demonstrations
 
     path, rounds = out / "demonstrations.npz", []
@@ -329,11 +333,14 @@ def _clone_demonstrations(config: TrpoConfig, model, normalizer, env_args: dict,
                 config.expert_error,
                 student,
                 first=index * config.demonstrations,
+                stochastic=config.dagger_stochastic,
             )
             rounds.append(_round_summary(index, new))
             demonstrations = {k: np.concatenate([demonstrations.get(k, v[:0]), v]) for k, v in new.items()}
             losses = fit(demonstrations)
         np.savez_compressed(path, **demonstrations)
+    network = PolicyNetwork.from_sb3(model.policy, max_action, normalizer, config.action_map)
+    save_policy(out / "clone.pt", config.representation, network, config.observation)  # before any TRPO update
     summary = {"episodes": len(demonstrations["steps"]), "env_steps": int(demonstrations["steps"].sum())}
     (out / "demonstrations.json").write_text(json.dumps({**summary, **losses, "rounds": rounds}, indent=1))
 
