@@ -51,6 +51,13 @@ def main(argv=None):
         help="training-reward settings (scenario reward: fields, e.g. speed_penalty=50 stop_reward=-10)",
     )
     parser.add_argument(
+        "--heuristic",
+        nargs="+",
+        default=[],
+        metavar="KEY=VALUE",
+        help="the training scenario's heuristic settings (the demonstrations' teacher, e.g. label_aligned=0.002)",
+    )
+    parser.add_argument(
         "--log-std-init", type=float, help="initial log std of the normalised action (default: preset's)"
     )
     parser.add_argument(
@@ -85,15 +92,16 @@ def main(argv=None):
         overrides["end_at_completion"] = True
     if args.dagger_stochastic:
         overrides["dagger_stochastic"] = True
-    reward = {}
-    for item in args.reward:
-        key, _, value = item.partition("=")
-        try:
-            reward[key] = float(value)
-        except ValueError:
-            parser.error(f"--reward {item!r}: expected KEY=NUMBER")
-    if reward:
-        overrides["reward"] = {**TRPO_PRESETS[args.preset].reward, **reward}
+    for flag in ("reward", "heuristic"):
+        given = {}
+        for item in getattr(args, flag):
+            key, _, value = item.partition("=")
+            try:
+                given[key] = float(value)
+            except ValueError:
+                parser.error(f"--{flag} {item!r}: expected KEY=NUMBER")
+        if given:
+            overrides[flag] = {**getattr(TRPO_PRESETS[args.preset], flag), **given}
     config = dataclasses.replace(
         TRPO_PRESETS[args.preset],
         representation=args.representation,

@@ -26,8 +26,9 @@ def test_discounted_sums_restart_at_each_episode():
 
 def test_a_run_clones_the_heuristic_and_dagger_relabels_the_clones_episodes(tmp_path):
     """demonstrations=2, dagger=1: the heuristic's two episodes (completed, no contact: it knows the hole),
-    then two driven by the clone (with its exploration noise) and labelled by the heuristic; the curve's first row is the clone before
-    any TRPO update, and a resumed run reads the demonstrations back instead of collecting them again."""
+    then two driven by the clone (with its exploration noise) and labelled by the heuristic; the curve's
+    first row is the clone before any TRPO update, and a resumed run reads the demonstrations back instead
+    of collecting them again."""
     from vt_drake.policies.torch_policy import load_policy
     from vt_drake.rl.trpo import TrpoConfig, train_policy
 
@@ -51,3 +52,17 @@ def test_a_run_clones_the_heuristic_and_dagger_relabels_the_clones_episodes(tmp_
     (tmp_path / "progress.json").unlink()  # as if it had stopped before its first TRPO update: starts over
     train_policy(config, progress=False)
     assert (tmp_path / "demonstrations.npz").stat().st_mtime_ns == collected
+
+
+def test_the_training_scenario_takes_the_runs_reward_and_heuristic_settings(tmp_path):
+    """reward and heuristic (the demonstrations' teacher) settings go into the run's scenario.yaml; a key
+    that is no such setting is a named error."""
+    from vt_drake.rl.trpo import TrpoConfig, _training_scenario
+    from vt_drake.scenario import load_scenario
+
+    config = TrpoConfig(reward={"stop_reward": -10.0}, heuristic={"label_aligned": 0.002})
+    scenario = load_scenario(_training_scenario(config, tmp_path))
+    assert (scenario.reward.stop_reward, scenario.heuristic.label_aligned) == (-10.0, 0.002)
+    assert scenario.heuristic.aligned == load_scenario("square").heuristic.aligned
+    with pytest.raises(ValueError, match=r"heuristic: \['gain_typo'\] are not heuristic settings"):
+        _training_scenario(TrpoConfig(heuristic={"gain_typo": 1.0}), tmp_path)

@@ -104,6 +104,9 @@ class HeuristicConfig:
 
     hover: float = 0.015  # m above the rim where the reach ends
     aligned: float = 0.0005  # m: xy error that counts as above the believed centre
+    # m: the same, when the heuristic labels another policy's steps (DAgger, rl.env expert="labels"): a
+    # learner that cannot know the hole that well (a located hole) is told to descend within this.
+    label_aligned: float = 0.0005
     gain: float = 0.3  # share of the remaining xy (and reach) error commanded per step
     push: float = 0.003  # m per step down, far from any expected contact
     approach_push: float = 0.0005  # m per step (1 cm/s) within slow_zone of the rim or the bottom

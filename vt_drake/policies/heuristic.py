@@ -59,7 +59,7 @@ class HeuristicPolicy(PolicySystem):
     With ``follow_target`` T is read from the station instead (``control.target``, the trajectory
     generator's target in W, moved into H): so the heuristic can label the steps of another policy
     that drives the station (``rl.env``'s ``expert="labels"``: what it would command there); then the
-    descent may also begin below the hover point, once above the believed centre.
+    descent may also begin below the hover point, once within ``label_aligned`` of the believed centre.
 
     State: [phase, search step count, started, T (3, m, H)]. Parameter: the belief error (2, m, H).
     """
@@ -130,8 +130,9 @@ class HeuristicPolicy(PolicySystem):
             setpoint = target + c.gain * (goal - target)
             # Labelling another policy's steps, the descent may begin anywhere below the hover point too:
             # a policy that does not stop at the hover height would otherwise be told to climb back to it.
-            height = s[2] - goal[2] if self._target is not None else abs(s[2] - goal[2])
-            if np.hypot(*(s - goal)[:2]) < c.aligned and height < 0.002:
+            labelling = self._target is not None
+            height = s[2] - goal[2] if labelling else abs(s[2] - goal[2])
+            if np.hypot(*(s - goal)[:2]) < (c.label_aligned if labelling else c.aligned) and height < 0.002:
                 phase = Phase.DESCEND
         else:
             above = s[2] > -c.entry_depth

@@ -48,6 +48,9 @@ class TrpoConfig:
     # Further training-reward settings (scenario.RewardConfig fields: force_penalty, speed_penalty, stop_reward,
     # ...), over the scenario's; the evaluation scenario keeps its own reward.
     reward: dict[str, float] = dataclasses.field(default_factory=dict)
+    # The same for the training scenario's heuristic (scenario.HeuristicConfig fields): the teacher of
+    # ``demonstrations`` (e.g. label_aligned).
+    heuristic: dict[str, float] = dataclasses.field(default_factory=dict)
     eval_every: int = 10  # training episodes between evaluations
     eval_trials: int = 10
     n_steps: int = 2048  # environment steps per TRPO update (per env)
@@ -107,14 +110,18 @@ TRPO_PRESETS = {
 
 
 def _training_scenario(config: TrpoConfig, out: Path) -> str:
-    """The training scenario's file (out/scenario.yaml): ``config.scenario`` with its reward shaping."""
+    """The training scenario's file (out/scenario.yaml): ``config.scenario`` with its reward shaping and
+    its heuristic's (the demonstrations' teacher's) settings."""
     scenario = load_scenario(config.scenario)
     changes = {**({"height_gain": config.height_gain} if config.height_gain is not None else {}), **config.reward}
-    unknown = sorted(set(changes) - {f.name for f in dataclasses.fields(scenario.reward)})
-    if unknown:
-        raise ValueError(f"policy config reward: {unknown} are not reward settings (scenario.RewardConfig)")
-    if changes:
-        scenario = validate(dataclasses.replace(scenario, reward=dataclasses.replace(scenario.reward, **changes)))
+    for section, given in (("reward", changes), ("heuristic", config.heuristic)):
+        current = getattr(scenario, section)
+        unknown = sorted(set(given) - {f.name for f in dataclasses.fields(current)})
+        if unknown:
+            kind = type(current).__name__
+            raise ValueError(f"policy config {section}: {unknown} are not {section} settings (scenario.{kind})")
+        if given:
+            scenario = validate(dataclasses.replace(scenario, **{section: dataclasses.replace(current, **given)}))
     path = out / "scenario.yaml"
     path.write_text(dump_scenario(scenario))
     return str(path)
