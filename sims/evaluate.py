@@ -23,7 +23,7 @@ import json
 from pathlib import Path
 
 from sims.cli import Parser, command, count_arg, positive_arg, seed_arg
-from vt_drake.policies import LEARNED
+from vt_drake.policies import SHIPPED_POLICIES
 from vt_drake.rl.evaluation import PERTURBATIONS, evaluate_policy, perturbed, pool
 from vt_drake.scenario import load_scenario, with_clearance
 from vt_drake.systems.task_reward import OUTCOMES
@@ -42,7 +42,9 @@ def _line(name: str, result: dict) -> str:
 
 def main(argv=None):
     parser = Parser(prog="vt-evaluate", description=__doc__)
-    parser.add_argument("--policy", required=True, help="policy.pt (vt-train-policy), 'learned' or 'heuristic'")
+    parser.add_argument(
+        "--policy", required=True, help="policy.pt (vt-train-policy), 'learned', 'learned-no-stop' or 'heuristic'"
+    )
     parser.add_argument("--scenario", default="square")
     parser.add_argument("--episodes", type=count_arg, default=20)
     parser.add_argument("--max-steps", type=count_arg, default=500)
@@ -59,7 +61,7 @@ def main(argv=None):
     )
     parser.add_argument("--out", help="folder for the JSON (default: next to the policy checkpoint)")
     args = parser.parse_args(argv)
-    policy = LEARNED if args.policy == "learned" else args.policy
+    policy = str(SHIPPED_POLICIES.get(args.policy, args.policy))
     scenario = load_scenario(args.scenario)
     if args.clearance is not None:
         scenario = with_clearance(scenario, args.clearance)

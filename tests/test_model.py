@@ -168,16 +168,17 @@ def test_encode_observation_is_encode_of_the_port_values():
 
 
 def test_checkpoints_load_without_executing_code_and_refuse_a_foreign_file(tmp_path):
-    """Every checkpoint reads with torch.load(weights_only=True) (the shipped ones were written before the
-    format key: version 0, the same layout); a pickle of an object, a newer format or another file is a
-    named error."""
+    """Every checkpoint reads with torch.load(weights_only=True) (the shipped policy trained without the
+    stop was written before the format key: version 0, the same layout); a pickle of an object, a newer
+    format or another file is a named error."""
     import pickle
 
     from vt_drake.learning.checkpoint import FORMAT_VERSION, read_checkpoint
-    from vt_drake.policies import LEARNED
+    from vt_drake.policies import SHIPPED_POLICIES
 
-    shipped = read_checkpoint(LEARNED)
-    assert "format" not in shipped and {"model", "model_config", "policy"} <= set(shipped)
+    before_the_format = read_checkpoint(SHIPPED_POLICIES["learned-no-stop"])
+    assert "format" not in before_the_format and {"model", "model_config", "policy"} <= set(before_the_format)
+    assert read_checkpoint(SHIPPED_POLICIES["learned"])["format"] == FORMAT_VERSION
     save_checkpoint(tmp_path / "new.pt", MultimodalModel(), None, 0)
     assert read_checkpoint(tmp_path / "new.pt")["format"] == FORMAT_VERSION
     torch.save({"model": {}, "format": FORMAT_VERSION + 1}, tmp_path / "future.pt")

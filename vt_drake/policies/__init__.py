@@ -13,20 +13,24 @@ from pydrake.systems.primitives import ConstantVectorSource
 from vt_drake.policies.heuristic import HeuristicPolicy
 from vt_drake.policies.random_policy import make_random_policy
 
-POLICIES = ("heuristic", "random", "learned")
-# The shipped learned policy (representation + actor), what ``learned`` runs.
-LEARNED = Path(__file__).resolve().parents[2] / "models" / "pretrained" / "square-full" / "policy.pt"
+POLICIES = ("heuristic", "random", "learned", "learned-no-stop")
+SHIPPED = Path(__file__).resolve().parents[2] / "models" / "pretrained" / "square-full"
+# The shipped learned policies (representation + actor): ``learned``, trained under the protective stop
+# (demonstrations, DAgger: docs/policy.md), and ``learned-no-stop``, the earlier one, trained by TRPO
+# alone on the paper's task without the stop (it lands at 400-1300 N: every episode stopped under it).
+SHIPPED_POLICIES = {"learned": SHIPPED / "policy.pt", "learned-no-stop": SHIPPED / "policy-no-stop.pt"}
+LEARNED = SHIPPED_POLICIES["learned"]
 
 
 def make_policy(name: str, scenario, stochastic: bool = False, locator_memory: int | None = None):
     """The named policy for ``scenario``, or the learned policy of a checkpoint file (``policy.pt``, the
     mean action unless ``stochastic``, its locator's memory ``locator_memory`` if given:
-    ``load_checkpoint``); ``learned`` is the shipped one (``LEARNED``)."""
+    ``load_checkpoint``); ``learned`` and ``learned-no-stop`` are the shipped ones (``SHIPPED_POLICIES``)."""
     if name == "heuristic":
         return HeuristicPolicy(scenario)
     if name == "random":
         return make_random_policy(scenario)
-    path = LEARNED if name == "learned" else Path(name)
+    path = SHIPPED_POLICIES.get(name, Path(name))
     if path.suffix == ".pt":
         if not path.exists():
             raise FileNotFoundError(f"policy {name!r}: no checkpoint at {path}")
