@@ -15,12 +15,13 @@ from vt_drake.scenario import (
 
 
 def test_one_shipped_scenario_per_shape():
-    # One per shape, and the paper's task without the protective stop on the square peg.
-    assert sorted(shipped_scenarios()) == sorted([*SHAPES, "square_no_stop"])
+    # One per shape; on the square peg also the paper's task without the protective stop, and the 1 mm hole.
+    assert sorted(shipped_scenarios()) == sorted([*SHAPES, "square_no_stop", "square_1mm"])
     assert load_scenario("square").safety.enabled and not load_scenario("square_no_stop").safety.enabled
     assert dump_scenario(load_scenario("square_no_stop")) == dump_scenario(
         dataclasses.replace(load_scenario("square"), safety=SafetyConfig(enabled=False))
     )
+    assert dump_scenario(load_scenario("square_1mm")) == dump_scenario(with_clearance(load_scenario("square"), 0.001))
     for name in SHAPES:
         scenario = load_scenario(name)
         assert scenario.peg.shape == name
