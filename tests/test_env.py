@@ -448,3 +448,22 @@ def test_the_heuristic_expert_drives_or_labels_the_same_actions(scenario):
         PegInsertionEnv(scenario, observation="state", expert="oracle")
     with pytest.raises(ValueError, match="expert_error needs an expert"):
         PegInsertionEnv(scenario, observation="state", expert_error=0.001)
+
+
+def test_expert_error_draws_the_experts_belief_per_episode_from_the_seed(scenario):
+    """expert_error: each reset draws the heuristic's belief error of the hole (std per axis) from the env's
+    seed: the same seed, the same belief; another seed, another; without it the belief is exact."""
+    env = PegInsertionEnv(scenario, observation="state", max_steps=1, expert="drives", expert_error=0.002)
+    heuristic = env._loop.policy
+
+    def belief(seed):
+        env.reset(seed=seed)
+        return heuristic.GetMyContextFromRoot(env._context).get_numeric_parameter(0).get_value().copy()
+
+    first, again, other = belief(4), belief(4), belief(5)
+    np.testing.assert_array_equal(first, again)
+    assert not np.array_equal(first, other) and 0 < np.abs(first).max() < 0.01
+    exact = PegInsertionEnv(scenario, observation="state", max_steps=1, expert="drives")
+    exact.reset(seed=4)
+    parameter = exact._loop.policy.GetMyContextFromRoot(exact._context).get_numeric_parameter(0).get_value()
+    np.testing.assert_array_equal(parameter, [0.0, 0.0])

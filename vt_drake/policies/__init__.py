@@ -19,7 +19,6 @@ SHIPPED = Path(__file__).resolve().parents[2] / "models" / "pretrained" / "squar
 # (demonstrations, DAgger: docs/policy.md), and ``learned-no-stop``, the earlier one, trained by TRPO
 # alone on the paper's task without the stop (it lands at 400-1300 N: every episode stopped under it).
 SHIPPED_POLICIES = {"learned": SHIPPED / "policy.pt", "learned-no-stop": SHIPPED / "policy-no-stop.pt"}
-LEARNED = SHIPPED_POLICIES["learned"]
 
 
 def make_policy(name: str, scenario, stochastic: bool = False, locator_memory: int | None = None):

@@ -91,7 +91,7 @@ class PegInsertionEnv(gym.Env):
             raise ValueError(f"expert {expert!r}: expected one of {EXPERT_MODES}")
         if expert_error and expert is None:
             raise ValueError("expert_error needs an expert")
-        self.expert, self.expert_error = expert, expert_error
+        self.expert_error = expert_error
         bound = self.scenario.control.max_action
         self.action_space = spaces.Box(-bound, bound, shape=(3,), dtype=np.float32)
         self.encoder = None  # locator_memory: load_checkpoint's (the median of the episode's last K hole estimates)

@@ -235,7 +235,7 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
             **hyperparameters,
         )
     if config.demonstrations and start is None:
-        _clone_demonstrations(config, model, env if config.normalize else None, env_args, out)
+        _clone_demonstrations(config, model, env if config.normalize else None, env_args, max_action, out)
     curve, training_episodes = [], []  # training_episodes: rows for training_episodes.csv since the last save
     if resumed and (out / "curve.csv").exists():  # the rows so far (episodes read back as floats)
         curve = [{**row, "episodes": int(row["episodes"])} for row in read_csv(out / "curve.csv")]
@@ -307,7 +307,7 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
     return curve
 
 
-def _clone_demonstrations(config: TrpoConfig, model, normalizer, env_args: dict, out: Path) -> None:
+def _clone_demonstrations(config: TrpoConfig, model, normalizer, env_args: dict, max_action: float, out: Path) -> None:
     """Clones ``model`` from ``config.demonstrations`` heuristic episodes and ``config.dagger`` DAgger rounds
     of as many (rl.demonstrations), collected once into out/demonstrations.npz (a resumed run reads them
     back and refits); out/clone.pt is the policy cloned, before TRPO; out/demonstrations.json says what
@@ -316,7 +316,6 @@ def _clone_demonstrations(config: TrpoConfig, model, normalizer, env_args: dict,
     from vt_drake.rl.demonstrations import clone, collect_demonstrations
 
     path, rounds = out / "demonstrations.npz", []
-    max_action = load_scenario(config.scenario).control.max_action
 
     def fit(demonstrations):
         return clone(model, demonstrations, normalizer, config.clone_epochs, seed=config.seed)
