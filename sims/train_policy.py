@@ -11,7 +11,7 @@ run; ``--max-minutes`` ends a stage after the first evaluation past that time.
 
 import dataclasses
 
-from sims.cli import Parser, command, count_arg, non_negative_arg, seed_arg
+from sims.cli import Parser, command, count_arg, natural_arg, non_negative_arg, seed_arg
 from vt_drake.policies.observation import OBSERVATIONS
 from vt_drake.policies.torch_policy import ACTION_MAPS
 from vt_drake.rl.trpo import TRPO_PRESETS, train_policy
@@ -73,7 +73,9 @@ def main(argv=None):
     parser.add_argument("--vec-env", choices=("subprocess", "ray"), default="subprocess", help="where --envs run")
     parser.add_argument("--address", help="the Ray cluster for --vec-env ray (auto or HOST:PORT)")
     for name in BUDGET_FIELDS:
-        parser.add_argument("--" + name.replace("_", "-"), type=count_arg, help="default: the preset's")
+        clone_only = "; 0 with --demonstrations: the clone only" if name == "episodes" else ""
+        kind = natural_arg if clone_only else count_arg
+        parser.add_argument("--" + name.replace("_", "-"), type=kind, help="default: the preset's" + clone_only)
     args = parser.parse_args(argv)
     if (args.observation == "state") != (args.representation is None):
         parser.error("--representation is needed for a representation observation, and only for one")

@@ -1,6 +1,7 @@
 """Demonstrations and DAgger: the expert's actions in the policy's normalised space, the returns a critic
 learns, and a run that clones its policy from the heuristic before TRPO."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -52,6 +53,30 @@ def test_a_run_clones_the_heuristic_and_dagger_relabels_the_clones_episodes(tmp_
     (tmp_path / "progress.json").unlink()  # as if it had stopped before its first TRPO update: starts over
     train_policy(config, progress=False)
     assert (tmp_path / "demonstrations.npz").stat().st_mtime_ns == collected
+
+
+def test_a_run_of_no_episodes_is_the_clone_and_no_trpo_update(tmp_path):
+    """episodes=0 with demonstrations: the clone is the run's policy and its curve one row (episode 0); the
+    same command again finds it done; episodes=0 with nothing to clone is a named error."""
+    import torch
+
+    from vt_drake.policies.torch_policy import load_policy
+    from vt_drake.rl.trpo import TrpoConfig, train_policy
+
+    config = TrpoConfig(
+        observation="state", representation=None, normalize=True, out=str(tmp_path), episodes=0, max_steps=60,
+        eval_trials=1, n_steps=8, demonstrations=1, clone_epochs=5,
+    )  # fmt: skip
+    curve = train_policy(config, progress=False)
+    assert [row["episodes"] for row in curve] == [0]
+    policy, cloned = (load_policy(tmp_path / name)[0].state_dict() for name in ("policy.pt", "clone.pt"))
+    assert all(torch.equal(policy[key], cloned[key]) for key in cloned)
+    assert json.loads((tmp_path / "progress.json").read_text())["episodes"] == 0
+    saved = (tmp_path / "policy.pt").stat().st_mtime_ns
+    assert [row["episodes"] for row in train_policy(config, progress=False)] == [0]
+    assert (tmp_path / "policy.pt").stat().st_mtime_ns == saved
+    with pytest.raises(ValueError, match="episodes 0"):
+        train_policy(dataclasses.replace(config, demonstrations=0, out=str(tmp_path / "none")), progress=False)
 
 
 def test_the_training_scenario_takes_the_runs_reward_and_heuristic_settings(tmp_path):

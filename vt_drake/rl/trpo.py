@@ -41,7 +41,7 @@ class TrpoConfig:
     representation: str | None = "logs/representation/full-quick/last.pt"  # None for observation "state"
     observation: str = "representation"  # policies.observation.OBSERVATIONS
     out: str = "logs/policy"
-    episodes: int = 1200  # training episodes
+    episodes: int = 1200  # training episodes (0 with demonstrations: the clone only, no TRPO update)
     max_steps: int = 500  # policy steps per training (and periodic evaluation) episode
     end_at_completion: bool = False  # training episodes end at completion, valued as staying (rl.env)
     height_gain: float | None = None  # training reward's reward.height_gain (1/m); None: the scenario's
@@ -160,6 +160,8 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
             raise FileNotFoundError(f"policy config representation: {config.representation}: no such file")
         wanted["representation_sha256"] = hashlib.sha256(Path(config.representation).read_bytes()).hexdigest()
     load_scenario(config.scenario)  # a bad scenario is named before anything is written
+    if config.episodes < 0 or (config.episodes == 0 and not config.demonstrations):
+        raise ValueError(f"policy config episodes {config.episodes}: expected > 0 (0 with demonstrations: the clone)")
     out.mkdir(parents=True, exist_ok=True)
     saved = out / "config.json"
     if saved.exists():  # a resumed stage: the same settings (a key it lacks has its default), anywhere
@@ -174,7 +176,7 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
     # Each worker's finished training episodes: its next episode's seed follows from them (rl.env.EpisodeSeeds).
     # A run saved before this count existed resumes as if its workers had finished none.
     worker_episodes = done.get("worker_episodes", [0] * config.envs)
-    if done["episodes"] >= config.episodes:
+    if state.exists() and done["episodes"] >= config.episodes:  # finished (episodes 0: cloned, rl.demonstrations)
         if not (out / "policy.pt").exists():  # not committed (it bundles the representation): remade
             export_policy(config, out)
         return read_csv(out / "curve.csv") if (out / "curve.csv").exists() else []
@@ -260,6 +262,10 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
     if config.demonstrations and not resumed:  # the cloned policy before any TRPO update: curve row 0
         curve.append({"episodes": 0, **evaluate_network(network(), evaluation_env, config.eval_trials, 10**6, False)})
         save(0)
+        if config.episodes == 0:  # the clone only: no TRPO update
+            env.close()
+            _write_curve(out, curve)
+            return curve
 
     bar = tqdm(total=config.episodes, initial=done["episodes"], unit="episode", disable=not progress)
 
