@@ -5,7 +5,10 @@ haptics and No vision No haptics under one budget, and the privileged-state
 oracle's policy (row ``state``); evaluates each final policy on the same
 seeded episodes, and writes ``ablation.csv``, ``training_curves.png`` and
 ``outcomes.png`` to ``--out``. Presets: ``small`` (a smoke run), ``cpu``
-(the shipped results' settings), ``paper`` (spec.md section 5's). Rerunning
+(the shipped results' settings), ``paper`` (spec.md section 5's), ``safety``
+(under the protective stop: every row cloned with the shipped policy's recipe,
+training seeds per row, three held-out seed sets at 2 and 1 mm; rows
+``locator`` and the oracle too). Rerunning
 the same command resumes, mid-policy included; ``--max-minutes`` ends a stage
 (about two hours fit a session). ``--representation-epochs``,
 ``--policy-episodes`` and ``--max-steps`` change the budget for every row alike.
@@ -21,17 +24,20 @@ how long each stage took, on which node, and the worker's peak memory.
 import dataclasses
 import time
 
-from sims.cli import Parser, command, count_arg, non_negative_arg
+from sims.cli import Parser, command, count_arg, non_negative_arg, seed_arg
+from vt_drake.experiments.ablation import ABLATION_PRESETS, ROWS, run_ablation
+from vt_drake.experiments.figures import outcome_columns
 from vt_drake.policies.observation import OBSERVATIONS
-from vt_drake.rl.ablation import ABLATION_PRESETS, ROWS, outcome_columns, run_ablation
 
 
 def main(argv=None):
     parser = Parser(prog="vt-ablation", description=__doc__)
     parser.add_argument("--collection", default="logs/dataset")
     parser.add_argument("--preset", default="small", choices=sorted(ABLATION_PRESETS))
-    parser.add_argument("--out", default="logs/ablation")
-    parser.add_argument("--modalities", nargs="+", choices=ROWS, help="default: all four and the oracle")
+    parser.add_argument("--out", help="default: the preset's (logs/ablation)")
+    parser.add_argument(
+        "--modalities", nargs="+", choices=ROWS, help="rows; default: the preset's (the four, the oracle)"
+    )
     parser.add_argument("--representation-epochs", type=count_arg)
     parser.add_argument("--policy-episodes", type=count_arg)
     parser.add_argument("--max-steps", type=count_arg, help="policy steps per episode, training and evaluation")
@@ -50,37 +56,50 @@ def main(argv=None):
     )
     parser.add_argument("--observation", choices=OBSERVATIONS, help="the policies' observation (default: the preset's)")
     parser.add_argument("--locator", help="a checkpoint whose hole locator every row gets (default: the preset's)")
+    parser.add_argument(
+        "--seeds", type=seed_arg, nargs="+", help="training seeds of every row run (default: the preset's)"
+    )
     args = parser.parse_args(argv)
     preset = ABLATION_PRESETS[args.preset]
     given = {"episodes": args.policy_episodes, "max_steps": args.max_steps, "envs": args.envs}
     policy_changes = {k: v for k, v in {**given, "observation": args.observation}.items() if v is not None}
+    modalities = args.modalities or preset.modalities
     config = dataclasses.replace(
         preset,
         collection=args.collection,
-        out=args.out,
-        modalities=args.modalities or preset.modalities,
+        out=args.out or preset.out,
+        modalities=modalities,
         representation=dataclasses.replace(
             preset.representation, epochs=args.representation_epochs or preset.representation.epochs
         ),
         policy=dataclasses.replace(preset.policy, **policy_changes),
         evaluation_episodes=args.evaluation_episodes or preset.evaluation_episodes,
-        representations=dict(item.split("=", 1) for item in args.representation),
+        representations={**preset.representations, **dict(item.split("=", 1) for item in args.representation)},
         locator=args.locator or preset.locator,
+        seeds=preset.seeds if args.seeds is None else {row: args.seeds for row in modalities},
     )
     began = time.perf_counter()
-    rows = run_ablation(config, max_minutes=args.max_minutes, address=args.address)
-    outcomes = outcome_columns(rows)
-    print(f"{'ablation':<22}" + "".join(f"{k:>11}" for k in ["reward", *outcomes, "to 50 %", "to 80 %"]))
-    for row in rows:
+    lines = run_ablation(config, max_minutes=args.max_minutes, address=args.address)
+    outcomes = outcome_columns(lines)
+    paper = "episodes_to_50" in (lines[0] if lines else {})
+    extra = ["to 50 %", "to 80 %"] if paper else ["seed", "mm", "peak N"]
+    print(f"{'ablation':<22}" + "".join(f"{k:>11}" for k in ["reward", *outcomes, *extra]))
+    for line in lines:
+        if paper:
+            tail = [f"{'never' if line[k] is None else int(line[k]):>11}" for k in ("episodes_to_50", "episodes_to_80")]
+        else:
+            tail = [
+                f"{line['seed']:>11}",
+                f"{line['clearance_mm']:>11g}",
+                f"{line['peak_contact_force_median']:>11.0f}",
+            ]
         print(
-            f"{row['modalities']:<22}{row['normalized_reward_mean']:>11.3f}"
-            + "".join(f"{row.get(k, 0.0):>11.0%}" for k in outcomes)
-            + "".join(f"{'never' if row[k] is None else int(row[k]):>11}" for k in ("episodes_to_50", "episodes_to_80"))
+            f"{line['modalities']:<22}{line['normalized_reward_mean']:>11.3f}"
+            + "".join(f"{line.get(k, 0.0):>11.0%}" for k in outcomes)
+            + "".join(tail)
         )
-    if len(rows) < len(config.modalities):
-        print(f"stopped after {len(rows)} of {len(config.modalities)} rows: rerun the same command to continue")
     minutes = (time.perf_counter() - began) / 60
-    print(f"-> {args.out}/ablation.csv, training_curves.png, outcomes.png ({minutes:.0f} min)")
+    print(f"-> {config.out}/ablation.csv, outcomes.png ({minutes:.0f} min; rerun the same command to continue)")
 
 
 cli = command(main, "vt-ablation")

@@ -19,12 +19,11 @@ pooled (``-pooled.json``: every episode once, each outcome's share with its
 evaluates with the hole that much larger than the peg (``-<mm>mm`` in the name).
 """
 
-import json
 from pathlib import Path
 
 from sims.cli import Parser, command, count_arg, positive_arg, seed_arg
 from vt_drake.policies import SHIPPED_POLICIES
-from vt_drake.rl.evaluation import PERTURBATIONS, evaluate_policy, perturbed, pool
+from vt_drake.rl.evaluation import PERTURBATIONS, evaluate_policy, evaluation_name, perturbed, save_evaluations
 from vt_drake.scenario import load_scenario, with_clearance
 from vt_drake.systems.task_reward import OUTCOMES
 
@@ -68,13 +67,10 @@ def main(argv=None):
     runs = {"unperturbed": scenario}
     if args.perturb:
         runs[args.perturb] = perturbed(scenario, args.perturb)
-    mode = "stochastic" if args.stochastic else "mean"
     checkpoint = Path(policy) if str(policy).endswith(".pt") else None
     folder = Path(args.out) if args.out else (checkpoint.parent if checkpoint else Path("logs"))
     stem = checkpoint.stem if checkpoint else str(policy)
-    clearance = "" if args.clearance is None else f"-{args.clearance * 1000:g}mm"
-    memory = "" if args.locator_memory is None else f"-memory{args.locator_memory}"
-    name = f"{stem}{memory}.evaluation-{mode}-{args.episodes}{'-' + args.perturb if args.perturb else ''}{clearance}"
+    name = evaluation_name(stem, args.episodes, args.stochastic, args.perturb, args.clearance, args.locator_memory)
     by_set = {}
     for seed in args.seed:
         results = {}
@@ -90,28 +86,18 @@ def main(argv=None):
                 locator_memory=args.locator_memory,
             )
         by_set[seed] = results
-    folder.mkdir(parents=True, exist_ok=True)
+    pooled, paths = save_evaluations(folder, name, by_set, vars(args))
     if len(args.seed) > 1:
-        pooled = {label: pool([by_set[seed][label] for seed in args.seed]) for label in runs}
         for label, result in pooled.items():
             print(_line(f"{label}, {len(args.seed)} sets pooled", result))
             print(
                 "  95 % intervals: "
                 + ", ".join(f"{o} {result[o + '_interval'][0]:.0%}-{result[o + '_interval'][1]:.0%}" for o in OUTCOMES)
             )
-        unperturbed = pooled.pop("unperturbed")
-        path = folder / f"{name}-pooled.json"
-        path.write_text(json.dumps({"args": vars(args), **unperturbed, "perturbed": pooled}, indent=1))
-        print(f"-> {path}")
     for seed, results in by_set.items():
         for label, result in results.items():
             print(_line(label if len(args.seed) == 1 else f"{label}, seeds {seed}+", result))
-        unperturbed = results.pop("unperturbed")
-        path = folder / (f"{name}.json" if len(args.seed) == 1 else f"{name}-seed{seed}.json")
-        path.write_text(
-            json.dumps({"args": {**vars(args), "seed": seed}, **unperturbed, "perturbed": results}, indent=1)
-        )
-        print(f"-> {path}")
+    print("-> " + ", ".join(str(path) for path in paths))
 
 
 cli = command(main, "vt-evaluate")

@@ -94,10 +94,10 @@ def _dataclass(cls) -> list[str]:
 
 def _configs() -> list[str]:
     from vt_drake import scenario
+    from vt_drake.experiments.ablation import AblationConfig
+    from vt_drake.experiments.transfer import TransferConfig
     from vt_drake.learning.locator_training import LocatorTrainConfig
     from vt_drake.learning.train import TrainConfig
-    from vt_drake.rl.ablation import AblationConfig
-    from vt_drake.rl.transfer import TransferConfig
     from vt_drake.rl.trpo import TrpoConfig
 
     ours = [c for _, c in inspect.getmembers(scenario, dataclasses.is_dataclass) if c.__module__ == scenario.__name__]

@@ -6,7 +6,7 @@ the source's frozen representation, and evaluates every policy, mean action,
 on the same seeded episodes of each target at each clearance: the table
 ``transfer.csv`` (trained / policy transfer / representation transfer, with
 the outcome shares, contact forces, budget and wall time) and ``transfer.png``
-in ``--out`` (vt_drake/rl/transfer.py). Shapes without ``--collection
+in ``--out`` (vt_drake/experiments/transfer.py). Shapes without ``--collection
 SHAPE=FOLDER`` are collected first (``vt-collect``'s 12k states of the shape);
 ``--representation SHAPE=CHECKPOINT`` gives a shape's trained representation
 (with a hole locator); each shape's representation carries a hole locator
@@ -19,8 +19,8 @@ import dataclasses
 import time
 
 from sims.cli import Parser, command, non_negative_arg, positive_arg
-from vt_drake.rl.ablation import outcome_columns
-from vt_drake.rl.transfer import TRANSFER_PRESETS, run_transfer
+from vt_drake.experiments.figures import outcome_columns
+from vt_drake.experiments.transfer import TRANSFER_PRESETS, run_transfer
 from vt_drake.scenario import SHAPES
 
 

@@ -9,12 +9,13 @@ import pytest
 import torch
 
 from vt_drake.cluster import connect
+from vt_drake.experiments.ablation import LABELS, AblationConfig, cells, run_ablation
+from vt_drake.experiments.figures import outcomes_figure, training_curves_figure
 from vt_drake.learning.checkpoint import load_checkpoint, save_checkpoint
 from vt_drake.learning.locator import HoleLocator
 from vt_drake.learning.model import MultimodalModel
 from vt_drake.learning.train import TrainConfig
 from vt_drake.reporting import read_csv
-from vt_drake.rl.ablation import AblationConfig, outcomes_figure, run_ablation, training_curves_figure
 from vt_drake.rl.trpo import TrpoConfig
 
 
@@ -143,10 +144,51 @@ def test_a_failed_row_keeps_the_other_rows_work(tmp_path):
     )
     assert run_ablation(config, progress=False, max_minutes=0) == []  # past the deadline no row starts
     assert not (tmp_path / "run" / "full").exists() and not (tmp_path / "run" / "state").exists()
-    with pytest.raises(RuntimeError, match="ablation rows failed: full: "):
+    with pytest.raises(RuntimeError, match="cells failed: full: "):
         run_ablation(config, progress=False)
     assert (tmp_path / "run" / "state" / "policy" / "evaluation.json").exists()
     assert [row["modalities"] for row in run_ablation(dataclasses.replace(config, modalities=["state"]))] == ["state"]
+
+
+@pytest.mark.slow
+def test_training_seeds_seed_sets_and_clearances_make_a_pooled_table(tmp_path):
+    """The force-limit issue's form of the ablation, small: the oracle row cloned from the heuristic (no
+    TRPO update) for two training seeds, each held out on two seed sets at the scenario's clearance and
+    at 1 mm: a cell per seed, vt-evaluate's files per clearance, a line per cell and clearance and one per
+    clearance pooled over the seeds (every episode once), and a rerun that runs nothing."""
+    config = AblationConfig(
+        out=str(tmp_path),
+        modalities=["state"],
+        policy=TrpoConfig(
+            representation=None, observation="state", episodes=0, demonstrations=1, clone_epochs=5, max_steps=20,
+            eval_trials=1, n_steps=8, normalize=True,
+        ),
+        seeds={"state": [0, 1]},
+        evaluation_episodes=1,
+        evaluation_max_steps=20,
+        evaluation_sets=2,
+        clearances=[0.001],
+    )  # fmt: skip
+    lines = run_ablation(config, progress=False)
+    assert [(line["seed"], line["clearance_mm"]) for line in lines] == [
+        ("pooled", 2), ("pooled", 1), (0, 2), (1, 2), (0, 1), (1, 1)
+    ]  # fmt: skip
+    assert all(line["episodes"] == (4 if line["seed"] == "pooled" else 2) for line in lines)
+    assert all(line["completed_l"] <= line["completed"] <= line["completed_h"] for line in lines)
+    for seed in (0, 1):
+        policy = tmp_path / f"state-seed{seed}" / "policy"
+        assert json.loads((policy / "config.json").read_text())["seed"] == seed
+        for name in ("policy.evaluation-mean-1", "policy.evaluation-mean-1-1mm"):
+            pooled = json.loads((policy / f"{name}-pooled.json").read_text())
+            assert [s["first_seed"] for s in pooled["sets"]] == [2000000, 3000000]
+            assert (policy / f"{name}-seed3000000.json").exists()
+    stages = read_csv_rows(tmp_path / "stages.csv")
+    assert sorted((s["row"], s["stage"]) for s in stages) == [
+        (f"state-seed{seed}", stage) for seed in (0, 1) for stage in ("evaluation", "evaluation", "policy")
+    ]
+    before = {p: p.stat().st_mtime_ns for p in tmp_path.rglob("*") if p.is_file()}
+    assert run_ablation(config, progress=False) == lines
+    assert {p: p.stat().st_mtime_ns for p in before} == before
 
 
 def read_csv_rows(path):
@@ -160,13 +202,13 @@ def test_a_row_task_runs_torch_on_the_cpus_it_holds(tmp_path):
     """Ray reuses worker processes: a task before may have left torch at one thread."""
     import time
 
-    from vt_drake.rl.ablation import _row
+    from vt_drake.experiments.pipeline import _cell
 
-    config = AblationConfig(out=str(tmp_path), policy=TrpoConfig(envs=2))
+    pipeline = cells(AblationConfig(out=str(tmp_path), policy=TrpoConfig(envs=2)))["full"][2]
     threads = torch.get_num_threads()
     try:
         torch.set_num_threads(1)
-        files, stages, error = _row((config, {}, "full", {}, time.time(), time.time() - 1))  # past its deadline
+        files, stages, error = _cell(("full", pipeline, {}, {}, time.time(), time.time() - 1))  # past its deadline
         assert torch.get_num_threads() == 2 and (files, stages, error) == ({}, [], None)
     finally:
         torch.set_num_threads(threads)
@@ -178,7 +220,7 @@ def test_unknown_modalities_are_rejected(tmp_path):
 
 
 def test_episodes_to_a_completion_share():
-    from vt_drake.rl.ablation import first_reaching
+    from vt_drake.experiments.ablation import first_reaching
 
     curve = [{"episodes": e, "completed": c} for e, c in [(50, 0.2), (100, 0.6), (150, 0.5)]]
     assert first_reaching(curve, 0.5) == 100 and first_reaching(curve, 0.2) == 50
@@ -187,10 +229,10 @@ def test_episodes_to_a_completion_share():
 
 def test_figures_from_results(tmp_path):
     curve = [{"episodes": e, "normalized_reward_mean": 0.1 * e, "normalized_reward_std": 0.05} for e in (10, 20)]
-    training_curves_figure({"full": curve, "no_haptics": curve[::-1]}, tmp_path / "curves.png")
+    training_curves_figure({"full": curve, "no_haptics": curve[::-1]}, tmp_path / "curves.png", LABELS)
     rows = [
         {"modalities": "full", "completed": 0.8, "inserted": 0.1, "touched": 0.1, "failed": 0.0},
         {"modalities": "no_vision", "completed": 0.0, "inserted": 0.0, "touched": 0.5, "failed": 0.5},
     ]
-    outcomes_figure(rows, tmp_path / "outcomes.png")
+    outcomes_figure(rows, tmp_path / "outcomes.png", ["Full", "No vision"])
     assert (tmp_path / "curves.png").stat().st_size > 5000 and (tmp_path / "outcomes.png").stat().st_size > 5000

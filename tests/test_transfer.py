@@ -6,11 +6,11 @@ import json
 import pytest
 import torch
 
+from vt_drake.experiments.transfer import TransferConfig, run_transfer
 from vt_drake.learning.checkpoint import load_checkpoint, save_checkpoint
 from vt_drake.learning.locator_training import LocatorTrainConfig
 from vt_drake.learning.model import MultimodalModel
 from vt_drake.learning.train import TrainConfig
-from vt_drake.rl.transfer import TransferConfig, run_transfer
 from vt_drake.rl.trpo import TrpoConfig
 
 

@@ -1,15 +1,23 @@
 """Writing results: rows to CSV, and a headless pyplot."""
 
 import csv
+import io
 from pathlib import Path
 
 
-def write_csv(path: Path, rows: list[dict]) -> None:
-    """Rows (dicts with the same keys) as a CSV file with a header."""
+def write_csv(path: Path, rows: list[dict]) -> bool:
+    """Rows (dicts with the same keys) as a CSV file with a header; a file that already holds them is left
+    as it is (a rerun with nothing new changes no file). Returns whether the file was written."""
+    text = io.StringIO(newline="")
+    writer = csv.DictWriter(text, fieldnames=list(rows[0]))
+    writer.writeheader()
+    writer.writerows(rows)
+    path = Path(path)
+    if path.exists() and path.read_bytes() == text.getvalue().encode():
+        return False
     with open(path, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+        f.write(text.getvalue())
+    return True
 
 
 def append_csv(path: Path, rows: list[dict]) -> None:

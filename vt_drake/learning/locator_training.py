@@ -26,8 +26,8 @@ class LocatorTrainConfig:
     validation: int = 2000
     test: int = 3000  # render-only test samples, from seeds after the training ones
     # m, W: the tip's sampling box, the start box widened to every height down to just above the box top.
-    tip_low: tuple[float, float, float] = (0.52, -0.12, 0.045)
-    tip_high: tuple[float, float, float] = (0.68, 0.12, 0.21)
+    tip_low: list[float] = dataclasses.field(default_factory=lambda: [0.52, -0.12, 0.045])
+    tip_high: list[float] = dataclasses.field(default_factory=lambda: [0.68, 0.12, 0.21])
     epochs: int = 6
     batch_size: int = 64
     lr: float = 3e-3  # one-cycle peak

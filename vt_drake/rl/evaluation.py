@@ -12,6 +12,7 @@ reward (``task_reward.normalized_return``, the paper's convention).
 
 import dataclasses
 import hashlib
+import json
 import os
 import tempfile
 from pathlib import Path
@@ -228,3 +229,33 @@ def evaluate_policy(
         "completion_steps_mean": float(np.mean(completion_steps)) if completion_steps else None,
         "per_episode": results,
     }
+
+
+def evaluation_name(stem: str, episodes: int, stochastic=False, perturb=None, clearance=None, memory=None) -> str:
+    """An evaluation's file name (no suffix): ``<stem>[-memory<K>].evaluation-<mean|stochastic>-<episodes>
+    [-<perturb>][-<mm>mm]`` (``clearance`` in m; None: the scenario's), as ``vt-evaluate`` names it."""
+    memory = "" if memory is None else f"-memory{memory}"
+    mode = "stochastic" if stochastic else "mean"
+    perturb = f"-{perturb}" if perturb else ""
+    clearance = "" if clearance is None else f"-{clearance * 1000:g}mm"
+    return f"{stem}{memory}.evaluation-{mode}-{episodes}{perturb}{clearance}"
+
+
+def save_evaluations(folder, name: str, by_set: dict[int, dict[str, dict]], args: dict) -> tuple[dict, list[Path]]:
+    """Writes the results of seed sets (first seed: label: ``evaluate_policy`` result; label
+    ``unperturbed`` and any perturbation's) as ``<name>.json`` (one set) or ``<name>-pooled.json``
+    (``pool``) and ``<name>-seed<S>.json`` each, each with ``args`` (what made it), the unperturbed result
+    at the top and the others under ``perturbed``. Returns the pooled results by label (one set: that
+    set's) and the files written."""
+    folder, seeds = Path(folder), list(by_set)
+    folder.mkdir(parents=True, exist_ok=True)
+    pooled = {label: pool([by_set[seed][label] for seed in seeds]) for label in by_set[seeds[0]]}
+    files = (
+        [(f"{name}.json", by_set[seeds[0]], seeds[0])] if len(seeds) == 1 else [(f"{name}-pooled.json", pooled, seeds)]
+    )
+    files += [(f"{name}-seed{seed}.json", by_set[seed], seed) for seed in seeds if len(seeds) > 1]
+    for file, results, seed in files:
+        others = {label: result for label, result in results.items() if label != "unperturbed"}
+        text = json.dumps({"args": {**args, "seed": seed}, **results["unperturbed"], "perturbed": others}, indent=1)
+        (folder / file).write_text(text)
+    return (pooled if len(seeds) > 1 else by_set[seeds[0]]), [folder / file for file, _, _ in files]

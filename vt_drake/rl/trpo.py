@@ -32,6 +32,7 @@ from vt_drake.policies.torch_policy import PolicyNetwork, save_policy
 from vt_drake.reporting import append_csv, pyplot, read_csv, write_csv
 from vt_drake.rl.env import PegInsertionEnv, make_vector_env, training_env
 from vt_drake.rl.evaluation import evaluate_network
+from vt_drake.run_config import guard_run
 from vt_drake.scenario import dump_scenario, load_scenario, validate
 
 
@@ -153,24 +154,19 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
     from tqdm import tqdm
 
-    out = Path(config.out)
-    wanted = json.loads(json.dumps(dataclasses.asdict(config)))
+    out, extra = Path(config.out), {}
     if config.representation is not None:  # a representation is its content, wherever its file is
         if not Path(config.representation).is_file():
             raise FileNotFoundError(f"policy config representation: {config.representation}: no such file")
-        wanted["representation_sha256"] = hashlib.sha256(Path(config.representation).read_bytes()).hexdigest()
+        extra["representation_sha256"] = hashlib.sha256(Path(config.representation).read_bytes()).hexdigest()
     load_scenario(config.scenario)  # a bad scenario is named before anything is written
     if config.episodes < 0 or (config.episodes == 0 and not config.demonstrations):
         raise ValueError(f"policy config episodes {config.episodes}: expected > 0 (0 with demonstrations: the clone)")
-    out.mkdir(parents=True, exist_ok=True)
-    saved = out / "config.json"
-    if saved.exists():  # a resumed stage: the same settings (a key it lacks has its default), anywhere
-        before = {**json.loads(json.dumps(dataclasses.asdict(TrpoConfig()))), **json.loads(saved.read_text())}
-        ignored = WHERE_IT_RUNS | ({"representation"} if "representation_sha256" in before else set())
-        changed = sorted(k for k, v in before.items() if wanted.get(k) != v and k not in ignored)
-        if changed:
-            raise ValueError(f"{out}: holds a policy run with other settings ({', '.join(changed)}); use another --out")
-    saved.write_text(json.dumps(wanted, indent=1))
+
+    def ignored(saved):  # a resumed stage: the same settings, anywhere
+        return WHERE_IT_RUNS | ({"representation"} if "representation_sha256" in saved else set())
+
+    guard_run(out, config, "policy", ignored, extra)
     state = out / "progress.json"
     done = json.loads(state.read_text()) if state.exists() else {"episodes": 0, "seconds": 0.0}
     # Each worker's finished training episodes: its next episode's seed follows from them (rl.env.EpisodeSeeds).

@@ -6,22 +6,22 @@ One table over target shapes × clearances, three ways of getting a policy for a
 - ``policy_transfer``: the source shape's (the paper's triangular peg) representation and policy, unchanged;
 - ``representation_transfer``: the source's frozen representation, a new policy trained on the shape.
 
-Training reuses the ablation runner (``rl.ablation``): the shape's own training is the ablation's
-``full`` row on the shape's collection with policies trained and evaluated on the shape's scenario
-(folder ``out/<shape>/``), a representation transfer is the same row given the source's representation
-(``out/<shape>-from-<source>/``); collections are made by ``vt-collect``'s ``collect`` (``states``
-policy steps of the shape alone, seed ``collection_seed``) unless given. Every policy is trained at the
-shipped scenario's clearance (2 mm) and evaluated, mean action, on the same seeded episodes at every
-clearance of ``clearances`` (``out/evaluations/``; a policy's own shape at its training clearance is the
-ablation row's evaluation). Stages run in the order that gives the paper's headline first (the source's
-training, then policy transfer), each skipped when its output is there, so a rerun continues; with
-``max_minutes`` no stage starts after that long (a policy stage stops there and continues on the rerun).
-The table (``transfer.csv``: outcome shares, normalised reward, peak force, saturation, steps, and the
-budget and wall time that made each row's policy: the policy's own training clock, ``progress.json``) and
-a stacked-outcome bar figure (``transfer.png``). A policy trained elsewhere (the shipped square run) joins
-by copying its run folder to ``out/<shape>/full/policy`` with ``representations`` naming its checkpoint
-(runs are recognised by the representation's content); the evaluation seeds are the ablation's, so that
-run's ``evaluation.json`` is the 2 mm cell.
+Each training is one pipeline (``experiments.pipeline``), a cell ``full`` (the ablation's Full row) of
+its own run folder: the shape's own training on the shape's collection with a policy trained and
+evaluated on the shape's scenario (folder ``out/<shape>/``), a representation transfer the same given
+the source's representation (``out/<shape>-from-<source>/``); collections are made by ``vt-collect``'s
+``collect`` (``states`` policy steps of the shape alone, seed ``collection_seed``) unless given. Every
+policy is trained at the shipped scenario's clearance (2 mm) and evaluated, mean action, on the same
+seeded episodes at every clearance of ``clearances`` (``out/evaluations/``; a policy's own shape at its
+training clearance is the ablation row's evaluation). Stages run in the order that gives the paper's
+headline first (the source's training, then policy transfer), each skipped when its output is there, so
+a rerun continues; with ``max_minutes`` no stage starts after that long (a policy stage stops there and
+continues on the rerun). The table (``transfer.csv``: outcome shares, normalised reward, peak force,
+saturation, steps, and the budget and wall time that made each row's policy: the policy's own training
+clock, ``progress.json``) and a stacked-outcome bar figure (``transfer.png``). A policy trained
+elsewhere (the shipped square run) joins by copying its run folder to ``out/<shape>/full/policy`` with
+``representations`` naming its checkpoint (runs are recognised by the representation's content); the
+evaluation seeds are the ablation's, so that run's ``evaluation.json`` is the 2 mm cell.
 
 Hole locators (``learning.locator``, what the ``representation_located`` observation reads) belong to the
 shape whose representation they travel with: a shape's own training attaches a locator trained on that
@@ -39,18 +39,14 @@ import json
 import time
 from pathlib import Path
 
+from vt_drake.experiments.ablation import ABLATION_PRESETS
+from vt_drake.experiments.figures import outcome_columns, outcomes_figure
+from vt_drake.experiments.pipeline import Evaluation, Pipeline, run_cells, ship_inputs
 from vt_drake.learning.locator_training import LocatorTrainConfig
 from vt_drake.learning.train import TrainConfig
 from vt_drake.reporting import append_csv, write_csv
-from vt_drake.rl.ablation import (
-    ABLATION_PRESETS,
-    AblationConfig,
-    outcome_columns,
-    outcomes_figure,
-    run_ablation,
-    stage_configs,
-)
 from vt_drake.rl.trpo import TrpoConfig, export_policy
+from vt_drake.run_config import guard_run
 
 MODES = {"trained": "own", "policy_transfer": "policy tr.", "representation_transfer": "repr. tr."}  # short labels
 ROW = "full"  # the ablation row each training runs
@@ -101,39 +97,50 @@ def _locator(config: TransferConfig, shape: str) -> str | None:
     return str(Path(config.out, "locators", shape, "representation.pt"))
 
 
-def _training(config: TransferConfig, shape: str, representation: str | None) -> AblationConfig:
-    """The ablation (its ``full`` row) that trains a policy for ``shape`` on a representation trained for
-    the shape (``representation`` None: with the shape's locator) or given (the source's)."""
+@dataclasses.dataclass
+class Training:
+    """A policy's training for a shape: the pipeline of the cell ``full`` in the run folder ``out``."""
+
+    shape: str
+    out: Path
+    pipeline: Pipeline
+    given: bool  # its representation was trained elsewhere
+
+    def policy_folder(self) -> Path:
+        return self.out / self.pipeline.policy.out
+
+
+def _training(config: TransferConfig, shape: str, representation: str | None) -> Training:
+    """The training of a policy for ``shape`` on a representation trained for the shape (``representation``
+    None: with the shape's locator) or given (the source's)."""
     folder = shape if representation is None else f"{shape}-from-{config.source}"
     given = config.representations.get(shape) if representation is None else representation
     collection = config.collections.get(shape, str(Path(config.collection_root, shape)))
-    return AblationConfig(
-        collection=collection,
-        out=str(Path(config.out, folder)),
-        modalities=[ROW],
-        representation=config.representation,
-        policy=dataclasses.replace(config.policy, scenario=shape),
-        evaluation_episodes=config.evaluation_episodes,
-        evaluation_max_steps=config.evaluation_max_steps,
-        evaluation_seed=config.evaluation_seed,
-        representations={} if given is None else {ROW: given},
-        locator=_locator(config, shape if representation is None else config.source),
-    )
-
-
-def _row_folder(training: AblationConfig) -> Path:
-    return Path(training.out, ROW)
+    policy = dataclasses.replace(config.policy, scenario=shape, out=str(Path(ROW, "policy")))
+    evaluations = [
+        Evaluation(
+            "evaluation", shape, config.evaluation_episodes, [config.evaluation_seed], config.evaluation_max_steps
+        )
+    ]
+    if given is not None:
+        pipeline = Pipeline(dataclasses.replace(policy, representation=given), evaluations=evaluations)
+    else:
+        trained = dataclasses.replace(
+            config.representation, collection=collection, out=str(Path(ROW, "representation"))
+        )
+        pipeline = Pipeline(policy, trained, _locator(config, shape), evaluations)
+    return Training(shape, Path(config.out, folder), pipeline, given is not None)
 
 
 def _source_representation(config: TransferConfig) -> str:
     if config.source in config.representations:
         return config.representations[config.source]
     source = _training(config, config.source, None)
-    return str(Path(source.out, stage_configs(source, ROW)[1].representation))  # what its policy reads
+    return str(source.out / source.pipeline.read())  # what its policy reads
 
 
 def _cells(config: TransferConfig):
-    """(mode, shape, clearance, the ablation that trained its policy), in the order they are run."""
+    """(mode, shape, clearance, the training of its policy), in the order they are run."""
     source = _training(config, config.source, None)
     cells = [("trained", config.source, c, source) for c in config.clearances]
     targets = [t for t in config.targets if t != config.source]
@@ -144,12 +151,12 @@ def _cells(config: TransferConfig):
     return cells
 
 
-def _export(training: AblationConfig) -> None:
-    """A finished row's ``policy.pt`` (``trpo.export_policy``), its representation found from here."""
-    policy = stage_configs(training, ROW)[1]
-    if policy.representation is not None and ROW not in training.representations:  # the row's own
-        policy = dataclasses.replace(policy, representation=str(Path(training.out, policy.representation)))
-    export_policy(policy, _row_folder(training) / "policy")
+def _export(training: Training) -> None:
+    """A finished training's ``policy.pt`` (``trpo.export_policy``), its representation found from here."""
+    policy = training.pipeline.stages()
+    if not training.given:  # the cell's own representation, inside its run folder
+        policy = dataclasses.replace(policy, representation=str(training.out / policy.representation))
+    export_policy(policy, training.policy_folder())
 
 
 def _scenario(shape: str, clearance: float):
@@ -161,8 +168,8 @@ def _scenario(shape: str, clearance: float):
 def _evaluation_file(config: TransferConfig, mode: str, shape: str, clearance: float, training) -> Path:
     from vt_drake.scenario import load_scenario
 
-    if training.policy.scenario == shape and clearance == load_scenario(shape).peg.clearance:
-        return _row_folder(training) / "policy" / "evaluation.json"  # what the ablation row evaluated
+    if training.shape == shape and clearance == load_scenario(shape).peg.clearance:
+        return training.policy_folder() / "evaluation.json"  # what the training's pipeline evaluated
     return Path(config.out, "evaluations", f"{mode}-{shape}-{clearance * 1000:g}mm.json")
 
 
@@ -189,16 +196,7 @@ def run_transfer(
     if unknown:
         raise ValueError(f"transfer shapes {unknown}: expected some of {list(SHAPES)}")
     out = Path(config.out)
-    out.mkdir(parents=True, exist_ok=True)
-    saved, wanted = out / "config.json", json.loads(json.dumps(dataclasses.asdict(config)))
-    if saved.exists():
-        before = json.loads(saved.read_text())
-        changed = sorted(k for k, v in before.items() if wanted.get(k) != v and k != "out")
-        if changed:
-            raise ValueError(
-                f"{out}: holds a transfer run with other settings ({', '.join(changed)}); use another --out"
-            )
-    saved.write_text(json.dumps(wanted, indent=1))
+    guard_run(out, config, "transfer", {"out"})
     began = time.time()
 
     def left() -> float | None:
@@ -208,30 +206,32 @@ def run_transfer(
         if progress:
             print(text, flush=True)
 
-    def trained(training: AblationConfig) -> bool:
-        if (_row_folder(training) / "policy" / "evaluation.json").exists():
-            if not (_row_folder(training) / "policy" / "policy.pt").exists():  # a fresh clone: not committed
+    def trained(training: Training) -> bool:
+        pipeline = training.pipeline
+        if pipeline.done(training.out):
+            if not (training.policy_folder() / "policy.pt").exists():  # a fresh clone: not committed
                 _export(training)
             return True
         if left() is not None and left() <= 0:
             return False
-        shape = training.policy.scenario
-        located = training.locator is None or Path(training.locator).exists()
-        if not training.representations and not located:  # the shape's locator, on its renders
+        shape = training.shape
+        located = pipeline.locator is None or Path(pipeline.locator).exists()
+        if not training.given and not located:  # the shape's locator, on its renders
             say(f"[{shape}] locator: {config.locator_training.samples} renders")
             start = time.perf_counter()
             connect(address)
-            folder = Path(training.locator).parent
+            folder = Path(pipeline.locator).parent
             train_locator(dataclasses.replace(config.locator_training, scenario=shape, out=str(folder)), progress)
             append_csv(out / "locators.csv", [{"shape": shape, "wall_s": round(time.perf_counter() - start, 1)}])
             if left() is not None and left() <= 0:
                 return False
-        representation_done = (_row_folder(training) / "representation" / "metrics.json").exists()
-        if not (training.representations or shape in config.collections or representation_done):  # ours (resumes)
-            say(f"[{shape}] collection: {config.collection_states} states into {training.collection}")
+        representation_done = (training.out / ROW / "representation" / "metrics.json").exists()
+        if not (training.given or shape in config.collections or representation_done):  # ours (resumes)
+            collection = pipeline.representation.collection
+            say(f"[{shape}] collection: {config.collection_states} states into {collection}")
             start = time.perf_counter()
             collect(
-                training.collection,
+                collection,
                 states=config.collection_states,
                 collection_seed=config.collection_seed,
                 shapes=[shape],
@@ -239,11 +239,12 @@ def run_transfer(
                 progress=progress,
                 address=address,
             )
-            wall = {"shape": shape, "collection": training.collection, "wall_s": round(time.perf_counter() - start, 1)}
+            wall = {"shape": shape, "collection": collection, "wall_s": round(time.perf_counter() - start, 1)}
             append_csv(out / "collections.csv", [wall])
         say(f"training {training.out}")
-        run_ablation(training, progress=progress, max_minutes=left(), address=address)
-        return (_row_folder(training) / "policy" / "evaluation.json").exists()
+        shipped, links = ship_inputs({ROW: pipeline})
+        run_cells(training.out, shipped, links, progress=progress, max_minutes=left(), address=address)
+        return pipeline.done(training.out)
 
     rows = []
     for mode, shape, clearance, training in _cells(config):
@@ -256,7 +257,7 @@ def run_transfer(
             say(f"[{mode}] evaluating on {shape} at {clearance * 1000:g} mm")
             start = time.perf_counter()
             result = evaluate_policy(
-                _row_folder(training) / "policy" / "policy.pt",
+                training.policy_folder() / "policy.pt",
                 _scenario(shape, clearance),
                 config.evaluation_episodes,
                 config.evaluation_seed,
@@ -268,7 +269,7 @@ def run_transfer(
                 json.dumps({**result, "evaluation_wall_s": round(time.perf_counter() - start, 1)}, indent=1)
             )
         result = json.loads(file.read_text())
-        walls, collected = _walls(Path(training.out, "stages.csv"), "stage"), _walls(out / "collections.csv", "shape")
+        walls, collected = _walls(training.out / "stages.csv", "stage"), _walls(out / "collections.csv", "shape")
         owner = config.source if mode != "trained" else shape  # whose representation (and locator) it reads
         rows.append(
             {
@@ -276,7 +277,7 @@ def run_transfer(
                 "shape": shape,
                 "clearance_mm": clearance * 1000,
                 "representation_of": owner,
-                "locator_of": owner if training.locator else None,
+                "locator_of": owner if _locator(config, owner) else None,
                 "policy_trained_on": config.source if mode == "policy_transfer" else shape,
                 "episodes": config.evaluation_episodes,
                 **{
@@ -285,21 +286,19 @@ def run_transfer(
                 },
                 **{k: result[k] for k in ("peak_contact_force_median", "peak_contact_force_max")},
                 **{k: result[k] for k in ("saturation_share", "completion_steps_mean")},
-                "policy_episodes": training.policy.episodes,
-                "policy_max_steps": training.policy.max_steps,
-                "representation_epochs": None if training.representations else training.representation.epochs,
+                "policy_episodes": training.pipeline.policy.episodes,
+                "policy_max_steps": training.pipeline.policy.max_steps,
+                "representation_epochs": None if training.given else training.pipeline.representation.epochs,
                 "collection_wall_s": collected.get(shape) if mode == "trained" else None,
                 "locator_wall_s": _walls(out / "locators.csv", "shape").get(shape) if mode == "trained" else None,
                 "representation_wall_s": walls.get("representation"),
-                "policy_wall_s": json.loads((_row_folder(training) / "policy" / "progress.json").read_text())[
-                    "seconds"
-                ],
+                "policy_wall_s": json.loads((training.policy_folder() / "progress.json").read_text())["seconds"],
             }
         )
     if rows:
-        write_csv(out / "transfer.csv", rows)
-        labels = [f"{r['shape'][:4]} {r['clearance_mm']:g} mm\n{MODES[r['mode']]}" for r in rows]
-        outcomes_figure(rows, out / "transfer.png", labels)
+        if write_csv(out / "transfer.csv", rows) or not (out / "transfer.png").exists():
+            labels = [f"{r['shape'][:4]} {r['clearance_mm']:g} mm\n{MODES[r['mode']]}" for r in rows]
+            outcomes_figure(rows, out / "transfer.png", labels)
     if len(rows) < len(_cells(config)):
         say(f"{len(rows)} of {len(_cells(config))} cells done: rerun the same command to continue")
     return rows

@@ -1,0 +1,43 @@
+"""Run configs: the typed loader and a run folder's settings guard."""
+
+import dataclasses
+import json
+
+import pytest
+
+from vt_drake.run_config import guard_run, load_config
+
+
+@dataclasses.dataclass
+class Inner:
+    rate: float = 0.5
+
+
+@dataclasses.dataclass
+class Run:
+    out: str = "logs/run"
+    episodes: int = 10
+    inner: Inner = dataclasses.field(default_factory=Inner)
+    names: dict[str, str] = dataclasses.field(default_factory=lambda: {"square": "a.pt"})
+
+
+def test_load_config_keeps_defaults_names_unknown_keys_and_takes_a_dict_as_given():
+    config = load_config(Run, {"episodes": 3, "inner": {}, "names": {}})
+    assert config == Run(episodes=3, names={})  # a dict given replaces the default one, it is not merged
+    with pytest.raises(RuntimeError, match="epsiodes"):
+        load_config(Run, {"epsiodes": 3})
+
+
+def test_guard_run_names_a_changed_setting_resumes_an_older_folder_and_leaves_a_matching_file(tmp_path):
+    guard_run(tmp_path, Run(), "test")
+    saved = tmp_path / "config.json"
+    assert json.loads(saved.read_text())["episodes"] == 10
+    written = saved.stat().st_mtime_ns
+    guard_run(tmp_path, Run(out="elsewhere"), "test", {"out"})  # where it runs may change
+    assert saved.stat().st_mtime_ns == written
+    with pytest.raises(ValueError, match=r"holds a test run with other settings \(episodes, inner\)"):
+        guard_run(tmp_path, Run(episodes=11, inner=Inner(0.1)), "test")
+    saved.write_text(json.dumps({"out": "logs/run", "episodes": 10}))  # written before inner and names existed
+    guard_run(tmp_path, Run(), "test")
+    with pytest.raises(ValueError, match=r"\(names\)"):
+        guard_run(tmp_path, Run(names={}), "test")

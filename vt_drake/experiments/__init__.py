@@ -1,0 +1,1 @@
+"""Experiments: sweeps over one pipeline (collection → representation → locator → policy → evaluation)."""

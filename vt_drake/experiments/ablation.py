@@ -1,0 +1,282 @@
+"""The modality ablation of spec.md section 5: a sweep of the pipeline (``experiments.pipeline``) over
+modality rows and training seeds.
+
+For each of Full, No vision, No haptics and No vision No haptics (the model's ``PRESETS``), a
+representation is trained with the masked model on the same collection and budget (or given, trained
+elsewhere), a TRPO policy on it with the same budget, and the final policy (its mean action) is
+evaluated on the same seeded episodes of ``evaluation_max_steps``. Row ``state`` is the
+privileged-state oracle (``policies.observation``: no representation); row ``locator`` the hole
+locator alone (observation ``located``: the tip from the located hole, its velocity, F/T; no z) with
+``locator``'s checkpoint. Cells are ``out/<row>/`` (a row's training seeds listed in ``seeds``:
+``out/<row>-seed<S>/``), each one pipeline; rerunning continues what is not done, with the same
+settings only (a folder that holds a run with other settings is an error; rows and seeds may be added).
+
+The table (``ablation.csv``) and figures: with one evaluation seed set and no extra clearances (the
+paper's table), a line per row (normalised reward, the outcome shares, the training episodes at which
+the periodic evaluation first completed 50 % and 80 %, peak contact force and saturation), the training
+curves (``training_curves.png``) and stacked outcome bars (``outcomes.png``). With ``evaluation_sets``
+seed sets (first seeds ``evaluation_seed + k·10⁶``) or ``clearances``, a line per cell and clearance
+(the sets pooled, each set's completed share beside) and a line per row and clearance pooled over its
+training seeds (``seed`` "pooled"), each share with its 95 % interval over episodes, and
+``outcomes.png`` of the pooled lines.
+"""
+
+import dataclasses
+import json
+from pathlib import Path
+
+from vt_drake.experiments.figures import outcome_columns, outcomes_figure, training_curves_figure
+from vt_drake.experiments.pipeline import Evaluation, Pipeline, run_cells, ship_inputs
+from vt_drake.learning.checkpoint import load_checkpoint
+from vt_drake.learning.model import PRESETS
+from vt_drake.learning.train import TRAIN_PRESETS, TrainConfig
+from vt_drake.reporting import read_csv, write_csv
+from vt_drake.rl.evaluation import evaluation_name, pool
+from vt_drake.rl.trpo import TRPO_PRESETS, TrpoConfig
+from vt_drake.run_config import guard_run
+
+ORACLE, LOCATOR = "state", "locator"
+ROWS = (*PRESETS, LOCATOR, ORACLE)
+LABELS = {
+    "full": "Full",
+    "no_vision": "No vision",
+    "no_haptics": "No haptics",
+    "no_vision_no_haptics": "No vision No haptics",
+    LOCATOR: "Locator alone",
+    ORACLE: "Privileged state",
+}
+SET_SPACING = 10**6  # first seeds of the evaluation seed sets: evaluation_seed + k·SET_SPACING
+SHIPPED = "models/pretrained/square-full/representation.pt"
+
+
+@dataclasses.dataclass
+class AblationConfig:
+    collection: str = "logs/dataset"
+    out: str = "logs/ablation"
+    modalities: list[str] = dataclasses.field(default_factory=lambda: [*PRESETS, ORACLE])  # rows (ROWS)
+    representation: TrainConfig = dataclasses.field(default_factory=lambda: TRAIN_PRESETS["quick"])
+    policy: TrpoConfig = dataclasses.field(default_factory=lambda: TRPO_PRESETS["small"])
+    evaluation_episodes: int = 50  # final evaluation: the mean action, seeds evaluation_seed + i
+    evaluation_max_steps: int = 500  # the paper's episode length, whatever the training episodes' length
+    evaluation_seed: int = 2 * 10**6
+    # Rows whose representation was trained elsewhere (row: checkpoint; its modalities must be the row's),
+    # e.g. the shipped Full one: they are not retrained.
+    representations: dict[str, str] = dataclasses.field(default_factory=dict)
+    # A checkpoint with a hole locator (vt-train-locator) to attach to every trained row's representation
+    # (a given one must carry its own), for the representation_located observation (masked per row as the
+    # encoder is), and the locator row's; None: no locator.
+    locator: str | None = None
+    # Training seeds per row (row: seeds; folders <row>-seed<S>); a row not listed: the policy's seed,
+    # folder <row>.
+    seeds: dict[str, list[int]] = dataclasses.field(default_factory=dict)
+    evaluation_sets: int = 1  # seed sets of evaluation_episodes each, pooled
+    clearances: list[float] = dataclasses.field(default_factory=list)  # m: evaluated too, beside the scenario's
+    evaluation_scenario: str | None = None  # None: the policy's (training) scenario
+
+
+ABLATION_PRESETS = {
+    "paper": AblationConfig(representation=TRAIN_PRESETS["paper"], policy=TRPO_PRESETS["paper"]),
+    # The shipped results' settings: representations as the shipped one (cpu preset), policies the zoo preset.
+    "cpu": AblationConfig(
+        representation=TRAIN_PRESETS["cpu"],
+        policy=dataclasses.replace(TRPO_PRESETS["zoo"], observation="representation_located"),
+        locator=SHIPPED,
+    ),
+    # Under the protective stop (the force-limit issue): every row the shipped Full policy's recipe (cloned
+    # from the heuristic with DAgger, on the 1 mm hole; docs/policy.md) with the cpu rows' representations,
+    # held out on three seed sets at 2 mm (the square scenario) and 1 mm.
+    "safety": AblationConfig(
+        out="results/safety/ablation",
+        modalities=list(ROWS),
+        representation=TRAIN_PRESETS["cpu"],
+        policy=dataclasses.replace(
+            TRPO_PRESETS["zoo"],
+            scenario="square_1mm",
+            observation="representation_located",
+            action_map="mixed",
+            demonstrations=50,
+            dagger=5,
+            dagger_stochastic=True,
+            heuristic={"label_aligned": 0.002},
+            log_std_init=-3.0,
+            reward={"speed_penalty": 50.0, "force_penalty": 0.05, "force_threshold": 20.0, "stop_reward": -10.0},
+            episodes=0,
+        ),
+        representations={
+            "full": SHIPPED,
+            **{row: f"results/ablation/cpu/{row}/representation/located.pt" for row in PRESETS if row != "full"},
+        },
+        locator=SHIPPED,
+        seeds={row: [0, 1, 2] if row in ("full", "no_haptics") else [0, 1] for row in ROWS},
+        evaluation_sets=3,
+        clearances=[0.001],
+        evaluation_scenario="square",
+    ),
+    "small": AblationConfig(evaluation_episodes=20),
+}
+
+
+def first_reaching(curve: list[dict], share: float) -> float:
+    """Training episodes at the first evaluation that completed at least ``share``; None: never."""
+    return next((row["episodes"] for row in curve if row["completed"] >= share), None)
+
+
+def _paper_table(config: AblationConfig) -> bool:
+    return config.evaluation_sets == 1 and not config.clearances
+
+
+def _evaluations(config: AblationConfig) -> list[Evaluation]:
+    scenario = config.evaluation_scenario or config.policy.scenario
+    seeds = [config.evaluation_seed + k * SET_SPACING for k in range(config.evaluation_sets)]
+    episodes, steps = config.evaluation_episodes, config.evaluation_max_steps
+    if _paper_table(config):
+        return [Evaluation("evaluation", scenario, episodes, seeds, steps)]
+    return [
+        Evaluation(
+            evaluation_name("policy", episodes, clearance=clearance), scenario, episodes, seeds, steps, clearance
+        )
+        for clearance in [None, *config.clearances]
+    ]
+
+
+def cells(config: AblationConfig) -> dict[str, tuple[str, int, Pipeline]]:
+    """The ablation's cells (folder: row, training seed, pipeline), paths relative to ``config.out``."""
+    found = {}
+    for row in config.modalities:
+        seeds = config.seeds.get(row)
+        for name, seed in [(row, config.policy.seed)] if seeds is None else [(f"{row}-seed{s}", s) for s in seeds]:
+            policy = dataclasses.replace(config.policy, seed=seed, out=str(Path(name, "policy")))
+            if row == ORACLE:
+                pipeline = Pipeline(dataclasses.replace(policy, representation=None, observation=ORACLE))
+            elif row == LOCATOR:
+                pipeline = Pipeline(dataclasses.replace(policy, representation=config.locator, observation="located"))
+            elif row in config.representations:
+                pipeline = Pipeline(dataclasses.replace(policy, representation=config.representations[row]))
+            else:
+                representation = dataclasses.replace(
+                    config.representation,
+                    collection=config.collection,
+                    out=str(Path(name, "representation")),
+                    model=dataclasses.replace(config.representation.model, modalities=row),
+                )
+                pipeline = Pipeline(policy, representation, config.locator)
+            found[name] = (row, seed, dataclasses.replace(pipeline, evaluations=_evaluations(config)))
+    return found
+
+
+def _check_inputs(config: AblationConfig, todo: dict[str, tuple[str, int, Pipeline]]) -> None:
+    """The inputs of the cells with work left, named if wrong before anything runs."""
+    rows = {row for row, _, _ in todo.values()}
+    for row, given in config.representations.items():
+        if row not in rows:
+            continue
+        trained = load_checkpoint(given)[0].config.modalities
+        if trained != row:
+            raise ValueError(f"ablation representations[{row!r}]: {given} is a {trained!r} representation")
+    if any(pipeline.representation is not None for _, _, pipeline in todo.values()):
+        if not Path(config.collection, "manifest.jsonl").is_file():
+            raise FileNotFoundError(
+                f"ablation collection {config.collection}: no manifest.jsonl (vt-collect makes one)"
+            )
+    if LOCATOR in rows and config.locator is None:
+        raise ValueError("ablation row 'locator' needs a locator checkpoint (ablation locator)")
+    given = {f"representations[{k!r}]": v for k, v in config.representations.items() if k in rows}
+    for name, path in {"locator": config.locator, **given}.items():
+        if config.locator is not None and load_checkpoint(path)[0].locator is None:
+            raise ValueError(f"ablation {name}: {path} has no hole locator (vt-train-locator makes one)")
+
+
+def run_ablation(
+    config: AblationConfig, progress: bool = True, max_minutes: float | None = None, address: str | None = None
+) -> list[dict]:
+    """Trains and evaluates every cell (resuming what is done; ``pipeline.run_cells``: one Ray task of
+    ``policy.envs`` CPUs a cell, ``stages.csv``); returns the table's lines, those done. With
+    ``max_minutes`` a cell's policy stage stops that long after the run began (the rerun continues it), and
+    a cell reached after that starts nothing; cells not finished are left out of the table."""
+    unknown = sorted(set(config.modalities) - set(ROWS))
+    if unknown:
+        raise ValueError(f"ablation modalities {unknown}: expected some of {sorted(ROWS)}")
+    out = Path(config.out)
+    every = cells(config)
+    todo = {name: cell for name, cell in every.items() if not cell[2].done(out)}
+    _check_inputs(config, todo)  # bad inputs are named before anything is written
+    guard_run(out, config, "ablation", {"modalities", "seeds", "out"})
+    shipped, links = ship_inputs({name: pipeline for name, (_, _, pipeline) in todo.items()})
+    run_cells(out, shipped, links, progress, max_minutes, address)
+    done = {name: cell for name, cell in every.items() if cell[2].done(out)}
+    lines = _paper_lines(config, done) if _paper_table(config) else _pooled_lines(config, done)
+    if progress:
+        for line in lines:
+            shares = ", ".join(f"{k} {line[k]:.0%}" for k in outcome_columns([line]))
+            print(f"[{line['modalities']} {line.get('seed', '')} {line.get('clearance_mm', '')}] {shares}", flush=True)
+    return lines
+
+
+def _result(path: Path) -> dict:
+    """An evaluation file's summary (no episode list, nor what made it)."""
+    return {k: v for k, v in json.loads(path.read_text()).items() if k not in ("per_episode", "args", "perturbed")}
+
+
+def _paper_lines(config: AblationConfig, done: dict) -> list[dict]:
+    lines, curves = [], {}
+    for row, _, pipeline in done.values():
+        policy = Path(config.out, pipeline.policy.out)
+        curve = read_csv(policy / "curve.csv")
+        lines.append(
+            {
+                "modalities": row,
+                "episodes": config.evaluation_episodes,
+                **_result(policy / "evaluation.json"),  # per episode: evaluation.json
+                "episodes_to_50": first_reaching(curve, 0.5),
+                "episodes_to_80": first_reaching(curve, 0.8),
+            }
+        )
+        curves[row] = curve
+    if lines:
+        out = Path(config.out)
+        if write_csv(out / "ablation.csv", lines) or not (out / "outcomes.png").exists():
+            training_curves_figure(curves, out / "training_curves.png", LABELS)
+            outcomes_figure(lines, out / "outcomes.png", [LABELS[line["modalities"]] for line in lines])
+    return lines
+
+
+def _line(row: str, seed, clearance_mm: float, result: dict) -> dict:
+    outcomes = outcome_columns([result])
+    return {
+        "modalities": row,
+        "seed": seed,
+        "clearance_mm": clearance_mm,
+        "episodes": result["episodes"],
+        "normalized_reward_mean": result["normalized_reward_mean"],
+        **{o: result[o] for o in outcomes},
+        **{f"{o}_{end}": result[f"{o}_interval"][i] for o in ("completed", "stopped") for i, end in enumerate("lh")},
+        "sets_completed": "/".join(f"{s['completed']:.2f}" for s in result["sets"]),
+        **{k: result[k] for k in ("peak_contact_force_median", "peak_contact_force_max", "saturation_share")},
+        "completion_steps_mean": result["completion_steps_mean"],
+    }
+
+
+def _pooled_lines(config: AblationConfig, done: dict) -> list[dict]:
+    """A line per cell and clearance (its sets pooled), and per row and clearance over its seeds."""
+    from vt_drake.scenario import load_scenario
+
+    lines, pooled_lines = [], []
+    default_mm = load_scenario(config.evaluation_scenario or config.policy.scenario).peg.clearance * 1000
+    for evaluation in _evaluations(config):
+        mm = default_mm if evaluation.clearance is None else evaluation.clearance * 1000
+        for row in config.modalities:
+            results = []
+            for cell_row, seed, pipeline in done.values():
+                if cell_row == row:
+                    result = json.loads(Path(config.out, pipeline.policy.out, evaluation.file()).read_text())
+                    results.append(result)
+                    lines.append(_line(row, seed, mm, result))
+            if len(results) > 1:
+                pooled_lines.append(_line(row, "pooled", mm, pool(results)))
+    if lines:
+        out = Path(config.out)
+        if write_csv(out / "ablation.csv", pooled_lines + lines) or not (out / "outcomes.png").exists():
+            shown = pooled_lines or lines
+            labels = [f"{LABELS[line['modalities']]}\n{line['clearance_mm']:g} mm" for line in shown]
+            outcomes_figure(shown, out / "outcomes.png", labels)
+    return pooled_lines + lines
