@@ -92,6 +92,7 @@ ABLATION_PRESETS = {
         policy=dataclasses.replace(
             TRPO_PRESETS["zoo"],
             scenario="square_1mm",
+            envs=1,
             observation="representation_located",
             action_map="mixed",
             demonstrations=50,
