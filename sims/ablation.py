@@ -24,8 +24,8 @@ how long each stage took, on which node, and the worker's peak memory.
 import dataclasses
 import time
 
-from sims.cli import Parser, command, count_arg, non_negative_arg, seed_arg
-from vt_drake.experiments.ablation import ABLATION_PRESETS, ROWS, run_ablation
+from sims.cli import Parser, add_config_arguments, command, count_arg, non_negative_arg, resolve_config, seed_arg
+from vt_drake.experiments.ablation import ABLATION_PRESETS, ROWS, AblationConfig, run_ablation
 from vt_drake.experiments.figures import outcome_columns
 from vt_drake.policies.observation import OBSERVATIONS
 
@@ -59,6 +59,7 @@ def main(argv=None):
     parser.add_argument(
         "--seeds", type=seed_arg, nargs="+", help="training seeds of every row run (default: the preset's)"
     )
+    add_config_arguments(parser)
     args = parser.parse_args(argv)
     preset = ABLATION_PRESETS[args.preset]
     given = {"episodes": args.policy_episodes, "max_steps": args.max_steps, "envs": args.envs}
@@ -78,6 +79,7 @@ def main(argv=None):
         locator=args.locator or preset.locator,
         seeds=preset.seeds if args.seeds is None else {row: args.seeds for row in modalities},
     )
+    config = resolve_config(AblationConfig, config, args)
     began = time.perf_counter()
     lines = run_ablation(config, max_minutes=args.max_minutes, address=args.address)
     outcomes = outcome_columns(lines)

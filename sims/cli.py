@@ -10,6 +10,7 @@ checked by the argument types below while parsing, before anything is written.
 import argparse
 import functools
 import sys
+from pathlib import Path
 
 from vt_drake.recording.reader import LogError
 
@@ -49,6 +50,56 @@ seed_arg = _number(int, lambda v: 0 <= v < SEED_LIMIT, f"a seed (a whole number,
 positive_arg = _number(float, lambda v: v > 0, "a number > 0")
 non_negative_arg = _number(float, lambda v: v >= 0, "a number >= 0")
 share_arg = _number(float, lambda v: 0 <= v <= 1, "a share between 0 and 1")
+
+
+def add_config_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--config FILE`` (a run config in YAML or JSON, e.g. a run folder's ``config.json``: its settings over
+    the preset's and the other options') and ``--set KEY=VALUE`` (repeatable; a dotted key of the config dataclass, e.g.
+    ``policy.episodes=0``, the value in YAML): every setting of a run, with no flag declared for it."""
+    parser.add_argument("--config", help="a run config file (YAML or JSON): its settings over the preset's")
+    parser.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="a setting (dotted key; YAML value)"
+    )
+
+
+def _merged(base: dict, over: dict) -> dict:
+    """``over`` on ``base``, nested configs merged key by key (a dict-valued setting is replaced whole when
+    ``base`` holds it as anything but a config)."""
+    out = dict(base)
+    for key, value in over.items():
+        nested = isinstance(value, dict) and isinstance(out.get(key), dict)
+        out[key] = _merged(out[key], value) if nested else value
+    return out
+
+
+def resolve_config(schema, base, args):
+    """The run config: ``base`` (the preset with the command's own options), then ``--config``'s file (a
+    run folder's derived keys, such as its representation's digest, dropped), then ``--set``'s settings,
+    read back as ``schema`` by the typed loader (``vt_drake.run_config.load_config``): an unknown key or a
+    wrong type is a usage error."""
+    import yaml
+
+    from vt_drake.run_config import DERIVED, load_config, plain
+
+    data = plain(base)
+    if args.config:
+        given = yaml.safe_load(Path(args.config).read_text()) or {}
+        if not isinstance(given, dict):
+            raise ValueError(f"--config {args.config}: not a mapping of settings")
+        data = _merged(data, {k: v for k, v in given.items() if k not in DERIVED})
+    for item in args.set:
+        key, equals, value = item.partition("=")
+        if not equals or not key:
+            raise ValueError(f"--set {item!r}: expected KEY=VALUE")
+        *path, last = key.split(".")
+        over = {last: yaml.safe_load(value)}
+        for part in reversed(path):
+            over = {part: over}
+        data = _merged(data, over)
+    try:
+        return load_config(schema, data)
+    except RuntimeError as error:  # Drake's typed loader: an unknown key, a wrong type
+        raise ValueError(f"run config: {error}") from None
 
 
 def command(main, name: str | None = None):

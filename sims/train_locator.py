@@ -16,7 +16,7 @@ nothing: it measures a trained locator on ``--test`` renders of the scenario
 import dataclasses
 import json
 
-from sims.cli import Parser, command, count_arg, seed_arg
+from sims.cli import Parser, add_config_arguments, command, count_arg, resolve_config, seed_arg
 from vt_drake.learning.locator_training import LocatorTrainConfig, check_locator, train_locator
 
 CHECK_SEED = 9 * 10**7  # --check's first render seed: after the training seeds of any --seed below 9
@@ -34,13 +34,14 @@ def main(argv=None):
     parser.add_argument("--epochs", type=count_arg, default=defaults.epochs)
     parser.add_argument("--seed", type=seed_arg, default=defaults.seed)
     parser.add_argument("--check", metavar="CHECKPOINT", help="measure this locator on --scenario; train nothing")
+    add_config_arguments(parser)
     args = parser.parse_args(argv)
     if args.check:
         errors = check_locator(args.check, args.scenario, args.test, CHECK_SEED, defaults.tip_low, defaults.tip_high)
         print(json.dumps(errors, indent=1))
         return
-    del args.check
-    config = dataclasses.replace(defaults, **vars(args))
+    settings = {k: v for k, v in vars(args).items() if k not in ("check", "config", "set")}
+    config = resolve_config(LocatorTrainConfig, dataclasses.replace(defaults, **settings), args)
     metrics = train_locator(config)
     print(json.dumps({k: metrics[k] for k in ("test", "test_train_mean_baseline", "samples")}, indent=1))
 

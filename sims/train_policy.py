@@ -11,10 +11,19 @@ run; ``--max-minutes`` ends a stage after the first evaluation past that time.
 
 import dataclasses
 
-from sims.cli import Parser, command, count_arg, natural_arg, non_negative_arg, seed_arg
+from sims.cli import (
+    Parser,
+    add_config_arguments,
+    command,
+    count_arg,
+    natural_arg,
+    non_negative_arg,
+    resolve_config,
+    seed_arg,
+)
 from vt_drake.policies.observation import OBSERVATIONS
 from vt_drake.policies.torch_policy import ACTION_MAPS
-from vt_drake.rl.trpo import TRPO_PRESETS, train_policy
+from vt_drake.rl.trpo import TRPO_PRESETS, TrpoConfig, train_policy
 
 BUDGET_FIELDS = (
     *("episodes", "max_steps", "eval_every", "eval_trials", "n_steps", "envs"),
@@ -76,9 +85,8 @@ def main(argv=None):
         clone_only = "; 0 with --demonstrations: the clone only" if name == "episodes" else ""
         kind = natural_arg if clone_only else count_arg
         parser.add_argument("--" + name.replace("_", "-"), type=kind, help="default: the preset's" + clone_only)
+    add_config_arguments(parser)
     args = parser.parse_args(argv)
-    if (args.observation == "state") != (args.representation is None):
-        parser.error("--representation is needed for a representation observation, and only for one")
     overrides = {name: getattr(args, name) for name in BUDGET_FIELDS if getattr(args, name) is not None}
     if args.height_gain is not None:
         overrides["height_gain"] = args.height_gain
@@ -116,6 +124,9 @@ def main(argv=None):
         address=args.address,
         **overrides,
     )
+    config = resolve_config(TrpoConfig, config, args)
+    if (config.observation == "state") != (config.representation is None):
+        parser.error("--representation is needed for a representation observation, and only for one")
     curve = train_policy(config, max_minutes=args.max_minutes)
     if curve:
         print(curve[-1])

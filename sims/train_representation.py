@@ -10,10 +10,10 @@ the same ``--out`` resumes from the last epoch.
 import dataclasses
 import json
 
-from sims.cli import Parser, command, count_arg, positive_arg, seed_arg
+from sims.cli import Parser, add_config_arguments, command, count_arg, positive_arg, resolve_config, seed_arg
 from vt_drake.dataset.training import NEGATIVES
 from vt_drake.learning.model import PRESETS
-from vt_drake.learning.train import TRAIN_PRESETS, train
+from vt_drake.learning.train import TRAIN_PRESETS, TrainConfig, train
 
 
 def main(argv=None):
@@ -29,6 +29,7 @@ def main(argv=None):
     parser.add_argument(
         "--negatives", default="shifted", choices=NEGATIVES, help="alignment negatives (both are evaluated)"
     )
+    add_config_arguments(parser)
     args = parser.parse_args(argv)
     preset = TRAIN_PRESETS[args.preset]
     config = dataclasses.replace(
@@ -42,7 +43,7 @@ def main(argv=None):
         seed=args.seed,
         negatives=args.negatives,
     )
-    result = train(config)
+    result = train(resolve_config(TrainConfig, config, args))
     print(json.dumps(result, indent=1))
 
 

@@ -18,9 +18,9 @@ ends a stage (no stage starts after it; a policy stops there and continues).
 import dataclasses
 import time
 
-from sims.cli import Parser, command, non_negative_arg, positive_arg
+from sims.cli import Parser, add_config_arguments, command, non_negative_arg, positive_arg, resolve_config
 from vt_drake.experiments.figures import outcome_columns
-from vt_drake.experiments.transfer import TRANSFER_PRESETS, run_transfer
+from vt_drake.experiments.transfer import TRANSFER_PRESETS, TransferConfig, run_transfer
 from vt_drake.scenario import SHAPES
 
 
@@ -37,6 +37,7 @@ def main(argv=None):
         )
     parser.add_argument("--max-minutes", type=non_negative_arg, help="end this stage: no stage starts after that long")
     parser.add_argument("--address", help="a running Ray cluster (auto or HOST:PORT); default: a local instance")
+    add_config_arguments(parser)
     args = parser.parse_args(argv)
     preset = TRANSFER_PRESETS[args.preset]
     config = dataclasses.replace(
@@ -49,6 +50,8 @@ def main(argv=None):
         representations=dict(item.split("=", 1) for item in args.representation),
         locators={**preset.locators, **dict(item.split("=", 1) for item in args.locator)},
     )
+    config = resolve_config(TransferConfig, config, args)
+
     began = time.perf_counter()
     rows = run_transfer(config, max_minutes=args.max_minutes, address=args.address)
     outcomes = outcome_columns(rows)

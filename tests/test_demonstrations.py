@@ -29,7 +29,9 @@ def test_a_run_clones_the_heuristic_and_dagger_relabels_the_clones_episodes(tmp_
     """demonstrations=2, dagger=1: the heuristic's two episodes (completed, no contact: it knows the hole),
     then two driven by the clone (with its exploration noise) and labelled by the heuristic; the curve's
     first row is the clone before any TRPO update, and a resumed run reads the demonstrations back instead
-    of collecting them again."""
+    of collecting them again, and fits the same clone from them."""
+    import torch
+
     from vt_drake.policies.torch_policy import load_policy
     from vt_drake.rl.trpo import TrpoConfig, train_policy
 
@@ -50,9 +52,12 @@ def test_a_run_clones_the_heuristic_and_dagger_relabels_the_clones_episodes(tmp_
     assert [row["episodes"] for row in curve][:1] == [0]
     assert load_policy(tmp_path / "clone.pt")[2] == "state"  # the clone before TRPO, kept beside policy.pt
     collected = (tmp_path / "demonstrations.npz").stat().st_mtime_ns
+    cloned = load_policy(tmp_path / "clone.pt")[0].state_dict()
     (tmp_path / "progress.json").unlink()  # as if it had stopped before its first TRPO update: starts over
     train_policy(config, progress=False)
     assert (tmp_path / "demonstrations.npz").stat().st_mtime_ns == collected
+    again = load_policy(tmp_path / "clone.pt")[0].state_dict()  # fit again round by round: the same clone
+    assert all(torch.equal(again[key], value) for key, value in cloned.items())
 
 
 def test_a_run_of_no_episodes_is_the_clone_and_no_trpo_update(tmp_path):

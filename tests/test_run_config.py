@@ -41,3 +41,30 @@ def test_guard_run_names_a_changed_setting_resumes_an_older_folder_and_leaves_a_
     guard_run(tmp_path, Run(), "test")
     with pytest.raises(ValueError, match=r"\(names\)"):
         guard_run(tmp_path, Run(names={}), "test")
+
+
+def test_a_command_takes_any_setting_from_a_config_file_and_set(tmp_path):
+    """--config (a run folder's config.json: its digest key dropped) over the preset, --set's dotted keys
+    over both, nested configs merged key by key; an unknown key or a malformed --set is a usage error."""
+    import argparse
+
+    from sims.cli import add_config_arguments, resolve_config
+    from vt_drake.experiments.ablation import ABLATION_PRESETS, AblationConfig
+    from vt_drake.rl.trpo import TRPO_PRESETS, TrpoConfig
+
+    parser = argparse.ArgumentParser()
+    add_config_arguments(parser)
+    saved = tmp_path / "config.json"
+    saved.write_text(json.dumps({"seed": 3, "reward": {"stop_reward": -10.0}, "representation_sha256": "ab"}))
+    args = parser.parse_args(["--config", str(saved), "--set", "episodes=0", "--set", "reward.force_penalty=0.05"])
+    config = resolve_config(TrpoConfig, TRPO_PRESETS["zoo"], args)
+    assert config == dataclasses.replace(
+        TRPO_PRESETS["zoo"], seed=3, episodes=0, reward={"stop_reward": -10.0, "force_penalty": 0.05}
+    )
+    args = parser.parse_args(["--set", "policy.demonstrations=50", "--set", "clearances=[0.001]"])
+    config = resolve_config(AblationConfig, ABLATION_PRESETS["cpu"], args)
+    assert (config.policy.demonstrations, config.policy.n_steps, config.clearances) == (50, 1024, [0.001])
+    with pytest.raises(ValueError, match="epsiodes"):
+        resolve_config(TrpoConfig, TRPO_PRESETS["zoo"], parser.parse_args(["--set", "epsiodes=3"]))
+    with pytest.raises(ValueError, match="KEY=VALUE"):
+        resolve_config(TrpoConfig, TRPO_PRESETS["zoo"], parser.parse_args(["--set", "episodes"]))

@@ -13,6 +13,8 @@ import dataclasses
 import json
 from pathlib import Path
 
+DERIVED = ("representation_sha256",)  # keys a run folder's config.json holds beside the settings
+
 
 def plain(config) -> dict:
     """A config dataclass as JSON-ready data (tuples as lists, as they come back from a file)."""

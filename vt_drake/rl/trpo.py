@@ -322,11 +322,12 @@ def _clone_demonstrations(config: TrpoConfig, model, normalizer, env_args: dict,
     def fit(demonstrations):
         return clone(model, demonstrations, normalizer, config.clone_epochs, seed=config.seed)
 
-    if path.exists():
+    if path.exists():  # collected before: the clone is fit again round by round, as it was (the same weights)
         with np.load(path) as saved:
             demonstrations = dict(saved)
-        losses = fit(demonstrations)
         rounds = json.loads((out / "demonstrations.json").read_text())["rounds"]
+        for so_far in _round_prefixes(demonstrations, rounds):
+            losses = fit(so_far)
     else:
         demonstrations = {}
         for index in range(config.dagger + 1):
@@ -351,6 +352,17 @@ def _clone_demonstrations(config: TrpoConfig, model, normalizer, env_args: dict,
     save_policy(out / "clone.pt", config.representation, network, config.observation)  # before any TRPO update
     summary = {"episodes": len(demonstrations["steps"]), "env_steps": int(demonstrations["steps"].sum())}
     (out / "demonstrations.json").write_text(json.dumps({**summary, **losses, "rounds": rounds}, indent=1))
+
+
+EPISODE_KEYS = ("outcome", "steps", "peak_contact_force")  # collect_demonstrations' per-episode arrays
+
+
+def _round_prefixes(demonstrations: dict, rounds: list[dict]):
+    """The demonstrations as they stood after each round (``rounds``: ``_round_summary``'s), first to last."""
+    steps = episodes = 0
+    for summary in rounds:
+        steps, episodes = steps + summary["env_steps"], episodes + summary["episodes"]
+        yield {k: v[:episodes] if k in EPISODE_KEYS else v[:steps] for k, v in demonstrations.items()}
 
 
 def _round_summary(index: int, demonstrations: dict) -> dict:
