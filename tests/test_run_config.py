@@ -68,3 +68,37 @@ def test_a_command_takes_any_setting_from_a_config_file_and_set(tmp_path):
         resolve_config(TrpoConfig, TRPO_PRESETS["zoo"], parser.parse_args(["--set", "epsiodes=3"]))
     with pytest.raises(ValueError, match="KEY=VALUE"):
         resolve_config(TrpoConfig, TRPO_PRESETS["zoo"], parser.parse_args(["--set", "episodes"]))
+
+
+def test_every_committed_run_folder_reads_back_into_its_config():
+    """A committed run resumes only if its config.json reads back (the guard's first step): every TRPO,
+    ablation and transfer folder under results/ does, with no setting lost."""
+    from pathlib import Path
+
+    from vt_drake.experiments.ablation import AblationConfig
+    from vt_drake.experiments.transfer import TransferConfig
+    from vt_drake.rl.trpo import TrpoConfig
+    from vt_drake.run_config import DERIVED, plain
+
+    def schema(raw):
+        if "n_steps" in raw:
+            return TrpoConfig
+        return AblationConfig if "modalities" in raw else TransferConfig if "targets" in raw else None
+
+    checked = 0
+    for path in sorted(Path(__file__).parents[1].glob("results/**/config.json")):
+        raw = json.loads(path.read_text())
+        if schema(raw) is None:
+            continue
+        settings = {k: v for k, v in raw.items() if k not in DERIVED}
+        assert _holds(plain(load_config(schema(raw), settings)), settings), path
+        checked += 1
+    assert checked >= 20
+
+
+def _holds(config: dict, saved: dict) -> bool:
+    """Every saved setting, nested ones included, is in ``config`` with its value."""
+    return all(
+        _holds(config[k], v) if isinstance(v, dict) and isinstance(config.get(k), dict) else config.get(k) == v
+        for k, v in saved.items()
+    )
