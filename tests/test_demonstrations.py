@@ -96,3 +96,25 @@ def test_the_training_scenario_takes_the_runs_reward_and_heuristic_settings(tmp_
     assert scenario.heuristic.aligned == load_scenario("square").heuristic.aligned
     with pytest.raises(ValueError, match=r"heuristic: \['gain_typo'\] are not heuristic settings"):
         _training_scenario(TrpoConfig(heuristic={"gain_typo": 1.0}), tmp_path)
+
+
+@pytest.mark.slow
+def test_demonstrations_collected_by_several_workers_are_the_same_episodes():
+    """Each episode depends on its seed alone: two Ray workers collect the same arrays, in episode order,
+    for the heuristic driving and for a (random) student driving with its exploration noise."""
+    import torch
+
+    from vt_drake.policies.torch_policy import PolicyNetwork
+    from vt_drake.rl.demonstrations import collect_demonstrations
+
+    torch.manual_seed(0)
+    student = PolicyNetwork(12, 16, 0.01, "mixed")
+    env_args = {"scenario": "square", "max_steps": 15, "observation": "state"}
+    for driver in (None, student):
+        serial, parallel = (
+            collect_demonstrations(env_args, 3, 5, "mixed", student=driver, first=2, stochastic=True, workers=w)
+            for w in (1, 2)
+        )
+        assert sorted(serial) == sorted(parallel)
+        assert all(np.array_equal(serial[key], parallel[key]) for key in serial)
+        assert list(np.unique(parallel["episode"])) == [2, 3, 4]

@@ -47,6 +47,7 @@ def collect_demonstrations(
     student=None,
     first: int = 0,
     stochastic: bool = False,
+    workers: int = 1,
 ):
     """``episodes`` episodes in ``PegInsertionEnv(**env_args)`` labelled by the heuristic: driven by it, or by
     ``student`` (a ``PolicyNetwork``: DAgger's step; its mean action, or with ``stochastic`` a sample of
@@ -54,7 +55,17 @@ def collect_demonstrations(
     of arrays, one row per step (``observation``, the expert's normalised ``action``, ``reward``,
     ``episode``, ``done``) and one per episode (``outcome``, ``steps``, ``peak_contact_force``). Episode i
     resets with ``episode_seed(seed, DEMONSTRATION_WORKER, first + i)``: none is a training or held-out
-    episode."""
+    episode. Each episode depends on its seed alone, so ``workers`` > 1 runs consecutive blocks of them as
+    Ray tasks (``vt_drake.cluster``) and returns the same arrays, in episode order."""
+    if workers > 1 and episodes > 1:
+        from vt_drake.cluster import connect, run
+
+        connect()
+        bounds = np.linspace(first, first + episodes, min(workers, episodes) + 1).astype(int)
+        blocks = [(lo, hi - lo) for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)]
+        items = [(env_args, n, seed, action_map, expert_error, student, lo, stochastic) for lo, n in blocks]
+        done = sorted((item[6], result) for item, result in run(_block, items, len(items)))
+        return {key: np.concatenate([result[key] for _, result in done]) for key in done[0][1]}
     env = PegInsertionEnv(**env_args, expert="drives" if student is None else "labels", expert_error=expert_error)
     max_action = env.scenario.control.max_action
     rows = {"observation": [], "action": [], "reward": [], "episode": [], "done": []}
@@ -82,6 +93,12 @@ def collect_demonstrations(
     arrays["observation"] = arrays["observation"].astype(np.float32)
     episodes = {"outcome": outcomes, "steps": steps, "peak_contact_force": peaks}
     return arrays | {key: np.asarray(value) for key, value in episodes.items()}
+
+
+def _block(item) -> dict:
+    """A Ray task: ``collect_demonstrations`` of one block of episodes, in one worker."""
+    torch.set_num_threads(1)
+    return collect_demonstrations(*item)
 
 
 def discounted(rewards: np.ndarray, done: np.ndarray, gamma: float, backward: bool) -> np.ndarray:

@@ -84,11 +84,13 @@ class TrpoConfig:
     dagger_stochastic: bool = False
     expert_error: float = 0.0
     clone_epochs: int = 200
+    # Demonstration episodes run as this many Ray tasks at once (the same episodes, collected in parallel).
+    demonstration_workers: int = 1
 
 
 # Settings a resumed run may change, since they do not change its results: where it runs, and where its
 # folder is (a run moved into an ablation's folder continues there).
-WHERE_IT_RUNS = {"vec_env", "address", "out"}
+WHERE_IT_RUNS = {"vec_env", "address", "out", "demonstration_workers"}
 
 TRPO_PRESETS = {
     # The paper's budget at sb3-contrib's defaults: 1200 episodes of 500 steps, the paper's reward.
@@ -343,6 +345,7 @@ def _clone_demonstrations(config: TrpoConfig, model, normalizer, env_args: dict,
                 student,
                 first=index * config.demonstrations,
                 stochastic=config.dagger_stochastic,
+                workers=config.demonstration_workers,
             )
             rounds.append(_round_summary(index, new))
             demonstrations = {k: np.concatenate([demonstrations.get(k, v[:0]), v]) for k, v in new.items()}
