@@ -31,6 +31,18 @@ def load_config(schema, data: dict | str):
     return yaml_load_typed(schema=schema, data=text, retain_map_defaults=False)  # a dict given is the dict
 
 
+PRESETS = Path(__file__).with_name("presets.yaml")
+
+
+def load_presets(schema, family: str) -> dict:
+    """The named presets of one family of ``presets.yaml`` (``representation``, ``policy``, ``ablation``,
+    ``transfer``), each an instance of ``schema`` read by ``load_config``."""
+    import yaml
+
+    presets = yaml.safe_load(PRESETS.read_text())[family]
+    return {name: load_config(schema, settings) for name, settings in presets.items()}
+
+
 def guard_run(folder, config, kind: str, ignored=frozenset(), extra: dict | None = None) -> None:
     """Writes ``folder/config.json`` (``plain(config)`` with ``extra``) for a new run; for a folder that
     holds one, reads its settings back (``load_config``: defaults for keys it lacks) and raises a

@@ -29,11 +29,11 @@ from vt_drake.experiments.figures import outcome_columns, outcomes_figure, train
 from vt_drake.experiments.pipeline import Evaluation, Pipeline, run_cells, ship_inputs
 from vt_drake.learning.checkpoint import load_checkpoint
 from vt_drake.learning.model import PRESETS
-from vt_drake.learning.train import TRAIN_PRESETS, TrainConfig
+from vt_drake.learning.train import TrainConfig
 from vt_drake.reporting import read_csv, write_csv
 from vt_drake.rl.evaluation import evaluation_name, pool
-from vt_drake.rl.trpo import TRPO_PRESETS, TrpoConfig
-from vt_drake.run_config import guard_run
+from vt_drake.rl.trpo import TrpoConfig
+from vt_drake.run_config import guard_run, load_presets
 
 ORACLE, LOCATOR = "state", "locator"
 ROWS = (*PRESETS, LOCATOR, ORACLE)
@@ -46,7 +46,6 @@ LABELS = {
     ORACLE: "Privileged state",
 }
 SET_SPACING = 10**6  # first seeds of the evaluation seed sets: evaluation_seed + k·SET_SPACING
-SHIPPED = "models/pretrained/square-full/representation.pt"
 
 
 @dataclasses.dataclass
@@ -54,8 +53,8 @@ class AblationConfig:
     collection: str = "logs/dataset"
     out: str = "logs/ablation"
     modalities: list[str] = dataclasses.field(default_factory=lambda: [*PRESETS, ORACLE])  # rows (ROWS)
-    representation: TrainConfig = dataclasses.field(default_factory=lambda: TRAIN_PRESETS["quick"])
-    policy: TrpoConfig = dataclasses.field(default_factory=lambda: TRPO_PRESETS["small"])
+    representation: TrainConfig = dataclasses.field(default_factory=TrainConfig)
+    policy: TrpoConfig = dataclasses.field(default_factory=TrpoConfig)
     evaluation_episodes: int = 50  # final evaluation: the mean action, seeds evaluation_seed + i
     evaluation_max_steps: int = 500  # the paper's episode length, whatever the training episodes' length
     evaluation_seed: int = 2 * 10**6
@@ -74,47 +73,7 @@ class AblationConfig:
     evaluation_scenario: str | None = None  # None: the policy's (training) scenario
 
 
-ABLATION_PRESETS = {
-    "paper": AblationConfig(representation=TRAIN_PRESETS["paper"], policy=TRPO_PRESETS["paper"]),
-    # The shipped results' settings: representations as the shipped one (cpu preset), policies the zoo preset.
-    "cpu": AblationConfig(
-        representation=TRAIN_PRESETS["cpu"],
-        policy=dataclasses.replace(TRPO_PRESETS["zoo"], observation="representation_located"),
-        locator=SHIPPED,
-    ),
-    # Under the protective stop (the force-limit issue): every row the shipped Full policy's recipe (cloned
-    # from the heuristic with DAgger, on the 1 mm hole; docs/policy.md) with the cpu rows' representations,
-    # held out on three seed sets at 2 mm (the square scenario) and 1 mm.
-    "safety": AblationConfig(
-        out="results/safety/ablation",
-        modalities=list(ROWS),
-        representation=TRAIN_PRESETS["cpu"],
-        policy=dataclasses.replace(
-            TRPO_PRESETS["zoo"],
-            scenario="square_1mm",
-            envs=1,
-            observation="representation_located",
-            action_map="mixed",
-            demonstrations=50,
-            dagger=5,
-            dagger_stochastic=True,
-            heuristic={"label_aligned": 0.002},
-            log_std_init=-3.0,
-            reward={"speed_penalty": 50.0, "force_penalty": 0.05, "force_threshold": 20.0, "stop_reward": -10.0},
-            episodes=0,
-        ),
-        representations={
-            "full": SHIPPED,
-            **{row: f"results/ablation/cpu/{row}/representation/located.pt" for row in PRESETS if row != "full"},
-        },
-        locator=SHIPPED,
-        seeds={row: [0, 1, 2] if row in ("full", "no_haptics") else [0, 1] for row in ROWS},
-        evaluation_sets=3,
-        clearances=[0.001],
-        evaluation_scenario="square",
-    ),
-    "small": AblationConfig(evaluation_episodes=20),
-}
+ABLATION_PRESETS = load_presets(AblationConfig, "ablation")  # paper, cpu, safety, small (vt_drake/presets.yaml)
 
 
 def first_reaching(curve: list[dict], share: float) -> float:

@@ -46,7 +46,7 @@ from vt_drake.learning.locator_training import LocatorTrainConfig
 from vt_drake.learning.train import TrainConfig
 from vt_drake.reporting import append_csv, write_csv
 from vt_drake.rl.trpo import TrpoConfig, export_policy
-from vt_drake.run_config import guard_run
+from vt_drake.run_config import guard_run, load_presets
 
 MODES = {"trained": "own", "policy_transfer": "policy tr.", "representation_transfer": "repr. tr."}  # short labels
 ROW = "full"  # the ablation row each training runs
@@ -78,10 +78,7 @@ class TransferConfig:
     evaluation_seed: int = 2 * 10**6  # the ablation's: a square row is the ablation's Full row
 
 
-TRANSFER_PRESETS = {
-    "cpu": TransferConfig(),  # the ablation's cpu settings for every training
-    "small": TransferConfig(evaluation_episodes=20),
-}
+TRANSFER_PRESETS = load_presets(TransferConfig, "transfer")  # cpu, small (vt_drake/presets.yaml)
 
 
 def _shapes(config: TransferConfig) -> list[str]:

@@ -20,6 +20,7 @@ from tqdm import tqdm
 from vt_drake.learning.checkpoint import read_checkpoint, save_checkpoint
 from vt_drake.learning.model import ModelConfig, MultimodalModel
 from vt_drake.reporting import pyplot, write_csv
+from vt_drake.run_config import load_presets
 
 
 @dataclasses.dataclass
@@ -47,14 +48,7 @@ class TrainConfig:
     negatives: str = "shifted"
 
 
-TRAIN_PRESETS = {
-    # A few minutes on this 2-core CPU (the smoke test uses max_batches to be shorter still).
-    "quick": TrainConfig(epochs=4, batch_size=32, lr=5e-4),
-    # The quick settings for 10 epochs: what meets the targets on 12k states in about 35 min here.
-    "cpu": TrainConfig(epochs=10, batch_size=32, lr=5e-4),
-    # The paper's schedule: 100k states, 20 epochs (for a GPU).
-    "paper": TrainConfig(epochs=20, batch_size=64, lr=1e-4),
-}
+TRAIN_PRESETS = load_presets(TrainConfig, "representation")  # quick, cpu, paper (vt_drake/presets.yaml)
 
 
 def losses(out: dict, batch: dict, weights: LossWeights):

@@ -32,7 +32,7 @@ from vt_drake.policies.torch_policy import PolicyNetwork, save_policy
 from vt_drake.reporting import append_csv, pyplot, read_csv, write_csv
 from vt_drake.rl.env import PegInsertionEnv, make_vector_env, training_env
 from vt_drake.rl.evaluation import evaluate_network
-from vt_drake.run_config import guard_run
+from vt_drake.run_config import guard_run, load_presets
 from vt_drake.scenario import dump_scenario, load_scenario, validate
 
 
@@ -92,24 +92,7 @@ class TrpoConfig:
 # folder is (a run moved into an ablation's folder continues there).
 WHERE_IT_RUNS = {"vec_env", "address", "out", "demonstration_workers"}
 
-TRPO_PRESETS = {
-    # The paper's budget at sb3-contrib's defaults: 1200 episodes of 500 steps, the paper's reward.
-    "paper": TrpoConfig(),
-    # The shipped policies' settings (docs/policy.md): the paper's 1200 episodes, of 100 steps, RL-zoo
-    # style hyperparameters, the height-shaped alignment reward; evaluated every 50 episodes.
-    "zoo": TrpoConfig(
-        max_steps=100,
-        height_gain=10.0,
-        eval_every=50,
-        n_steps=1024,
-        n_critic_updates=20,
-        log_std_init=-0.5,
-        normalize=True,
-        envs=2,
-    ),
-    # Fits a test: 40 episodes of 100 steps.
-    "small": TrpoConfig(episodes=40, max_steps=100, eval_every=10, eval_trials=3, n_steps=512),
-}
+TRPO_PRESETS = load_presets(TrpoConfig, "policy")  # paper, zoo, small (vt_drake/presets.yaml)
 
 
 def _training_scenario(config: TrpoConfig, out: Path) -> str:
