@@ -236,3 +236,34 @@ def test_figures_from_results(tmp_path):
     ]
     outcomes_figure(rows, tmp_path / "outcomes.png", ["Full", "No vision"])
     assert (tmp_path / "curves.png").stat().st_size > 5000 and (tmp_path / "outcomes.png").stat().st_size > 5000
+
+
+def test_a_table_of_one_seed_set_a_cell_pools_each_row_over_its_training_seeds(tmp_path):
+    """One evaluation set a cell (the safety preset's): each cell's line carries its 95 % interval, and the
+    row's pooled line counts every episode of its seeds once."""
+    from vt_drake.experiments.ablation import _pooled_lines
+    from vt_drake.rl.evaluation import summarise
+
+    config = AblationConfig(out=str(tmp_path), modalities=["state"], seeds={"state": [0, 1]}, clearances=[0.001])
+    done = cells(config)
+    for number, (_, _, pipeline) in enumerate(done.values()):
+        for evaluation in pipeline.evaluations:
+            outcomes = ["completed", "completed", "stopped"] if number else ["completed", "touched"]
+            episodes = [
+                {"seed": 2000000 + i, "outcome": o, "peak_contact_force": 10.0 * (i + 1), "normalized_reward": 0.5,
+                 "saturation_share": 0.0, "completion_steps": 40 if o == "completed" else None}
+                for i, o in enumerate(outcomes)
+            ]  # fmt: skip
+            result = {**summarise([0.5] * len(outcomes), outcomes), "per_episode": episodes}
+            result |= {"peak_contact_force_median": 0.0, "peak_contact_force_max": 0.0, "saturation_share": 0.0}
+            folder = tmp_path / pipeline.policy.out
+            folder.mkdir(parents=True, exist_ok=True)
+            (folder / evaluation.file()).write_text(json.dumps(result))
+    lines = _pooled_lines(config, done)
+    assert [(line["seed"], line["clearance_mm"], line["episodes"]) for line in lines] == [
+        ("pooled", 2, 5), ("pooled", 1, 5), (0, 2, 2), (1, 2, 3), (0, 1, 2), (1, 1, 3)
+    ]  # fmt: skip
+    pooled = lines[0]
+    assert (pooled["completed"], pooled["stopped"]) == (pytest.approx(0.6), pytest.approx(0.2))
+    assert pooled["completed_l"] < 0.6 < pooled["completed_h"] and pooled["sets_completed"] == "0.50/0.67"
+    assert (tmp_path / "ablation.csv").exists() and (tmp_path / "outcomes.png").exists()

@@ -36,7 +36,8 @@ ablation:  # experiments.ablation.AblationConfig (vt-ablation --preset)
     locator: models/pretrained/square-full/representation.pt
   # Under the protective stop (the force-limit issue): every row the shipped Full policy's recipe (cloned
   # from the heuristic with DAgger, on the 1 mm hole, one env; docs/policy.md) with the cpu rows'
-  # representations, held out on three seed sets at 2 mm (the square scenario) and 1 mm.
+  # representations, held out on the ablation's 50 seeds at 2 mm (the square scenario) and 1 mm (one set
+  # a cell: a row without vision fails every episode at its full 500 steps, 25 min of a core per 50).
   safety:
     out: results/safety/ablation
     modalities: [full, no_vision, no_haptics, no_vision_no_haptics, locator, state]
@@ -67,7 +68,6 @@ ablation:  # experiments.ablation.AblationConfig (vt-ablation --preset)
       no_vision_no_haptics: [0, 1]
       locator: [0, 1]
       state: [0, 1]
-    evaluation_sets: 3
     clearances: [0.001]
     evaluation_scenario: square
   small: {representation: *representation_quick, policy: *policy_small, evaluation_episodes: 20}

@@ -16,7 +16,7 @@ paper's table), a line per row (normalised reward, the outcome shares, the train
 the periodic evaluation first completed 50 % and 80 %, peak contact force and saturation), the training
 curves (``training_curves.png``) and stacked outcome bars (``outcomes.png``). With ``evaluation_sets``
 seed sets (first seeds ``evaluation_seed + k·10⁶``) or ``clearances``, a line per cell and clearance
-(the sets pooled, each set's completed share beside) and a line per row and clearance pooled over its
+(its sets pooled, each set's completed share beside) and a line per row and clearance pooled over its
 training seeds (``seed`` "pooled"), each share with its 95 % interval over episodes, and
 ``outcomes.png`` of the pooled lines.
 """
@@ -230,7 +230,7 @@ def _pooled_lines(config: AblationConfig, done: dict) -> list[dict]:
                 if cell_row == row:
                     result = json.loads(Path(config.out, pipeline.policy.out, evaluation.file()).read_text())
                     results.append(result)
-                    lines.append(_line(row, seed, mm, result))
+                    lines.append(_line(row, seed, mm, result if "sets" in result else pool([result])))
             if len(results) > 1:
                 pooled_lines.append(_line(row, "pooled", mm, pool(results)))
     if lines:
