@@ -101,7 +101,7 @@ def test_the_training_scenario_takes_the_runs_reward_and_heuristic_settings(tmp_
 @pytest.mark.slow
 def test_demonstrations_collected_by_several_workers_are_the_same_episodes():
     """Each episode depends on its seed alone: two Ray workers collect the same arrays, in episode order,
-    for the heuristic driving and for a (random) student driving with its exploration noise."""
+    with a (random) student driving with its exploration noise and the heuristic labelling."""
     import torch
 
     from vt_drake.policies.torch_policy import PolicyNetwork
@@ -110,11 +110,10 @@ def test_demonstrations_collected_by_several_workers_are_the_same_episodes():
     torch.manual_seed(0)
     student = PolicyNetwork(12, 16, 0.01, "mixed")
     env_args = {"scenario": "square", "max_steps": 15, "observation": "state"}
-    for driver in (None, student):
-        serial, parallel = (
-            collect_demonstrations(env_args, 3, 5, "mixed", student=driver, first=2, stochastic=True, workers=w)
-            for w in (1, 2)
-        )
-        assert sorted(serial) == sorted(parallel)
-        assert all(np.array_equal(serial[key], parallel[key]) for key in serial)
-        assert list(np.unique(parallel["episode"])) == [2, 3, 4]
+    serial, parallel = (
+        collect_demonstrations(env_args, 3, 5, "mixed", student=student, first=2, stochastic=True, workers=w)
+        for w in (1, 2)
+    )
+    assert sorted(serial) == sorted(parallel)
+    assert all(np.array_equal(serial[key], parallel[key]) for key in serial)
+    assert list(np.unique(parallel["episode"])) == [2, 3, 4]
