@@ -68,7 +68,7 @@ class Pipeline:
             return self.policy.representation
         return str(Path(self.representation.out, LOCATED if self.locator else "last.pt"))
 
-    def stages(self) -> TrpoConfig:
+    def policy_stage(self) -> TrpoConfig:
         """The policy stage's settings, reading ``read()``."""
         return dataclasses.replace(self.policy, representation=self.read())
 
@@ -173,7 +173,7 @@ def _cell(item) -> tuple[dict[str, bytes], list[dict], str | None]:
         try:
             if deadline is not None and time.time() >= deadline:
                 return _files(Path(root, name)), stages, None  # a cell reached after the deadline starts nothing
-            representation, policy = pipeline.representation, pipeline.stages()
+            representation, policy = pipeline.representation, pipeline.policy_stage()
             if representation is not None and not (Path(representation.out) / "metrics.json").exists():
                 began = time.perf_counter()
                 train(representation, progress=False)

@@ -150,7 +150,7 @@ def _cells(config: TransferConfig):
 
 def _export(training: Training) -> None:
     """A finished training's ``policy.pt`` (``trpo.export_policy``), its representation found from here."""
-    policy = training.pipeline.stages()
+    policy = training.pipeline.policy_stage()
     if not training.given:  # the cell's own representation, inside its run folder
         policy = dataclasses.replace(policy, representation=str(training.out / policy.representation))
     export_policy(policy, training.policy_folder())
