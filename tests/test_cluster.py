@@ -33,3 +33,13 @@ def test_a_checkpoint_travels_with_the_tasks(tmp_path):
     path.unlink()  # the workers never read the driver's file
     ((_, (local, data)),) = run(_read, [shipped], in_flight=1)
     assert data == b"weights" and local != str(path)
+
+
+def test_a_first_call_with_one_worker_leaves_every_cpu_to_later_work():
+    """connect(workers=1) bounds that caller's tasks, not the Ray instance: a later vector env of two
+    actors (a test after the locator's renders) found one CPU and waited forever."""
+    import ray
+
+    ray.shutdown()
+    assert connect(workers=1) == 1
+    assert ray.cluster_resources()["CPU"] == (os.cpu_count() or 1)

@@ -2,7 +2,8 @@
 
 ``connect(address, workers)`` joins a running Ray cluster (``auto`` or
 ``HOST:PORT``) or, with no address, starts a local Ray instance on this
-machine (``workers`` CPUs, default all). ``run(fn, items)`` submits ``fn(item)``
+machine (every CPU); it returns the CPUs the caller's work may use (at most
+``workers``: what the caller keeps in flight). ``run(fn, items)`` submits ``fn(item)``
 for each item as a task (of one CPU unless asked), keeps about two per CPU in flight, and
 yields ``(item, result)`` as tasks finish. A task whose worker process dies
 (killed, out of memory, a lost node) is retried by Ray (``RETRIES``); an
@@ -35,7 +36,9 @@ def connect(address: str | None = None, workers: int | None = None) -> int:
             # Ray runs workers at niceness 15 by default: beside any other busy process (a training run)
             # they starve, an episode taking 20x its time. Ours are the work, at normal priority.
             os.environ.setdefault("RAY_worker_niceness", "0")
-            ray.init(num_cpus=workers or os.cpu_count() or 1, **options)
+            # Every core: ``workers`` bounds this call's tasks (below), not the process's later work (a first
+            # call with one worker would leave a later two-actor vector env waiting for a CPU forever).
+            ray.init(num_cpus=os.cpu_count() or 1, **options)
     cpus = int(ray.cluster_resources().get("CPU", 1))
     return min(cpus, workers) if workers else cpus
 
