@@ -10,13 +10,14 @@ seeded episodes, and writes ``ablation.csv``, ``training_curves.png`` and
 training seeds per row, three held-out seed sets at 2 and 1 mm; rows
 ``locator`` and the oracle too). Rerunning
 the same command resumes, mid-policy included; ``--max-minutes`` ends a stage
-(about two hours fit a session). ``--representation-epochs``,
-``--policy-episodes`` and ``--max-steps`` change the budget for every row alike.
+(about two hours fit a session). Every setting of ``AblationConfig`` has its flag, a
+nested one dotted: ``--representation.epochs``, ``--policy.episodes`` and
+``--policy.max-steps`` change the budget for every row alike.
 The ``cpu`` preset's policies read ``representation_located``: every trained row's
 representation gets the hole locator of ``--locator`` (default: the shipped
 Full representation's) attached, masked by the row's modalities; a row given
-with ``--representation ROW=CHECKPOINT`` must carry its own.
-Each row is a Ray task of ``--envs`` CPUs, all rows at once as far as the CPUs
+with ``--representations ROW=CHECKPOINT`` must carry its own.
+Each row is a Ray task of ``--policy.envs`` CPUs, all rows at once as far as the CPUs
 (of this machine, or of the cluster at ``--address``) go; ``stages.csv`` says
 how long each stage took, on which node, and the worker's peak memory.
 """
@@ -24,62 +25,24 @@ how long each stage took, on which node, and the worker's peak memory.
 import dataclasses
 import time
 
-from sims.cli import Parser, add_config_arguments, command, count_arg, non_negative_arg, resolve_config, seed_arg
-from vt_drake.experiments.ablation import ABLATION_PRESETS, ROWS, AblationConfig, run_ablation
+from sims.cli import Parser, add_config_arguments, command, non_negative_arg, resolve_config, seed_arg
+from vt_drake.experiments.ablation import ABLATION_PRESETS, AblationConfig, run_ablation
 from vt_drake.experiments.figures import outcome_columns
-from vt_drake.policies.observation import OBSERVATIONS
 
 
 def main(argv=None):
     parser = Parser(prog="vt-ablation", description=__doc__)
-    parser.add_argument("--collection", default="logs/dataset")
     parser.add_argument("--preset", default="small", choices=sorted(ABLATION_PRESETS))
-    parser.add_argument("--out", help="default: the preset's (logs/ablation)")
-    parser.add_argument(
-        "--modalities", nargs="+", choices=ROWS, help="rows; default: the preset's (the four, the oracle)"
-    )
-    parser.add_argument("--representation-epochs", type=count_arg)
-    parser.add_argument("--policy-episodes", type=count_arg)
-    parser.add_argument("--max-steps", type=count_arg, help="policy steps per episode, training and evaluation")
-    parser.add_argument("--evaluation-episodes", type=count_arg)
-    parser.add_argument("--envs", type=count_arg, help="TRPO training environments (worker processes)")
     parser.add_argument(
         "--max-minutes", type=non_negative_arg, help="end this stage: each row's policy stops that long after the start"
     )
     parser.add_argument("--address", help="a running Ray cluster (auto or HOST:PORT); default: a local instance")
-    parser.add_argument(
-        "--representation",
-        action="append",
-        default=[],
-        metavar="ROW=CHECKPOINT",
-        help="use this trained representation for a row instead of training one (repeatable)",
-    )
-    parser.add_argument("--observation", choices=OBSERVATIONS, help="the policies' observation (default: the preset's)")
-    parser.add_argument("--locator", help="a checkpoint whose hole locator every row gets (default: the preset's)")
-    parser.add_argument(
-        "--seeds", type=seed_arg, nargs="+", help="training seeds of every row run (default: the preset's)"
-    )
-    add_config_arguments(parser)
+    parser.add_argument("--seeds", type=seed_arg, nargs="+", help="training seeds of every row run (the setting seeds)")
+    add_config_arguments(parser, AblationConfig, skip=("seeds",))
     args = parser.parse_args(argv)
-    preset = ABLATION_PRESETS[args.preset]
-    given = {"episodes": args.policy_episodes, "max_steps": args.max_steps, "envs": args.envs}
-    policy_changes = {k: v for k, v in {**given, "observation": args.observation}.items() if v is not None}
-    modalities = args.modalities or preset.modalities
-    config = dataclasses.replace(
-        preset,
-        collection=args.collection,
-        out=args.out or preset.out,
-        modalities=modalities,
-        representation=dataclasses.replace(
-            preset.representation, epochs=args.representation_epochs or preset.representation.epochs
-        ),
-        policy=dataclasses.replace(preset.policy, **policy_changes),
-        evaluation_episodes=args.evaluation_episodes or preset.evaluation_episodes,
-        representations={**preset.representations, **dict(item.split("=", 1) for item in args.representation)},
-        locator=args.locator or preset.locator,
-        seeds=preset.seeds if args.seeds is None else {row: args.seeds for row in modalities},
-    )
-    config = resolve_config(AblationConfig, config, args)
+    config = resolve_config(AblationConfig, ABLATION_PRESETS[args.preset], args)
+    if args.seeds is not None:
+        config = dataclasses.replace(config, seeds={row: args.seeds for row in config.modalities})
     began = time.perf_counter()
     lines = run_ablation(config, max_minutes=args.max_minutes, address=args.address)
     outcomes = outcome_columns(lines)

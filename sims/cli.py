@@ -10,13 +10,14 @@ checked by the argument types below while parsing, before anything is written.
 import argparse
 import functools
 import sys
+import types
 from pathlib import Path
 
 from vt_drake.recording.reader import LogError
+from vt_drake.run_config import COUNT, LIMIT_TESTS, NATURAL, NON_NEGATIVE, POSITIVE, SEED
 
 # What bad input raises: a wrong value or name, a missing or foreign file, an output that exists.
 USAGE_ERRORS = (ValueError, FileNotFoundError, FileExistsError, IsADirectoryError, NotADirectoryError, LogError)
-SEED_LIMIT = 2**31  # seeds are Drake RandomGenerator and NumPy seeds: 0 <= seed < 2^31
 
 
 class Parser(argparse.ArgumentParser):
@@ -44,22 +45,112 @@ def _number(kind, test, what):
     return parse
 
 
-count_arg = _number(int, lambda v: v >= 1, "a whole number >= 1")
-natural_arg = _number(int, lambda v: v >= 0, "a whole number >= 0")
-seed_arg = _number(int, lambda v: 0 <= v < SEED_LIMIT, f"a seed (a whole number, 0 <= seed < {SEED_LIMIT})")
-positive_arg = _number(float, lambda v: v > 0, "a number > 0")
-non_negative_arg = _number(float, lambda v: v >= 0, "a number >= 0")
+count_arg = _number(int, LIMIT_TESTS[COUNT], COUNT)
+natural_arg = _number(int, LIMIT_TESTS[NATURAL], NATURAL)
+seed_arg = _number(int, LIMIT_TESTS[SEED], SEED)
+positive_arg = _number(float, LIMIT_TESTS[POSITIVE], POSITIVE)
+non_negative_arg = _number(float, LIMIT_TESTS[NON_NEGATIVE], NON_NEGATIVE)
 share_arg = _number(float, lambda v: 0 <= v <= 1, "a share between 0 and 1")
 
 
-def add_config_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--config FILE`` (a run config in YAML or JSON, e.g. a run folder's ``config.json``: its settings over
-    the preset's and the other options') and ``--set KEY=VALUE`` (repeatable; a dotted key of the config dataclass, e.g.
-    ``policy.episodes=0``, the value in YAML): every setting of a run, with no flag declared for it."""
+FLAG = "setting:"  # the argparse dest prefix of a setting's flag: setting:<dotted key>
+
+
+def add_config_arguments(parser: argparse.ArgumentParser, schema, skip=()) -> None:
+    """A flag for every setting of the run config dataclass ``schema`` but those in ``skip`` (dotted keys):
+    ``--max-steps`` for ``max_steps``, a nested config's as ``--policy.max-steps``; its help is the field's
+    note in the source, its choices and limits the class's ``LIMITS``. A list flag takes values, a dict flag
+    KEY=VALUE items (merged over the preset's dict), a bool flag alone is true, ``none`` is None where the
+    setting may be. And ``--config FILE`` (a run config in YAML or JSON, e.g. a run folder's ``config.json``)
+    and ``--set KEY=VALUE`` (repeatable; a dotted key, the value in YAML): see ``resolve_config``."""
+    _setting_flags(parser.add_argument_group("settings (default: the preset's)"), schema, set(skip), "")
     parser.add_argument("--config", help="a run config file (YAML or JSON): its settings over the preset's")
     parser.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="a setting (dotted key; YAML value)"
     )
+
+
+def _setting_flags(group, schema, skip: set, prefix: str) -> None:
+    import dataclasses
+    import typing
+
+    from vt_drake.run_config import field_notes
+
+    kinds, notes, limits = typing.get_type_hints(schema), field_notes(schema), getattr(schema, "LIMITS", {})
+    for field in dataclasses.fields(schema):
+        key = prefix + field.name
+        kind = _unless_none(kinds[field.name])
+        if key in skip:
+            continue
+        if dataclasses.is_dataclass(kind):
+            _setting_flags(group, kind, skip, key + ".")
+            continue
+        limit = limits.get(field.name)
+        options = {"dest": FLAG + key, "default": argparse.SUPPRESS, "help": notes.get(field.name) or None}
+        origin, args = typing.get_origin(kind), typing.get_args(kind)
+        if origin is dict:
+            value = _value_type(args[1], limit, kinds[field.name])
+            options.update(nargs="+", metavar="KEY=VALUE", type=_item_type(value))
+        elif origin in (list, tuple):
+            options.update(nargs="+", type=_value_type(args[0], limit, kinds[field.name]))
+        elif kind is bool:
+            options.update(nargs="?", const=True, type=_value_type(bool, None, kinds[field.name]))
+        else:
+            options.update(type=_value_type(kind, limit, kinds[field.name]))
+        if isinstance(limit, tuple) and origin is not dict:
+            options["choices"] = limit
+        else:
+            options.setdefault("metavar", "BOOL" if kind is bool else field.name.upper())
+        group.add_argument("--" + key.replace("_", "-"), **options)
+
+
+def _unless_none(kind):
+    """X for ``X | None``, else ``kind``."""
+    import typing
+
+    args = [a for a in typing.get_args(kind) if a is not type(None)]
+    return args[0] if typing.get_origin(kind) in (typing.Union, types.UnionType) and len(args) == 1 else kind
+
+
+def _value_type(kind, limit, declared):
+    """The argparse type of one value of a setting: parsed as ``kind`` (YAML for anything but a plain
+    scalar; ``none`` where ``declared`` admits None), checked against a numeric ``limit`` of ``LIMITS``."""
+    import typing
+
+    import yaml
+
+    may_be_none = type(None) in typing.get_args(declared)
+    booleans = {"true": True, "yes": True, "1": True, "false": False, "no": False, "0": False}
+
+    def parse(text: str):
+        if may_be_none and text.lower() in ("none", "null"):
+            return None
+        try:
+            if kind is bool:
+                value = booleans[text.lower()]
+            elif kind in (int, float, str):
+                value = kind(text)
+            else:
+                value = yaml.safe_load(text)
+        except (ValueError, KeyError, yaml.YAMLError):
+            raise argparse.ArgumentTypeError(f"{text!r} is not {getattr(kind, '__name__', kind)}") from None
+        if isinstance(limit, str) and not LIMIT_TESTS[limit](value):
+            raise argparse.ArgumentTypeError(f"{text} is not {limit}")
+        return value
+
+    parse.__name__ = getattr(kind, "__name__", "value")
+    return parse
+
+
+def _item_type(value):
+    def parse(text: str):
+        key, equals, rest = text.partition("=")
+        if not equals or not key:
+            raise argparse.ArgumentTypeError(f"{text!r}: expected KEY=VALUE")
+        return key, value(rest)
+
+    parse.__name__ = "KEY=VALUE"
+    return parse
 
 
 def _merged(base: dict, over: dict) -> dict:
@@ -72,11 +163,20 @@ def _merged(base: dict, over: dict) -> dict:
     return out
 
 
+def _nested(key: str, value) -> dict:
+    *path, last = key.split(".")
+    over = {last: value}
+    for part in reversed(path):
+        over = {part: over}
+    return over
+
+
 def resolve_config(schema, base, args):
-    """The run config: ``base`` (the preset with the command's own options), then ``--config``'s file (a
-    run folder's derived keys, such as its representation's digest, dropped), then ``--set``'s settings,
-    read back as ``schema`` by the typed loader (``vt_drake.run_config.load_config``): an unknown key or a
-    wrong type is a usage error."""
+    """The run config: ``base`` (the preset, with the command's own defaults), then ``--config``'s file (a
+    run folder's derived keys, such as its representation's digest, dropped), then the settings' flags,
+    then ``--set``'s settings, read back as ``schema`` by the typed loader
+    (``vt_drake.run_config.load_config``): an unknown key, a wrong type or a value outside its limits is a
+    usage error."""
     import yaml
 
     from vt_drake.run_config import DERIVED, load_config, plain
@@ -87,15 +187,15 @@ def resolve_config(schema, base, args):
         if not isinstance(given, dict):
             raise ValueError(f"--config {args.config}: not a mapping of settings")
         data = _merged(data, {k: v for k, v in given.items() if k not in DERIVED})
+    for dest, value in vars(args).items():
+        if dest.startswith(FLAG):
+            value = dict(value) if isinstance(value, list) and value and isinstance(value[0], tuple) else value
+            data = _merged(data, _nested(dest.removeprefix(FLAG), value))
     for item in args.set:
         key, equals, value = item.partition("=")
         if not equals or not key:
             raise ValueError(f"--set {item!r}: expected KEY=VALUE")
-        *path, last = key.split(".")
-        over = {last: yaml.safe_load(value)}
-        for part in reversed(path):
-            over = {part: over}
-        data = _merged(data, over)
+        data = _merged(data, _nested(key, yaml.safe_load(value)))
     try:
         return load_config(schema, data)
     except RuntimeError as error:  # Drake's typed loader: an unknown key, a wrong type

@@ -8,7 +8,6 @@ checks that the committed page is what this writes, so it cannot drift from the 
 
 import dataclasses
 import inspect
-import re
 import sys
 from pathlib import Path
 
@@ -47,21 +46,6 @@ def _topics() -> list[str]:
     return rows
 
 
-def _comments(cls) -> dict[str, str]:
-    """Each field's comment in the class source (on its line, or the lines just above it)."""
-    comments, pending = {}, []
-    for line in inspect.getsource(cls).splitlines():
-        stripped = line.strip()
-        if stripped.startswith("#"):
-            pending.append(stripped.lstrip("# "))
-            continue
-        match = re.match(r"\s+(\w+)\s*:[^=]*(?:=.*?)?(?:#\s*(.*))?$", line)
-        if match and not stripped.startswith(("def ", "@", '"""')):
-            comments[match.group(1)] = " ".join([*pending, match.group(2) or ""]).strip()
-        pending = []
-    return comments
-
-
 def _default_text(value) -> str:
     """A default as text: our dataclasses by name, Drake's structs as their YAML on one line."""
     if dataclasses.is_dataclass(value):
@@ -74,7 +58,9 @@ def _default_text(value) -> str:
 
 
 def _dataclass(cls) -> list[str]:
-    comments = _comments(cls)
+    from vt_drake.run_config import field_notes
+
+    comments = field_notes(cls)
     doc = inspect.getdoc(cls) or ""
     doc = "" if doc.startswith(f"{cls.__name__}(") else doc.split("\n\n")[0]  # dataclass's own signature: none
     rows = [f"### `{cls.__module__}.{cls.__name__}`", "", *([doc, ""] if doc else [])]

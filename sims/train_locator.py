@@ -13,10 +13,9 @@ nothing: it measures a trained locator on ``--test`` renders of the scenario
 (seeds 90 000 000 on, after any training's) and prints its errors and bias.
 """
 
-import dataclasses
 import json
 
-from sims.cli import Parser, add_config_arguments, command, count_arg, resolve_config, seed_arg
+from sims.cli import Parser, add_config_arguments, command, resolve_config
 from vt_drake.learning.locator_training import LocatorTrainConfig, check_locator, train_locator
 
 CHECK_SEED = 9 * 10**7  # --check's first render seed: after the training seeds of any --seed below 9
@@ -24,24 +23,14 @@ CHECK_SEED = 9 * 10**7  # --check's first render seed: after the training seeds 
 
 def main(argv=None):
     parser = Parser(prog="vt-train-locator", description=__doc__)
-    defaults = LocatorTrainConfig()
-    parser.add_argument("--representation", default=defaults.representation)
-    parser.add_argument("--scenario", default=defaults.scenario)
-    parser.add_argument("--out", default=defaults.out)
-    parser.add_argument("--samples", type=count_arg, default=defaults.samples)
-    parser.add_argument("--validation", type=count_arg, default=defaults.validation)
-    parser.add_argument("--test", type=count_arg, default=defaults.test)
-    parser.add_argument("--epochs", type=count_arg, default=defaults.epochs)
-    parser.add_argument("--seed", type=seed_arg, default=defaults.seed)
     parser.add_argument("--check", metavar="CHECKPOINT", help="measure this locator on --scenario; train nothing")
-    add_config_arguments(parser)
+    add_config_arguments(parser, LocatorTrainConfig)
     args = parser.parse_args(argv)
+    config = resolve_config(LocatorTrainConfig, LocatorTrainConfig(), args)
     if args.check:
-        errors = check_locator(args.check, args.scenario, args.test, CHECK_SEED, defaults.tip_low, defaults.tip_high)
+        errors = check_locator(args.check, config.scenario, config.test, CHECK_SEED, config.tip_low, config.tip_high)
         print(json.dumps(errors, indent=1))
         return
-    settings = {k: v for k, v in vars(args).items() if k not in ("check", "config", "set")}
-    config = resolve_config(LocatorTrainConfig, dataclasses.replace(defaults, **settings), args)
     metrics = train_locator(config)
     print(json.dumps({k: metrics[k] for k in ("test", "test_train_mean_baseline", "samples")}, indent=1))
 

@@ -2,48 +2,29 @@
 
 Presets (vt_drake/learning/train.py): ``quick`` (4 epochs, minutes on this CPU),
 ``cpu`` (10 epochs: what meets the targets here, about 35 min on 12k states) and
-``paper`` (100k states, 20 epochs; for a GPU). ``--modalities`` picks the
-ablation (full, no_vision, no_haptics, no_vision_no_haptics). Rerunning with
-the same ``--out`` resumes from the last epoch.
+``paper`` (100k states, 20 epochs; for a GPU). ``--model.modalities`` picks the
+ablation (full, no_vision, no_haptics, no_vision_no_haptics). Every setting of
+``TrainConfig`` has its flag (``--epochs``, ``--lr``, ...; docs/reference-generated.md).
+Rerunning with the same ``--out`` resumes from the last epoch.
 """
 
 import dataclasses
 import json
 
-from sims.cli import Parser, add_config_arguments, command, count_arg, positive_arg, resolve_config, seed_arg
-from vt_drake.dataset.training import NEGATIVES
-from vt_drake.learning.model import PRESETS
+from sims.cli import Parser, add_config_arguments, command, resolve_config
 from vt_drake.learning.train import TRAIN_PRESETS, TrainConfig, train
 
 
 def main(argv=None):
     parser = Parser(prog="vt-train-repr", description=__doc__)
-    parser.add_argument("--collection", default="logs/dataset")
     parser.add_argument("--preset", default="quick", choices=sorted(TRAIN_PRESETS))
-    parser.add_argument("--modalities", default="full", choices=sorted(PRESETS))
-    parser.add_argument("--out", help="default: logs/representation/<modalities>-<preset>")
-    parser.add_argument("--epochs", type=count_arg)
-    parser.add_argument("--lr", type=positive_arg)
-    parser.add_argument("--device", default="auto")
-    parser.add_argument("--seed", type=seed_arg, default=0)
-    parser.add_argument(
-        "--negatives", default="shifted", choices=NEGATIVES, help="alignment negatives (both are evaluated)"
-    )
-    add_config_arguments(parser)
+    add_config_arguments(parser, TrainConfig)
     args = parser.parse_args(argv)
-    preset = TRAIN_PRESETS[args.preset]
-    config = dataclasses.replace(
-        preset,
-        collection=args.collection,
-        out=args.out or f"logs/representation/{args.modalities}-{args.preset}",
-        model=dataclasses.replace(preset.model, modalities=args.modalities),
-        epochs=args.epochs or preset.epochs,
-        lr=args.lr or preset.lr,
-        device=args.device,
-        seed=args.seed,
-        negatives=args.negatives,
-    )
-    result = train(resolve_config(TrainConfig, config, args))
+    # The default out, logs/representation/<modalities>-<preset>, follows the settings: "" until then.
+    config = resolve_config(TrainConfig, dataclasses.replace(TRAIN_PRESETS[args.preset], out=""), args)
+    if not config.out:
+        config = dataclasses.replace(config, out=f"logs/representation/{config.model.modalities}-{args.preset}")
+    result = train(config)
     print(json.dumps(result, indent=1))
 
 

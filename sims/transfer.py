@@ -6,51 +6,30 @@ the source's frozen representation, and evaluates every policy, mean action,
 on the same seeded episodes of each target at each clearance: the table
 ``transfer.csv`` (trained / policy transfer / representation transfer, with
 the outcome shares, contact forces, budget and wall time) and ``transfer.png``
-in ``--out`` (vt_drake/experiments/transfer.py). Shapes without ``--collection
+in ``--out`` (vt_drake/experiments/transfer.py). Shapes without ``--collections
 SHAPE=FOLDER`` are collected first (``vt-collect``'s 12k states of the shape);
-``--representation SHAPE=CHECKPOINT`` gives a shape's trained representation
+``--representations SHAPE=CHECKPOINT`` gives a shape's trained representation
 (with a hole locator); each shape's representation carries a hole locator
-trained on that shape's renders unless ``--locator SHAPE=CHECKPOINT`` gives
+trained on that shape's renders unless ``--locators SHAPE=CHECKPOINT`` gives
 one (the preset gives the square's: the shipped one). Rerunning the same command resumes; ``--max-minutes``
 ends a stage (no stage starts after it; a policy stops there and continues).
 """
 
-import dataclasses
 import time
 
-from sims.cli import Parser, add_config_arguments, command, non_negative_arg, positive_arg, resolve_config
+from sims.cli import Parser, add_config_arguments, command, non_negative_arg, resolve_config
 from vt_drake.experiments.figures import outcome_columns
 from vt_drake.experiments.transfer import TRANSFER_PRESETS, TransferConfig, run_transfer
-from vt_drake.scenario import SHAPES
 
 
 def main(argv=None):
     parser = Parser(prog="vt-transfer", description=__doc__)
     parser.add_argument("--preset", default="cpu", choices=sorted(TRANSFER_PRESETS))
-    parser.add_argument("--out", default="logs/transfer")
-    parser.add_argument("--source", choices=SHAPES, help="default: the preset's (triangular)")
-    parser.add_argument("--targets", nargs="+", choices=SHAPES, help="default: the preset's (hexagonal square)")
-    parser.add_argument("--clearances", nargs="+", type=positive_arg, help="m; default: the preset's (0.002 0.001)")
-    for name, what in (("collection", "FOLDER"), ("representation", "CHECKPOINT"), ("locator", "CHECKPOINT")):
-        parser.add_argument(
-            f"--{name}", action="append", default=[], metavar=f"SHAPE={what}", help=f"a shape's {name} (repeatable)"
-        )
     parser.add_argument("--max-minutes", type=non_negative_arg, help="end this stage: no stage starts after that long")
     parser.add_argument("--address", help="a running Ray cluster (auto or HOST:PORT); default: a local instance")
-    add_config_arguments(parser)
+    add_config_arguments(parser, TransferConfig)
     args = parser.parse_args(argv)
-    preset = TRANSFER_PRESETS[args.preset]
-    config = dataclasses.replace(
-        preset,
-        out=args.out,
-        source=args.source or preset.source,
-        targets=args.targets or preset.targets,
-        clearances=args.clearances or preset.clearances,
-        collections=dict(item.split("=", 1) for item in args.collection),
-        representations=dict(item.split("=", 1) for item in args.representation),
-        locators={**preset.locators, **dict(item.split("=", 1) for item in args.locator)},
-    )
-    config = resolve_config(TransferConfig, config, args)
+    config = resolve_config(TransferConfig, TRANSFER_PRESETS[args.preset], args)
 
     began = time.perf_counter()
     rows = run_transfer(config, max_minutes=args.max_minutes, address=args.address)
@@ -61,7 +40,7 @@ def main(argv=None):
             f"{row['mode']:<25}{row['shape']:<12}{row['clearance_mm']:>5g}{row['normalized_reward_mean']:>11.3f}"
             + "".join(f"{row.get(k, 0.0):>11.0%}" for k in outcomes)
         )
-    print(f"-> {args.out}/transfer.csv, transfer.png ({(time.perf_counter() - began) / 60:.0f} min)")
+    print(f"-> {config.out}/transfer.csv, transfer.png ({(time.perf_counter() - began) / 60:.0f} min)")
 
 
 cli = command(main, "vt-transfer")

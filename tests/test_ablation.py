@@ -155,7 +155,8 @@ def test_training_seeds_seed_sets_and_clearances_make_a_pooled_table(tmp_path):
     """The force-limit issue's form of the ablation, small: the oracle row cloned from the heuristic (no
     TRPO update) for two training seeds, each held out on two seed sets at the scenario's clearance and
     at 1 mm: a cell per seed, vt-evaluate's files per clearance, a line per cell and clearance and one per
-    clearance pooled over the seeds (every episode once), and a rerun that runs nothing."""
+    clearance pooled over the seeds (every episode once), the table (ablation.md) of the pooled lines, and a
+    rerun that runs nothing."""
     config = AblationConfig(
         out=str(tmp_path),
         modalities=["state"],
@@ -182,6 +183,15 @@ def test_training_seeds_seed_sets_and_clearances_make_a_pooled_table(tmp_path):
             pooled = json.loads((policy / f"{name}-pooled.json").read_text())
             assert [s["first_seed"] for s in pooled["sets"]] == [2000000, 3000000]
             assert (policy / f"{name}-seed3000000.json").exists()
+    table = (tmp_path / "ablation.md").read_text().splitlines()  # a line per row and clearance, pooled
+    assert len(table) == 4
+    for text, line, mm in zip(table[2:], lines[:2], ("2 mm", "1 mm"), strict=True):
+        cells = text.split(" | ")
+        assert (
+            cells[1] == mm
+            and cells[2].startswith("0, 1 (")
+            and cells[3].startswith(f"{round(line['completed'] * 4)}/4 (")
+        )
     stages = read_csv_rows(tmp_path / "stages.csv")
     assert sorted((s["row"], s["stage"]) for s in stages) == [
         (f"state-seed{seed}", stage) for seed in (0, 1) for stage in ("evaluation", "evaluation", "policy")

@@ -2,6 +2,10 @@
 Drake's ``yaml_load_typed`` (unknown keys are errors, missing ones keep their defaults), and the settings
 guard of a run folder.
 
+A config class may declare ``LIMITS`` (a ClassVar: setting: "a whole number >= 1", ">= 0", "> 0", "a seed",
+or a tuple of the allowed values), which ``load_config`` checks whatever the settings come from (a preset,
+a file, a command line); a list or dict setting's limit holds for each of its values.
+
 A run folder's ``config.json`` holds the resolved settings of the run that wrote it. ``guard_run`` reads
 it back into the dataclass (a setting added since the folder was written takes its default, so an older
 folder resumes), compares it with the rerun's, and names any setting that differs: a folder never mixes
@@ -10,7 +14,9 @@ file.
 """
 
 import dataclasses
+import inspect
 import json
+import re
 from pathlib import Path
 
 DERIVED = ("representation_sha256",)  # keys a run folder's config.json holds beside the settings
@@ -28,7 +34,56 @@ def load_config(schema, data: dict | str):
     from pydrake.common.yaml import yaml_load_typed
 
     text = data if isinstance(data, str) else yaml.safe_dump(data)
-    return yaml_load_typed(schema=schema, data=text, retain_map_defaults=False)  # a dict given is the dict
+    config = yaml_load_typed(schema=schema, data=text, retain_map_defaults=False)  # a dict given is the dict
+    check_limits(config)
+    return config
+
+
+SEED_LIMIT = 2**31  # seeds are Drake RandomGenerator and NumPy seeds: 0 <= seed < 2^31
+LIMIT_TESTS = {
+    "a whole number >= 0": lambda v: isinstance(v, int) and v >= 0,
+    "a whole number >= 1": lambda v: isinstance(v, int) and v >= 1,
+    "a number >= 0": lambda v: v >= 0,
+    "a number > 0": lambda v: v > 0,
+    f"a seed (a whole number, 0 <= seed < {SEED_LIMIT})": lambda v: isinstance(v, int) and 0 <= v < SEED_LIMIT,
+}
+NATURAL, COUNT, NON_NEGATIVE, POSITIVE, SEED = LIMIT_TESTS  # the names LIMITS use
+
+
+def check_limits(config, prefix: str = "") -> None:
+    """Raises a ValueError naming the first setting of ``config`` (nested configs included, as a dotted key)
+    outside its class's ``LIMITS``."""
+    limits = getattr(type(config), "LIMITS", {})
+    for field in dataclasses.fields(config):
+        value, key = getattr(config, field.name), prefix + field.name
+        if dataclasses.is_dataclass(value):
+            check_limits(value, key + ".")
+            continue
+        limit = limits.get(field.name)
+        if limit is None or value is None:
+            continue
+        values = value.values() if isinstance(value, dict) else [value]
+        values = [v for item in values for v in (item if isinstance(item, (list, tuple)) else [item])]
+        for item in values:
+            good = item in limit if isinstance(limit, tuple) else LIMIT_TESTS[limit](item)
+            if not good:
+                what = f"one of {', '.join(limit)}" if isinstance(limit, tuple) else limit
+                raise ValueError(f"setting {key}: {item!r} is not {what}")
+
+
+def field_notes(cls) -> dict[str, str]:
+    """Each field's comment in the class source (on its line, or the lines just above it)."""
+    notes, pending = {}, []
+    for line in inspect.getsource(cls).splitlines():
+        stripped = line.strip()
+        if stripped.startswith("#"):
+            pending.append(stripped.lstrip("# "))
+            continue
+        match = re.match(r"\s+(\w+)\s*:[^=]*(?:=.*?)?(?:#\s*(.*))?$", line)
+        if match and not stripped.startswith(("def ", "@", '"""')):
+            notes[match.group(1)] = " ".join([*pending, match.group(2) or ""]).strip()
+        pending = []
+    return notes
 
 
 PRESETS = Path(__file__).with_name("presets.yaml")
@@ -48,6 +103,7 @@ def guard_run(folder, config, kind: str, ignored=frozenset(), extra: dict | None
     holds one, reads its settings back (``load_config``: defaults for keys it lacks) and raises a
     ValueError naming each one that differs from ``config``'s, but the ``ignored`` (where it runs, rows
     that may be added; a callable: of the saved settings). Matching settings leave the file as it is."""
+    check_limits(config)
     folder, wanted = Path(folder), {**plain(config), **(extra or {})}
     saved = folder / "config.json"
     if saved.exists():

@@ -24,6 +24,7 @@ training seeds (``seed`` "pooled"), each share with its 95 % interval over episo
 import dataclasses
 import json
 from pathlib import Path
+from typing import ClassVar
 
 from vt_drake.experiments.figures import outcome_columns, outcomes_figure, training_curves_figure
 from vt_drake.experiments.pipeline import Evaluation, Pipeline, run_cells, ship_inputs
@@ -33,7 +34,7 @@ from vt_drake.learning.train import TrainConfig
 from vt_drake.reporting import read_csv, write_csv
 from vt_drake.rl.evaluation import evaluation_name, pool
 from vt_drake.rl.trpo import TrpoConfig
-from vt_drake.run_config import guard_run, load_presets
+from vt_drake.run_config import COUNT, POSITIVE, SEED, check_limits, guard_run, load_presets
 
 ORACLE, LOCATOR = "state", "locator"
 ROWS = (*PRESETS, LOCATOR, ORACLE)
@@ -71,6 +72,13 @@ class AblationConfig:
     evaluation_sets: int = 1  # seed sets of evaluation_episodes each, pooled
     clearances: list[float] = dataclasses.field(default_factory=list)  # m: evaluated too, beside the scenario's
     evaluation_scenario: str | None = None  # None: the policy's (training) scenario
+
+    LIMITS: ClassVar[dict] = {
+        **dict.fromkeys(("evaluation_episodes", "evaluation_max_steps", "evaluation_sets"), COUNT),
+        **dict.fromkeys(("evaluation_seed", "seeds"), SEED),
+        "clearances": POSITIVE,
+        "modalities": ROWS,
+    }
 
 
 ABLATION_PRESETS = load_presets(AblationConfig, "ablation")  # paper, cpu, safety, small (vt_drake/presets.yaml)
@@ -153,9 +161,7 @@ def run_ablation(
     ``policy.envs`` CPUs a cell, ``stages.csv``); returns the table's lines, those done. With
     ``max_minutes`` a cell's policy stage stops that long after the run began (the rerun continues it), and
     a cell reached after that starts nothing; cells not finished are left out of the table."""
-    unknown = sorted(set(config.modalities) - set(ROWS))
-    if unknown:
-        raise ValueError(f"ablation modalities {unknown}: expected some of {sorted(ROWS)}")
+    check_limits(config)  # before cells() reads the rows
     out = Path(config.out)
     every = cells(config)
     todo = {name: cell for name, cell in every.items() if not cell[2].done(out)}
@@ -235,8 +241,49 @@ def _pooled_lines(config: AblationConfig, done: dict) -> list[dict]:
                 pooled_lines.append(_line(row, "pooled", mm, pool(results)))
     if lines:
         out = Path(config.out)
-        if write_csv(out / "ablation.csv", pooled_lines + lines) or not (out / "outcomes.png").exists():
-            shown = pooled_lines or lines
+        shown = _summary(pooled_lines, lines)
+        table = markdown_table(shown, lines)
+        if (out / "ablation.md").exists() and (out / "ablation.md").read_text() == table:
+            written = False
+        else:
+            (out / "ablation.md").write_text(table)
+            written = True
+        if write_csv(out / "ablation.csv", pooled_lines + lines) or written or not (out / "outcomes.png").exists():
             labels = [f"{LABELS[line['modalities']]}\n{line['clearance_mm']:g} mm" for line in shown]
             outcomes_figure(shown, out / "outcomes.png", labels)
     return pooled_lines + lines
+
+
+def _summary(pooled_lines: list[dict], lines: list[dict]) -> list[dict]:
+    """A line per row and clearance, in the lines' order: pooled over its seeds, or its one seed's."""
+    pooled = {(line["modalities"], line["clearance_mm"]): line for line in pooled_lines}
+    summary = {}
+    for line in lines:
+        key = (line["modalities"], line["clearance_mm"])
+        summary.setdefault(key, pooled.get(key, line))
+    return list(summary.values())
+
+
+def markdown_table(summary: list[dict], lines: list[dict]) -> str:
+    """The ablation's table (``ablation.md``): a line per row and clearance (``_summary``), each seed's
+    completed share beside it, counts of episodes with the 95 % interval over episodes, protective stops,
+    touched and failed, and the peak contact force's median and largest value."""
+    rows = [
+        "| row | hole | seeds (completed each) | completed (95 % interval) | stopped | touched / failed "
+        "| peak force median / max |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for line in summary:
+        key = (line["modalities"], line["clearance_mm"])
+        seeds = [other for other in lines if (other["modalities"], other["clearance_mm"]) == key]
+        n = line["episodes"]
+        count = {o: round(line.get(o, 0.0) * n) for o in ("completed", "stopped", "touched", "failed")}
+        each = ", ".join(str(other["seed"]) for other in seeds)
+        shares = ", ".join(f"{other['completed']:.0%}" for other in seeds)
+        rows.append(
+            f"| {LABELS[line['modalities']]} | {line['clearance_mm']:g} mm | {each} ({shares}) "
+            f"| {count['completed']}/{n} ({line['completed_l']:.0%}-{line['completed_h']:.0%}) | {count['stopped']} "
+            f"| {count['touched']} / {count['failed']} "
+            f"| {line['peak_contact_force_median']:.0f} / {line['peak_contact_force_max']:.0f} N |"
+        )
+    return "\n".join(rows) + "\n"

@@ -38,6 +38,7 @@ import io
 import json
 import time
 from pathlib import Path
+from typing import ClassVar
 
 from vt_drake.experiments.ablation import ABLATION_PRESETS
 from vt_drake.experiments.figures import outcome_columns, outcomes_figure
@@ -46,7 +47,8 @@ from vt_drake.learning.locator_training import LocatorTrainConfig
 from vt_drake.learning.train import TrainConfig
 from vt_drake.reporting import append_csv, write_csv
 from vt_drake.rl.trpo import TrpoConfig, export_policy
-from vt_drake.run_config import guard_run, load_presets
+from vt_drake.run_config import COUNT, POSITIVE, SEED, guard_run, load_presets
+from vt_drake.scenario import SHAPES
 
 MODES = {"trained": "own", "policy_transfer": "policy tr.", "representation_transfer": "repr. tr."}  # short labels
 ROW = "full"  # the ablation row each training runs
@@ -76,6 +78,16 @@ class TransferConfig:
     evaluation_episodes: int = 50
     evaluation_max_steps: int = 500
     evaluation_seed: int = 2 * 10**6  # the ablation's: a square row is the ablation's Full row
+
+    LIMITS: ClassVar[dict] = {
+        **dict.fromkeys(
+            ("collection_states", "collection_max_steps", "evaluation_episodes", "evaluation_max_steps"), COUNT
+        ),
+        **dict.fromkeys(("collection_seed", "evaluation_seed"), SEED),
+        "clearances": POSITIVE,
+        "source": SHAPES,
+        "targets": SHAPES,
+    }
 
 
 TRANSFER_PRESETS = load_presets(TransferConfig, "transfer")  # cpu, small (vt_drake/presets.yaml)
@@ -187,11 +199,7 @@ def run_transfer(
     from vt_drake.dataset.collect import collect
     from vt_drake.learning.locator_training import train_locator
     from vt_drake.rl.evaluation import evaluate_policy
-    from vt_drake.scenario import SHAPES
 
-    unknown = sorted(set(_shapes(config)) - set(SHAPES))
-    if unknown:
-        raise ValueError(f"transfer shapes {unknown}: expected some of {list(SHAPES)}")
     out = Path(config.out)
     guard_run(out, config, "transfer", {"out"})
     began = time.time()

@@ -5,6 +5,7 @@ import dataclasses
 import json
 import time
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 import torch
@@ -14,6 +15,7 @@ from tqdm import tqdm
 from vt_drake.dataset.renders import render_samples
 from vt_drake.learning.checkpoint import load_checkpoint, save_checkpoint
 from vt_drake.learning.locator import HoleLocator, LocatorConfig, errors_mm, locate_all
+from vt_drake.run_config import COUNT, POSITIVE, SEED
 from vt_drake.scenario import dump_scenario, load_scenario
 
 
@@ -33,6 +35,12 @@ class LocatorTrainConfig:
     lr: float = 3e-3  # one-cycle peak
     seed: int = 0
     model: LocatorConfig = dataclasses.field(default_factory=LocatorConfig)
+
+    LIMITS: ClassVar[dict] = {
+        **dict.fromkeys(("samples", "validation", "test", "epochs", "batch_size"), COUNT),
+        "lr": POSITIVE,
+        "seed": SEED,
+    }
 
 
 def check_locator(checkpoint, scenario: str, count: int, seed: int, tip_low, tip_high) -> dict:

@@ -11,16 +11,18 @@ import dataclasses
 import json
 import time
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 import torch
 from torch.nn import functional as F
 from tqdm import tqdm
 
+from vt_drake.dataset.training import NEGATIVES
 from vt_drake.learning.checkpoint import read_checkpoint, save_checkpoint
 from vt_drake.learning.model import ModelConfig, MultimodalModel
 from vt_drake.reporting import pyplot, write_csv
-from vt_drake.run_config import load_presets
+from vt_drake.run_config import COUNT, NATURAL, POSITIVE, SEED, load_presets
 
 
 @dataclasses.dataclass
@@ -46,6 +48,14 @@ class TrainConfig:
     # Alignment negatives (vt_drake/dataset/training.py): "shifted" F/T within the episode (the
     # paper), or "cross_episode" F/T and proprio (the authors' code). Both are evaluated.
     negatives: str = "shifted"
+
+    LIMITS: ClassVar[dict] = {
+        **dict.fromkeys(("epochs", "batch_size"), COUNT),
+        **dict.fromkeys(("workers", "max_batches"), NATURAL),
+        "lr": POSITIVE,
+        "seed": SEED,
+        "negatives": NEGATIVES,
+    }
 
 
 TRAIN_PRESETS = load_presets(TrainConfig, "representation")  # quick, cpu, paper (vt_drake/presets.yaml)
@@ -131,7 +141,7 @@ def _device(name: str):
 
 def train(config: TrainConfig, progress: bool = True) -> dict:
     """Trains (or resumes) and returns the final validation and test metrics."""
-    from vt_drake.dataset.training import NEGATIVES, build_cache, make_loader, seed_epoch
+    from vt_drake.dataset.training import build_cache, make_loader, seed_epoch
 
     torch.manual_seed(config.seed)
     device = _device(config.device)

@@ -24,15 +24,17 @@ import hashlib
 import json
 import time
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 import torch
 
-from vt_drake.policies.torch_policy import PolicyNetwork, save_policy
+from vt_drake.policies.observation import OBSERVATIONS
+from vt_drake.policies.torch_policy import ACTION_MAPS, PolicyNetwork, save_policy
 from vt_drake.reporting import append_csv, pyplot, read_csv, write_csv
 from vt_drake.rl.env import PegInsertionEnv, make_vector_env, training_env
 from vt_drake.rl.evaluation import evaluate_network
-from vt_drake.run_config import guard_run, load_presets
+from vt_drake.run_config import COUNT, NATURAL, NON_NEGATIVE, POSITIVE, SEED, guard_run, load_presets
 from vt_drake.scenario import dump_scenario, load_scenario, validate
 
 
@@ -86,6 +88,18 @@ class TrpoConfig:
     clone_epochs: int = 200
     # Demonstration episodes run as this many Ray tasks at once (the same episodes, collected in parallel).
     demonstration_workers: int = 1
+
+    LIMITS: ClassVar[dict] = {
+        **dict.fromkeys(("episodes", "demonstrations", "dagger"), NATURAL),
+        **dict.fromkeys(("max_steps", "eval_every", "eval_trials", "n_steps", "batch_size", "n_critic_updates"), COUNT),
+        **dict.fromkeys(("hidden", "envs", "clone_epochs", "demonstration_workers"), COUNT),
+        **dict.fromkeys(("learning_rate", "target_kl"), POSITIVE),
+        **dict.fromkeys(("hole_error", "expert_error"), NON_NEGATIVE),
+        "seed": SEED,
+        "observation": OBSERVATIONS,
+        "action_map": tuple(sorted(ACTION_MAPS)),
+        "vec_env": ("subprocess", "ray"),
+    }
 
 
 # Settings a resumed run may change, since they do not change its results: where it runs, and where its
