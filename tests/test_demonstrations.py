@@ -60,6 +60,38 @@ def test_a_run_clones_the_heuristic_and_dagger_relabels_the_clones_episodes(tmp_
     assert all(torch.equal(again[key], value) for key, value in cloned.items())
 
 
+def test_dagger_in_stages_collects_and_clones_what_one_stage_does(tmp_path):
+    """max_minutes 0 ends a stage after each DAgger round (saved: nothing cloned yet, no evaluation); the
+    reruns go on from the rounds saved, and the third stage's clone and demonstrations equal a run's in
+    one stage, bit for bit."""
+    import torch
+
+    from vt_drake.policies.torch_policy import load_policy
+    from vt_drake.rl.trpo import TrpoConfig, train_policy
+
+    config = TrpoConfig(
+        observation="state", representation=None, normalize=True, episodes=0, max_steps=40, eval_trials=1,
+        n_steps=8, demonstrations=2, dagger=2, dagger_stochastic=True, clone_epochs=10,
+    )  # fmt: skip
+    staged, whole = (dataclasses.replace(config, out=str(tmp_path / name)) for name in ("staged", "whole"))
+    for rounds in (1, 2):
+        assert train_policy(staged, progress=False, max_minutes=0) == []
+        assert len(json.loads((tmp_path / "staged" / "demonstrations.json").read_text())["rounds"]) == rounds
+        assert not (tmp_path / "staged" / "clone.pt").exists() and not (tmp_path / "staged" / "progress.json").exists()
+    assert [row["episodes"] for row in train_policy(staged, progress=False)] == [0]
+    train_policy(whole, progress=False)
+    for name in ("clone.pt", "demonstrations.npz", "demonstrations.json"):
+        a, b = (tmp_path / folder / name for folder in ("staged", "whole"))
+        if name.endswith(".pt"):
+            a, b = (load_policy(path)[0].state_dict() for path in (a, b))
+            assert all(torch.equal(a[key], b[key]) for key in a)
+        elif name.endswith(".npz"):
+            with np.load(a) as one, np.load(b) as other:
+                assert all(np.array_equal(one[key], other[key]) for key in other) and set(one) == set(other)
+        else:
+            assert a.read_text() == b.read_text()
+
+
 def test_a_run_of_no_episodes_is_the_clone_and_no_trpo_update(tmp_path):
     """episodes=0 with demonstrations: the clone is the run's policy and its curve one row (episode 0); the
     same command again finds it done; episodes=0 with nothing to clone is a named error."""

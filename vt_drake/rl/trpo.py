@@ -147,13 +147,15 @@ def export_policy(config: TrpoConfig, out) -> None:
 
 def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float | None = None) -> list[dict]:
     """Trains (or resumes) the policy; returns the evaluation curve so far. With ``max_minutes`` it stops
-    after the first evaluation past that wall time (a stage); the rerun continues."""
+    after the first evaluation past that wall time (a stage), or after the first DAgger round past it
+    (the curve then empty: nothing cloned yet); the rerun continues."""
     from sb3_contrib import TRPO
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
     from tqdm import tqdm
 
     out, extra = Path(config.out), {}
+    deadline = None if max_minutes is None else time.perf_counter() + 60 * max_minutes
     if config.representation is not None:  # a representation is its content, wherever its file is
         if not Path(config.representation).is_file():
             raise FileNotFoundError(f"policy config representation: {config.representation}: no such file")
@@ -232,7 +234,10 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
             **hyperparameters,
         )
     if config.demonstrations and start is None:
-        _clone_demonstrations(config, model, env if config.normalize else None, env_args, max_action, out)
+        normalizer = env if config.normalize else None
+        if not _clone_demonstrations(config, model, normalizer, env_args, max_action, out, deadline):
+            env.close()  # stopped between DAgger rounds: the rounds so far are saved, the rerun goes on
+            return []
     curve, training_episodes = [], []  # training_episodes: rows for training_episodes.csv since the last save
     if resumed and (out / "curve.csv").exists():  # the rows so far (episodes read back as floats)
         curve = [{**row, "episodes": int(row["episodes"])} for row in read_csv(out / "curve.csv")]
@@ -308,18 +313,26 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
     return curve
 
 
-def _clone_demonstrations(config: TrpoConfig, model, normalizer, env_args: dict, max_action: float, out: Path) -> None:
+def _clone_demonstrations(
+    config: TrpoConfig, model, normalizer, env_args: dict, max_action: float, out: Path, deadline: float | None
+) -> bool:
     """Clones ``model`` from ``config.demonstrations`` heuristic episodes and ``config.dagger`` DAgger rounds
     of as many (rl.demonstrations), collected once into out/demonstrations.npz (a resumed run reads them
-    back and refits); out/clone.pt is the policy cloned, before TRPO; out/demonstrations.json says what
-    each round's driver did (outcomes, steps, peak forces: round 0 the heuristic's, then each clone's)
-    and how well the last clone fits them all."""
+    back and refits round by round, the same weights, then collects the rounds left); out/clone.pt is the
+    policy cloned, before TRPO; out/demonstrations.json says what each round's driver did (outcomes,
+    steps, peak forces: round 0 the heuristic's, then each clone's) and how well the last clone fits them
+    all. Past ``deadline`` (perf_counter) it stops after a round, saved: returns whether it finished."""
     from vt_drake.rl.demonstrations import clone, collect_demonstrations
 
-    path, rounds = out / "demonstrations.npz", []
+    path, rounds, demonstrations = out / "demonstrations.npz", [], {}
 
     def fit(demonstrations):
         return clone(model, demonstrations, normalizer, config.clone_epochs, seed=config.seed)
+
+    def save(losses):
+        np.savez_compressed(path, **demonstrations)
+        summary = {"episodes": len(demonstrations["steps"]), "env_steps": int(demonstrations["steps"].sum())}
+        (out / "demonstrations.json").write_text(json.dumps({**summary, **losses, "rounds": rounds}, indent=1))
 
     if path.exists():  # collected before: the clone is fit again round by round, as it was (the same weights)
         with np.load(path) as saved:
@@ -327,31 +340,33 @@ def _clone_demonstrations(config: TrpoConfig, model, normalizer, env_args: dict,
         rounds = json.loads((out / "demonstrations.json").read_text())["rounds"]
         for so_far in _round_prefixes(demonstrations, rounds):
             losses = fit(so_far)
-    else:
-        demonstrations = {}
-        for index in range(config.dagger + 1):
-            student = None
-            if index:
-                student = PolicyNetwork.from_sb3(model.policy, max_action, normalizer, config.action_map)
-            new = collect_demonstrations(
-                env_args,
-                config.demonstrations,
-                config.seed,
-                config.action_map,
-                config.expert_error,
-                student,
-                first=index * config.demonstrations,
-                stochastic=config.dagger_stochastic,
-                workers=config.demonstration_workers,
-            )
-            rounds.append(_round_summary(index, new))
-            demonstrations = {k: np.concatenate([demonstrations.get(k, v[:0]), v]) for k, v in new.items()}
-            losses = fit(demonstrations)
-        np.savez_compressed(path, **demonstrations)
+    collected = len(rounds)
+    for index in range(collected, config.dagger + 1):
+        if len(rounds) > collected and deadline is not None and time.perf_counter() > deadline:
+            save(losses)  # a stage ends between rounds, after one at least
+            return False
+        student = None
+        if index:
+            student = PolicyNetwork.from_sb3(model.policy, max_action, normalizer, config.action_map)
+        new = collect_demonstrations(
+            env_args,
+            config.demonstrations,
+            config.seed,
+            config.action_map,
+            config.expert_error,
+            student,
+            first=index * config.demonstrations,
+            stochastic=config.dagger_stochastic,
+            workers=config.demonstration_workers,
+        )
+        rounds.append(_round_summary(index, new))
+        demonstrations = {k: np.concatenate([demonstrations.get(k, v[:0]), v]) for k, v in new.items()}
+        losses = fit(demonstrations)
+    if len(rounds) > collected:
+        save(losses)
     network = PolicyNetwork.from_sb3(model.policy, max_action, normalizer, config.action_map)
     save_policy(out / "clone.pt", config.representation, network, config.observation)  # before any TRPO update
-    summary = {"episodes": len(demonstrations["steps"]), "env_steps": int(demonstrations["steps"].sum())}
-    (out / "demonstrations.json").write_text(json.dumps({**summary, **losses, "rounds": rounds}, indent=1))
+    return True
 
 
 EPISODE_KEYS = ("outcome", "steps", "peak_contact_force")  # collect_demonstrations' per-episode arrays
