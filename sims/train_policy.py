@@ -5,7 +5,8 @@ per setting of ``TrpoConfig`` (``--episodes``, ``--reward KEY=VALUE ...``; see
 docs/reference-generated.md), ``--config FILE`` and ``--set KEY=VALUE`` change
 them, and ``config.json`` in ``--out`` records what ran. ``--observation state`` trains the privileged-state oracle (no
 representation, no rendering). Rerunning the same command resumes a stopped
-run; ``--max-minutes`` ends a stage after the first evaluation past that time.
+run; ``--max-minutes`` ends a stage after the first evaluation past that time (or, while
+cloning, after the first DAgger round past it: the rounds so far are saved).
 ``--demonstrations N`` clones the policy from N episodes of the scripted heuristic before TRPO
 (``vt_drake.rl.demonstrations``; a departure from the paper, which starts from scratch).
 """
@@ -20,7 +21,9 @@ def main(argv=None):
     parser = Parser(prog="vt-train-policy", description=__doc__)
     parser.add_argument("--preset", default="small", choices=sorted(TRPO_PRESETS))
     parser.add_argument(
-        "--max-minutes", type=non_negative_arg, help="end this stage after the first evaluation past it"
+        "--max-minutes",
+        type=non_negative_arg,
+        help="end this stage after the first evaluation (or DAgger round) past it",
     )
     add_config_arguments(parser, TrpoConfig)
     args = parser.parse_args(argv)
