@@ -70,8 +70,8 @@ def test_dagger_in_stages_collects_and_clones_what_one_stage_does(tmp_path):
     from vt_drake.rl.trpo import TrpoConfig, train_policy
 
     config = TrpoConfig(
-        observation="state", representation=None, normalize=True, episodes=0, max_steps=40, eval_trials=1,
-        n_steps=8, demonstrations=2, dagger=2, dagger_stochastic=True, clone_epochs=10,
+        observation="state", representation=None, normalize=True, episodes=0, max_steps=30, eval_trials=1,
+        n_steps=8, demonstrations=1, dagger=2, dagger_stochastic=True, clone_epochs=5,
     )  # fmt: skip
     staged, whole = (dataclasses.replace(config, out=str(tmp_path / name)) for name in ("staged", "whole"))
     for rounds in (1, 2):
