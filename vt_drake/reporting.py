@@ -12,11 +12,17 @@ def write_csv(path: Path, rows: list[dict]) -> bool:
     writer = csv.DictWriter(text, fieldnames=list(rows[0]))
     writer.writeheader()
     writer.writerows(rows)
+    return write_text(path, text.getvalue())
+
+
+def write_text(path: Path, text: str) -> bool:
+    """``text`` as the file ``path``, unless it already holds it (its time kept). Returns whether it was
+    written."""
     path = Path(path)
-    if path.exists() and path.read_bytes() == text.getvalue().encode():
+    if path.exists() and path.read_bytes() == text.encode():
         return False
     with open(path, "w", newline="") as f:
-        f.write(text.getvalue())
+        f.write(text)
     return True
 
 

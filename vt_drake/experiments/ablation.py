@@ -31,7 +31,7 @@ from vt_drake.experiments.pipeline import Evaluation, Pipeline, run_cells, ship_
 from vt_drake.learning.checkpoint import load_checkpoint
 from vt_drake.learning.model import PRESETS
 from vt_drake.learning.train import TrainConfig
-from vt_drake.reporting import read_csv, write_csv
+from vt_drake.reporting import read_csv, write_csv, write_text
 from vt_drake.rl.evaluation import evaluation_name, pool
 from vt_drake.rl.trpo import TrpoConfig
 from vt_drake.run_config import COUNT, POSITIVE, SEED, check_limits, guard_run, load_presets
@@ -242,12 +242,7 @@ def _pooled_lines(config: AblationConfig, done: dict) -> list[dict]:
     if lines:
         out = Path(config.out)
         shown = _summary(pooled_lines, lines)
-        table = markdown_table(shown, lines)
-        if (out / "ablation.md").exists() and (out / "ablation.md").read_text() == table:
-            written = False
-        else:
-            (out / "ablation.md").write_text(table)
-            written = True
+        written = write_text(out / "ablation.md", markdown_table(shown, lines))
         if write_csv(out / "ablation.csv", pooled_lines + lines) or written or not (out / "outcomes.png").exists():
             labels = [f"{LABELS[line['modalities']]}\n{line['clearance_mm']:g} mm" for line in shown]
             outcomes_figure(shown, out / "outcomes.png", labels)
