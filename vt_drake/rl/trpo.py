@@ -302,7 +302,7 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
                 curve.append(row)
                 save(self.episodes)
                 bar.set_postfix(reward=f"{row['normalized_reward_mean']:.3f}", completed=f"{row['completed']:.0%}")
-                if max_minutes is not None and time.perf_counter() - began > 60 * max_minutes:
+                if deadline is not None and time.perf_counter() > deadline:
                     return False
             return self.episodes < config.episodes
 
