@@ -38,6 +38,7 @@ def _topics() -> list[str]:
     for topic in TOPICS:
         fields = ", ".join(topic.json_schema["properties"]) if topic.json_schema else "(protobuf)"
         optional = " (when the loop has it)" if topic.optional else ""
+        optional += "" if topic.default else " (off unless the scenario names it)"
         ports = ", ".join(f"`{p}`" for p in topic.ports)
         rows.append(f"| `{topic.name}`{optional} | `{topic.schema_name}` | {topic.rate:g} | {ports} | {fields} |")
     rows.append(

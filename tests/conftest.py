@@ -1,9 +1,11 @@
+import dataclasses
+
 import numpy as np
 import pytest
 
 from vt_drake.closed_loop import build_closed_loop, run_episode
 from vt_drake.recording.recorder import McapSink
-from vt_drake.scenario import load_scenario
+from vt_drake.scenario import RecordingConfig, TopicConfig, load_scenario
 from vt_drake.station import build_station
 
 
@@ -18,13 +20,29 @@ def station(scenario):
 
 
 @pytest.fixture(scope="session")
-def recorded(scenario, tmp_path_factory):
-    """(path, EpisodeResult): 1 s of the default scenario, heuristic, seed 4, every topic recorded."""
-    path = tmp_path_factory.mktemp("logs") / "golden.mcap"
+def every_topic(scenario):
+    """The default scenario recording every topic: depth and labels too (off by default)."""
+    topics = {name: TopicConfig() for name in ("/camera/depth", "/camera/label")}
+    return dataclasses.replace(scenario, recording=RecordingConfig(topics=topics))
+
+
+def _record(scenario, path):
     loop = build_closed_loop(scenario, "heuristic", record=True)
     with McapSink(path, scenario) as sink:
         result = run_episode(loop, seed=4, duration=1.0, stop_on_completion=False, sink=sink)
     return path, result
+
+
+@pytest.fixture(scope="session")
+def recorded(every_topic, tmp_path_factory):
+    """(path, EpisodeResult): 1 s of the default scenario, heuristic, seed 4, every topic recorded."""
+    return _record(every_topic, tmp_path_factory.mktemp("logs") / "golden.mcap")
+
+
+@pytest.fixture(scope="session")
+def recorded_default(scenario, tmp_path_factory):
+    """(path, EpisodeResult): the same episode as ``recorded``, its default topics (no depth, no labels)."""
+    return _record(scenario, tmp_path_factory.mktemp("logs") / "default.mcap")
 
 
 @pytest.fixture(scope="session")

@@ -12,7 +12,7 @@ from vt_drake.dataset.labels import (
     optical_flow,
     warp_back,
 )
-from vt_drake.dataset.training import labelled_episode
+from vt_drake.dataset.training import camera_images, labelled_episode
 from vt_drake.recording.reader import open_log
 
 F = 150.0
@@ -124,3 +124,20 @@ def test_pure_translation_of_the_peg_gives_the_expected_shift(episode):
     expected = [camera.fx * q_C[0] / q_C[2] + camera.cx - column, camera.fy * q_C[1] / q_C[2] + camera.cy - row]
     np.testing.assert_allclose(flow[row, column], expected, atol=1e-4)
     assert np.linalg.norm(expected) > 0.5  # a visible shift, in pixels
+
+
+def test_offline_depth_and_labels_equal_the_live_renders(recorded, recorded_default):
+    """A log of what a robot senses (no depth, no labels: the default) gives the dataset the same depth,
+    labels and flow as one that recorded the renders live: rendered offline at the logged /tf poses."""
+    log = open_log(recorded[0])
+    data = log.load_episode(0)
+    live_depth, live_label = data.pop("depth"), data.pop("label")
+    depth, label = camera_images(log, data)
+    np.testing.assert_array_equal(depth, live_depth)  # bit for bit (inf where nothing is hit)
+    np.testing.assert_array_equal(label, live_label)
+    assert "/camera/depth" not in open_log(recorded_default[0]).topics()
+    live, offline = labelled_episode(recorded[0]), labelled_episode(recorded_default[0])
+    assert live.keys() == offline.keys()
+    for name in live:
+        np.testing.assert_array_equal(offline[name], live[name], err_msg=name)
+    assert offline["flow_mask"].any(axis=(1, 2)).sum() > 10  # the flow moves on most steps

@@ -37,10 +37,10 @@ def test_topics_schemas_and_counts(recorded):
     assert counts["/policy/action"] == 20  # decided at t = 0 ... 0.95 s
 
 
-def test_metadata(recorded, scenario):
+def test_metadata(recorded, every_topic):
     path, result = recorded
     log = open_log(path)
-    assert log.metadata["vt_drake"]["scenario"] == dump_scenario(scenario)
+    assert log.metadata["vt_drake"]["scenario"] == dump_scenario(every_topic)
     assert log.metadata["vt_drake"]["version.drake"] == "1.51.1"
     (episode,) = log.episodes()
     assert episode.seed == 4 and episode.info["outcome"] == result.stage.name.lower()
@@ -147,8 +147,8 @@ def test_topics_switch_off_and_change_rate(scenario, tmp_path):
     tuned = dataclasses.replace(
         scenario,
         recording=load_scenario_string(
-            "recording:\n  topics:\n    /camera/depth: {enabled: false}\n    /robot/ee: {rate: 100}\n"
-            "    /ft/wrench: {rate: 100}\n"
+            "recording:\n  topics:\n    /camera/rgb: {enabled: false}\n    /camera/label: {}\n"
+            "    /robot/ee: {rate: 100}\n    /ft/wrench: {rate: 100}\n"
         ).recording,
     )
     path = tmp_path / "tuned.mcap"
@@ -156,7 +156,8 @@ def test_topics_switch_off_and_change_rate(scenario, tmp_path):
     with McapSink(path, tuned) as sink:
         run_episode(loop, seed=0, duration=0.5, stop_on_completion=False, sink=sink)
     topics = open_log(path).topics()
-    assert "/camera/depth" not in topics
+    assert "/camera/rgb" not in topics and "/camera/depth" not in topics  # off; off by default
+    assert topics["/camera/label"][1] == 11  # on when named
     assert topics["/robot/ee"][1] == 51 and topics["/robot/joint_states"][1] == 101
     assert topics["/ft/wrench"][1] == 50  # every 10th sample, t = 0, 0.01, ..., 0.49
     times = [t for _, t, _ in open_log(path).messages("/ft/wrench")]

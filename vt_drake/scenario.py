@@ -254,6 +254,9 @@ class TopicConfig:
 class RecordingConfig:
     """MCAP recording: per-topic overrides by topic name; unnamed topics keep their defaults.
 
+    Every topic is recorded by default but ``/camera/depth`` and ``/camera/label`` (what a robot does not
+    sense; the dataset renders them offline from the logged poses): ``/camera/depth: {}`` records one live.
+
     The names and rates are checked against the data contract (recording/topics.py) by the
     recording layer, when a recorder is built: before anything is simulated."""
 

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.common import RandomDistribution
+from pydrake.common.eigen_geometry import Quaternion
 from pydrake.geometry import (
     AddCompliantHydroelasticProperties,
     AddContactMaterial,
@@ -32,7 +33,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, MultibodyPlant
-from pydrake.multibody.tree import CalcSpatialInertia, FixedOffsetFrame, PlanarJoint, SpatialInertia
+from pydrake.multibody.tree import BodyIndex, CalcSpatialInertia, FixedOffsetFrame, PlanarJoint, SpatialInertia
 from pydrake.solvers import Solve
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, RandomSource
@@ -277,7 +278,7 @@ def add_world(builder: DiagramBuilder, scenario: Scenario) -> World:
     return World(plant, scene_graph, arm, box, geometry)
 
 
-def add_camera(builder: DiagramBuilder, world: World, config):
+def add_camera(builder: DiagramBuilder, world: World, config, plant_poses: bool = True):
     """RgbdSensor from a CameraConfig (fixed in W), rendering from its own SceneGraph.
 
     The render SceneGraph holds a copy of every perception geometry of the
@@ -285,6 +286,7 @@ def add_camera(builder: DiagramBuilder, world: World, config):
     frame per body, posed by ``RenderPoses`` from the plant's body poses only
     when an image is evaluated. Images render lazily: an image type costs
     nothing unless a consumer evaluates its port. Returns (rgbd_sensor, rgb_image).
+    ``plant_poses=False`` exports the poses' input as ``body_poses`` instead (``CameraFromLog``).
     """
     plant, inspector = world.plant, world.scene_graph.model_inspector()
     render = builder.AddNamedSystem(f"{config.name}_scene_graph", SceneGraph())
@@ -302,7 +304,10 @@ def add_camera(builder: DiagramBuilder, world: World, config):
         instance.set_perception_properties(PerceptionProperties(inspector.GetPerceptionProperties(geometry_id)))
         render.RegisterGeometry(source, frames[index], instance)
     poses = builder.AddNamedSystem(f"{config.name}_render_poses", RenderPoses(plant, frames))
-    builder.Connect(plant.get_body_poses_output_port(), poses.get_input_port())
+    if plant_poses:
+        builder.Connect(plant.get_body_poses_output_port(), poses.get_input_port())
+    else:
+        builder.ExportInput(poses.get_input_port(), "body_poses")
     builder.Connect(poses.get_output_port(), render.get_source_pose_port(source))
 
     color_camera, depth_camera = config.MakeCameras()
@@ -312,6 +317,45 @@ def add_camera(builder: DiagramBuilder, world: World, config):
     rgb = builder.AddNamedSystem(f"{config.name}_rgb", RgbImage(config.width, config.height))
     builder.Connect(camera.color_image_output_port(), rgb.get_input_port())
     return camera, rgb
+
+
+class CameraFromLog:
+    """The station's camera rendered offline at logged body poses (``/tf``): depth (H, W) float32 m and
+    label (H, W) int16 body ids.
+
+    The world and the camera are ``build_station``'s own (``add_world``, ``add_camera``) without dynamics,
+    the render scene posed from the body poses the log recorded at the step. ``/tf`` and the images are
+    written by events of the same 20 Hz clock, so they saw the same state (``/robot/joint_states``, at
+    200 Hz, can be one plant step away from it); it renders what the live camera rendered then, up to the
+    rounding of a rotation through its quaternion (tests/test_labels.py). How the dataset gets depth and
+    labels from a log of what a robot senses (``/camera/depth`` and ``/camera/label`` are off by default).
+    """
+
+    def __init__(self, scenario: Scenario):
+        builder = DiagramBuilder()
+        world = add_world(builder, scenario)
+        camera, _ = add_camera(builder, world, scenario.camera, plant_poses=False)
+        diagram = builder.Build()
+        self._context = diagram.CreateDefaultContext()
+        self._body_poses = diagram.GetInputPort("body_poses")
+        self._value = self._body_poses.Allocate()
+        self._names = [world.plant.get_body(BodyIndex(i)).name() for i in range(world.plant.num_bodies())]
+        self._camera, self._camera_context = camera, camera.GetMyContextFromRoot(self._context)
+
+    def render(self, poses: dict) -> tuple[np.ndarray, np.ndarray]:
+        """Depth and label with every body at its pose in ``poses`` (body name -> [x y z qw qx qy qz] in W,
+        as ``/tf`` records it; the world body, which /tf leaves out, at the identity)."""
+        transforms = [RigidTransform()]
+        for name in self._names[1:]:
+            if name not in poses:
+                raise ValueError(f"CameraFromLog.render: no pose for body {name!r}; the poses name {sorted(poses)}")
+            pose = np.asarray(poses[name], dtype=float)
+            transforms.append(RigidTransform(Quaternion(pose[3:7]), pose[:3]))
+        self._value.set_value(transforms)
+        self._body_poses.FixValue(self._context, self._value)
+        depth = self._camera.depth_image_32F_output_port().Eval(self._camera_context).data
+        label = self._camera.label_image_output_port().Eval(self._camera_context).data
+        return np.array(depth, dtype=np.float32)[..., 0], np.array(label, dtype=np.int16)[..., 0]
 
 
 def add_perturbations(builder, plant, rgb_port, scenario: Scenario):

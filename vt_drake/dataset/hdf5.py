@@ -90,9 +90,9 @@ def export_hdf5(collection, out_dir) -> list[Path]:
     layout; returns the paths written. Point their trainer's dataset folder at ``out_dir``."""
     collection, out_dir = Path(collection), Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    written = []
+    written, cameras = [], {}
     for row in sorted(read_manifest(collection), key=lambda r: r["episode"]):
-        labelled = labelled_episode(collection / row["file"])
+        labelled = labelled_episode(collection / row["file"], cameras)
         if labelled is None:
             continue
         arrays = authors_arrays(labelled)

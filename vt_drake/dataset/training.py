@@ -41,6 +41,8 @@ import numpy as np
 from vt_drake.dataset.labels import CONTACT_FORCE, CameraModel, contact_label, optical_flow
 from vt_drake.dataset.manifest import read_manifest
 from vt_drake.recording.reader import open_log
+from vt_drake.scenario import dump_scenario
+from vt_drake.station import CameraFromLog
 
 FORMAT = 2
 SPLITS = {"train": 0.8, "val": 0.1, "test": 0.1}
@@ -88,11 +90,28 @@ def split_episodes(episodes, seed: int) -> dict[str, list[int]]:
     }
 
 
-def labelled_episode(path) -> dict | None:
+def camera_images(log, data: dict, cameras: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Depth (N,H,W) float32 m and label (N,H,W) int16 of an episode's steps (``data``: ``load_episode``):
+    the recorded ones where the log has them, else rendered offline at the logged poses
+    (``station.CameraFromLog``, from the step's /tf body poses). ``cameras`` keeps one renderer
+    per scenario across calls (a collection's episodes share a few scenarios)."""
+    if "depth" in data and "label" in data:
+        return data["depth"], data["label"]
+    cameras = {} if cameras is None else cameras
+    key = dump_scenario(log.scenario)
+    if key not in cameras:
+        cameras[key] = CameraFromLog(log.scenario)
+    names = list(data["body_names"])
+    images = [cameras[key].render(dict(zip(names, poses, strict=True))) for poses in data["body_poses"]]
+    return np.stack([d for d, _ in images]), np.stack([label for _, label in images])
+
+
+def labelled_episode(path, cameras: dict | None = None) -> dict | None:
     """Every sample of one logged episode with its labels: steps t = 0..N-2 (t+1 inside it).
 
     The fields of ``FIELDS`` (but ``episode``), plus what the HDF5 export needs:
-    depth (m), ft_next (S,6) the F/T samples of the step, joints (14).
+    depth (m), ft_next (S,6) the F/T samples of the step, joints (14). Depth and labels are rendered
+    offline when the log does not record them (``camera_images``, sharing ``cameras``).
     None when the episode has fewer than two steps.
     """
     log = open_log(path)
@@ -101,6 +120,7 @@ def labelled_episode(path) -> dict | None:
     n = len(data["action"]) - 1  # the flow of step t needs t+1
     if n < 1:
         return None
+    data["depth"], data["label"] = camera_images(log, data, cameras)
     flows = [
         optical_flow(
             data["depth"][k],
@@ -147,9 +167,9 @@ def build_cache(collection, split_seed: int = 0, force: bool = False) -> Path:
     cache = folder / f"cache.{os.getpid()}.partial"
     shutil.rmtree(cache, ignore_errors=True)
     cache.mkdir()
-    per_episode = []
+    per_episode, cameras = [], {}
     for row in sorted(rows, key=lambda r: r["episode"]):
-        labelled = labelled_episode(folder / row["file"])
+        labelled = labelled_episode(folder / row["file"], cameras)
         if labelled is not None:
             labelled["episode"] = np.full(len(labelled["step"]), row["episode"])
             per_episode.append(labelled)

@@ -44,7 +44,7 @@ def topic_rates(scenario: Scenario) -> dict[str, float]:
     rates = {}
     for topic in TOPICS:
         override = scenario.recording.topics.get(topic.name)
-        if override is not None and not override.enabled:
+        if not (override.enabled if override is not None else topic.default):
             continue
         perturbation = PERTURBATION_TOPICS.get(topic.name)
         if perturbation is not None and not getattr(scenario.perturbations, perturbation).enabled:

@@ -48,12 +48,15 @@ class Topic:
     schema_name: str
     json_schema: dict | None = None  # None: a protobuf (Foxglove) schema
     optional: bool = False  # recorded only when the loop has its ports (a policy that outputs them)
+    default: bool = True  # recorded unless the scenario's recording.topics turns it off (False: only when on)
 
 
 TOPICS = (
     Topic("/camera/rgb", ("camera.rgb",), 20.0, "foxglove.RawImage"),
-    Topic("/camera/depth", ("camera.depth",), 20.0, "foxglove.RawImage"),
-    Topic("/camera/label", ("camera.label",), 20.0, "foxglove.RawImage"),
+    # Depth and labels are not what a robot senses: the dataset renders them offline from the logged poses
+    # (station.CameraFromLog); `recording.topics: {/camera/depth: {}}` records them live as well.
+    Topic("/camera/depth", ("camera.depth",), 20.0, "foxglove.RawImage", default=False),
+    Topic("/camera/label", ("camera.label",), 20.0, "foxglove.RawImage", default=False),
     Topic(
         "/ft/wrench",
         ("ft.window",),
