@@ -213,6 +213,7 @@ class McapRecorder(LeafSystem):
         self._ft_batch = self._ft_decimation * max(1, (self._ft_window - 1) // self._ft_decimation)
         self._inputs = {}
         self._events = {}  # topic -> (period, handler)
+        clocks = {}  # (period, offset) -> the handlers of the topics on it, in TOPICS order
         for topic in TOPICS:
             if topic.name not in self._rates:
                 continue
@@ -229,7 +230,17 @@ class McapRecorder(LeafSystem):
                     self._inputs[port_name] = self.DeclareAbstractInputPort(port_name, source.Allocate())
             period, offset, handler = self._schedule(topic.name, 1.0 / self._rates[topic.name])
             self._events[topic.name] = (period, handler)
-            self.DeclarePeriodicPublishEvent(period, offset, handler)
+            clocks.setdefault((period, offset), []).append(handler)
+        for (period, offset), handlers in clocks.items():  # one event a clock: one Python call for its topics
+            self.DeclarePeriodicPublishEvent(period, offset, self._each(handlers))
+
+    @staticmethod
+    def _each(handlers):
+        def publish(context):
+            for handler in handlers:
+                handler(context)
+
+        return publish
 
     def _schedule(self, topic: str, period: float):
         if topic == "/ft/wrench":

@@ -275,11 +275,16 @@ def encode_scene(geometries: list[dict], time_ns: int) -> bytes:
 
 def encode_json(payload: dict, topic: str) -> bytes:
     """Compact JSON. A non-finite number (which JSON cannot hold) is an error naming the topic and field."""
-    for field, value in payload.items():
-        numbers = value if isinstance(value, list) else [value]
-        if not all(math.isfinite(x) for x in numbers if isinstance(x, float)):
-            raise ValueError(f"{topic}: field {field!r} is not finite ({value}); JSON cannot record NaN or inf")
-    return json.dumps(payload, separators=(",", ":"), allow_nan=False).encode()
+    try:
+        return json.dumps(payload, separators=(",", ":"), allow_nan=False).encode()
+    except ValueError:
+        for field, value in payload.items():
+            numbers = value if isinstance(value, list) else [value]
+            if not all(math.isfinite(x) for x in numbers if isinstance(x, float)):
+                raise ValueError(
+                    f"{topic}: field {field!r} is not finite ({value}); JSON cannot record NaN or inf"
+                ) from None
+        raise
 
 
 def json_payload(topic: str, values) -> dict:
