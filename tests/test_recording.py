@@ -1,6 +1,7 @@
 """MCAP recording: golden round trip, metadata, recovery, bad files, configuration."""
 
 import dataclasses
+import json
 import shutil
 
 import numpy as np
@@ -14,7 +15,7 @@ from pydrake.systems.analysis import Simulator
 from vt_drake.closed_loop import build_closed_loop, run_episode
 from vt_drake.policies import make_constant_policy
 from vt_drake.recording.reader import LogError, RecoveredLogWarning, open_log
-from vt_drake.recording.recorder import McapSink
+from vt_drake.recording.recorder import WRENCH_JSON, McapSink
 from vt_drake.recording.topics import PERTURBATION_TOPICS, SCENE_TOPIC, TOPICS, encode_json
 from vt_drake.scenario import dump_scenario, load_scenario_string
 
@@ -239,3 +240,12 @@ def test_decisions_are_recorded_once_per_policy_step(scenario, topic):
     )
     with pytest.raises(ValueError, match=topic):
         topic_rates(tuned)
+
+
+def test_wrench_samples_are_written_as_json_writes_them():
+    rows = np.random.default_rng(0).normal(scale=50.0, size=(100, 6))
+    rows[0] = [-0.0, 0.0, 1e-300, -1e300, 5e-324, 123456789.125]
+    for row in rows.tolist():
+        payload = {"force": row[:3], "torque": row[3:]}
+        assert (WRENCH_JSON % tuple(row)).encode() == encode_json(payload, "/ft/wrench")
+        assert json.loads(WRENCH_JSON % tuple(row)) == payload

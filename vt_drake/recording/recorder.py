@@ -30,6 +30,8 @@ from vt_drake.scenario import Scenario, dump_scenario
 NS = 1_000_000_000
 EPISODE_GAP_NS = NS  # between episodes sharing one file
 DECISIONS = ("/policy/action", "/policy/features")  # stamped with the policy step that decided them
+# encode_json's bytes for a /ft/wrench sample (floats as repr, as json writes them), without its per-call cost
+WRENCH_JSON = '{"force":[%r,%r,%r],"torque":[%r,%r,%r]}'
 
 
 def topic_rates(scenario: Scenario) -> dict[str, float]:
@@ -295,12 +297,13 @@ class McapRecorder(LeafSystem):
         step_now = round(t / period)  # the window's newest row is the sample of step_now - 1
         batch_steps = self._ft_batch
         first = (step_now // batch_steps) * batch_steps if final else step_now - batch_steps
-        for step in range(max(first, 0), step_now):
-            if step % self._ft_decimation:
-                continue
-            row = window[len(window) - (step_now - step)]
-            payload = {"force": row[:3].tolist(), "torque": row[3:].tolist()}
-            self.sink.write("/ft/wrench", round(step * period * NS), encode_json(payload, "/ft/wrench"))
+        steps = [step for step in range(max(first, 0), step_now) if step % self._ft_decimation == 0]
+        rows = window[[len(window) - (step_now - step) for step in steps]]
+        if not np.isfinite(rows).all():  # the named error of encode_json
+            for row in rows:
+                encode_json({"force": row[:3].tolist(), "torque": row[3:].tolist()}, "/ft/wrench")
+        for step, row in zip(steps, rows.tolist(), strict=True):
+            self.sink.write("/ft/wrench", round(step * period * NS), (WRENCH_JSON % tuple(row)).encode())
 
     def flush(self, root_context) -> None:
         """Writes what the periodic events have not yet written; call once when an episode stops.
