@@ -197,3 +197,34 @@ def test_checkpoints_load_without_executing_code_and_refuse_a_foreign_file(tmp_p
         read_checkpoint(tmp_path / "other.pt")
     with pytest.raises(FileNotFoundError, match="missing.pt: no such file"):
         read_checkpoint(tmp_path / "missing.pt")
+
+
+def test_the_speed_options_change_rounding_not_the_loss_or_its_gradient():
+    """channels_last and decoding the aligned rows alone (TrainConfig) give the same loss and gradients."""
+    from vt_drake.learning.train import LossWeights, losses
+
+    torch.manual_seed(0)
+    model = MultimodalModel()
+    image, ft, proprio, action = batch(6)
+    target = {
+        "flow": torch.randn(6, 2, 128, 128),
+        "contact": torch.tensor([0.0, 1.0, 1.0, 0.0, 1.0, 0.0]),
+        "aligned": torch.tensor([1.0, 0.0, 1.0, 1.0, 0.0, 0.0]),
+    }
+    fast = MultimodalModel()
+    fast.load_state_dict(model.state_dict())
+    fast = fast.to(memory_format=torch.channels_last)
+    rows = target["aligned"] > 0.5
+    out = fast(image.contiguous(memory_format=torch.channels_last), ft, proprio, action, rows)
+    assert out["flow"].shape == (3, 2, 128, 128)
+    results = []
+    for m, o in ((model, model(image, ft, proprio, action)), (fast, out)):
+        total, parts = losses(o, target, LossWeights())
+        m.zero_grad()
+        total.backward()
+        results.append((parts, [p.grad for p in m.parameters()]))
+    (parts, grads), (fast_parts, fast_grads) = results
+    for name in parts:
+        assert fast_parts[name] == pytest.approx(parts[name], rel=1e-5)
+    for g, fast_g in zip(grads, fast_grads, strict=True):
+        torch.testing.assert_close(fast_g, g, rtol=1e-3, atol=1e-6)

@@ -180,13 +180,20 @@ class MultimodalModel(nn.Module):
         z = self.fusion(torch.cat([image_code, ft_code, self.proprio_encoder(proprio)], dim=1))
         return z, skips
 
-    def forward(self, image, ft, proprio, action) -> dict:
-        """Flow (B,2,128,128) px, contact and alignment logits (B,), the representation z."""
+    def forward(self, image, ft, proprio, action, flow_rows=None) -> dict:
+        """Flow (B,2,128,128) px, contact and alignment logits (B,), the representation z.
+
+        ``flow_rows`` (B,) bool: decode the flow of those rows only (the flow then has their count of
+        rows): training learns flow on the aligned samples alone, and the decoder is most of the cost."""
         z, skips = self._represent(image, ft, proprio)
         conditioned = torch.cat([z, self.action_encoder(action / self.config.action_scale)], dim=1)
+        if flow_rows is None:
+            flow = self.flow_decoder(conditioned, skips)
+        else:
+            flow = self.flow_decoder(conditioned[flow_rows], [s[flow_rows] for s in skips])
         return {
             "z": z,
-            "flow": self.flow_decoder(conditioned, skips),
+            "flow": flow,
             "contact": self.contact_head(conditioned).squeeze(1),
             "aligned": self.alignment_head(z).squeeze(1),
         }

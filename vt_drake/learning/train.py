@@ -48,6 +48,10 @@ class TrainConfig:
     # Alignment negatives (vt_drake/dataset/training.py): "shifted" F/T within the episode (the
     # paper), or "cross_episode" F/T and proprio (the authors' code). Both are evaluated.
     negatives: str = "shifted"
+    # CPU speed (benchmarks/bench_train.py); off by default, so the runs made before them stay reproducible
+    # (they change float rounding, not the loss).
+    channels_last: bool = False  # images and convolutions in channels-last memory layout
+    decode_aligned_only: bool = False  # the flow decoded for the aligned samples alone (the loss reads no other)
 
     LIMITS: ClassVar[dict] = {
         **dict.fromkeys(("epochs", "batch_size"), COUNT),
@@ -66,7 +70,8 @@ def losses(out: dict, batch: dict, weights: LossWeights):
     aligned = batch["aligned"] > 0.5
     parts = {"alignment": F.binary_cross_entropy_with_logits(out["aligned"], batch["aligned"])}
     if aligned.any():
-        epe = torch.linalg.vector_norm(out["flow"][aligned] - batch["flow"][aligned], dim=1)
+        flow = out["flow"] if len(out["flow"]) < len(aligned) else out["flow"][aligned]  # decoded for them alone
+        epe = torch.linalg.vector_norm(flow - batch["flow"][aligned], dim=1)
         parts["flow"] = epe.mean()
         parts["contact"] = F.binary_cross_entropy_with_logits(out["contact"][aligned], batch["contact"][aligned])
     else:
@@ -156,6 +161,8 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
         for split in ("train", "val", "test")
     }
     model = MultimodalModel(config.model).to(device)
+    layout = torch.channels_last if config.channels_last else torch.contiguous_format
+    model = model.to(memory_format=layout)
     model.set_normalisation(cache_info["normalisation"])
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
     start_epoch, history = 0, []
@@ -182,8 +189,10 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
             if i >= batches:
                 break
             batch = {k: v.to(device) for k, v in batch.items()}
+            image = batch["image"].contiguous(memory_format=layout)
+            rows = batch["aligned"] > 0.5 if config.decode_aligned_only else None
             total, parts = losses(
-                model(batch["image"], batch["ft"], batch["proprio"], batch["action"]), batch, config.weights
+                model(image, batch["ft"], batch["proprio"], batch["action"], rows), batch, config.weights
             )
             optimizer.zero_grad()
             total.backward()
