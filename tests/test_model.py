@@ -18,6 +18,18 @@ def batch(n=4, seed=0):
     )
 
 
+def labels(contact, aligned, seed=0):
+    """A batch's targets: random flow, every pixel moving, the given contact and alignment labels."""
+    g = torch.Generator().manual_seed(seed)
+    n = len(contact)
+    return {
+        "flow": torch.randn(n, 2, 128, 128, generator=g),
+        "flow_mask": torch.ones(n, 128, 128, dtype=torch.bool),
+        "contact": torch.tensor(contact, dtype=torch.float32),
+        "aligned": torch.tensor(aligned, dtype=torch.float32),
+    }
+
+
 def test_shapes_dtypes_and_parameter_counts():
     torch.manual_seed(0)
     model = MultimodalModel()
@@ -91,12 +103,7 @@ def test_overfitting_one_batch_lowers_the_loss():
     torch.manual_seed(0)
     model = MultimodalModel()
     image, ft, proprio, action = batch(4)
-    target = {
-        "flow": torch.randn(4, 2, 128, 128),
-        "flow_mask": torch.ones(4, 128, 128, dtype=torch.bool),
-        "contact": torch.tensor([0.0, 1.0, 1.0, 0.0]),
-        "aligned": torch.tensor([1.0, 1.0, 0.0, 1.0]),
-    }
+    target = labels([0, 1, 1, 0], [1, 1, 0, 1])
     optimizer = torch.optim.Adam(model.parameters(), lr=1e-3)
     first = None
     for _ in range(30):
@@ -206,11 +213,7 @@ def test_the_speed_options_change_rounding_not_the_loss_or_its_gradient():
     torch.manual_seed(0)
     model = MultimodalModel()
     image, ft, proprio, action = batch(6)
-    target = {
-        "flow": torch.randn(6, 2, 128, 128),
-        "contact": torch.tensor([0.0, 1.0, 1.0, 0.0, 1.0, 0.0]),
-        "aligned": torch.tensor([1.0, 0.0, 1.0, 1.0, 0.0, 0.0]),
-    }
+    target = labels([0, 1, 1, 0, 1, 0], [1, 0, 1, 1, 0, 0])
     fast = MultimodalModel()
     fast.load_state_dict(model.state_dict())
     fast = fast.to(memory_format=torch.channels_last)
