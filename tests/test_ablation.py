@@ -198,6 +198,8 @@ def test_training_seeds_seed_sets_and_clearances_make_a_pooled_table(tmp_path):
     ]
     before = {p: p.stat().st_mtime_ns for p in tmp_path.rglob("*") if p.is_file()}
     assert run_ablation(config, progress=False) == lines
+    # A run of one seed (what a queue of one cell a core runs) tables every cell of the folder, as before.
+    assert run_ablation(dataclasses.replace(config, seeds={"state": [1]}), progress=False) == lines
     assert {p: p.stat().st_mtime_ns for p in before} == before
 
 

@@ -132,6 +132,23 @@ def cells(config: AblationConfig) -> dict[str, tuple[str, int, Pipeline]]:
     return found
 
 
+def table_config(config: AblationConfig) -> AblationConfig:
+    """``config`` with every row and training seed whose cell folder ``config.out`` holds, rows in ``ROWS``
+    order: the table covers the cells that runs of other rows or seeds left beside this one (a folder holds
+    one run's settings, ``guard_run``), whichever of them ran last."""
+    rows, seeds = dict.fromkeys(config.modalities), {row: set(s) for row, s in config.seeds.items()}
+    folders = [path.name for path in Path(config.out).iterdir() if path.is_dir()] if Path(config.out).is_dir() else []
+    for name in folders:
+        row, _, seed = name.partition("-seed")
+        if row in ROWS and seed.isdigit():
+            rows[row] = None
+            seeds.setdefault(row, set()).add(int(seed))
+        elif name in ROWS and name not in seeds:
+            rows[name] = None
+    ordered = [row for row in ROWS if row in rows]
+    return dataclasses.replace(config, modalities=ordered, seeds={row: sorted(s) for row, s in seeds.items()})
+
+
 def _check_inputs(config: AblationConfig, todo: dict[str, tuple[str, int, Pipeline]]) -> None:
     """The inputs of the cells with work left, named if wrong before anything runs."""
     rows = {row for row, _, _ in todo.values()}
@@ -169,8 +186,9 @@ def run_ablation(
     guard_run(out, config, "ablation", {"modalities", "seeds", "out"})
     shipped, links = ship_inputs({name: pipeline for name, (_, _, pipeline) in todo.items()})
     run_cells(out, shipped, links, progress, max_minutes, address)
-    done = {name: cell for name, cell in every.items() if cell[2].done(out)}
-    lines = _paper_lines(config, done) if _paper_table(config) else _pooled_lines(config, done)
+    table = table_config(config)
+    done = {name: cell for name, cell in cells(table).items() if cell[2].done(out)}
+    lines = _paper_lines(table, done) if _paper_table(table) else _pooled_lines(table, done)
     if progress:
         for line in lines:
             shares = ", ".join(f"{k} {line[k]:.0%}" for k in outcome_columns([line]))
