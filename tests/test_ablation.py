@@ -65,8 +65,9 @@ def test_ablation_trains_evaluates_and_resumes(collection, tmp_path, monkeypatch
     assert run_ablation(config, progress=False) == rows  # resumed: nothing retrained or re-evaluated
     assert len(read_csv_rows(tmp_path / "stages.csv")) == len(stages)  # no task ran
     assert all(p.stat().st_mtime_ns == t for p, t in done.items())
-    only = run_ablation(dataclasses.replace(config, modalities=["state"]), progress=False)  # rows are independent
-    assert only == rows[2:] and all(p.stat().st_mtime_ns == t for p, t in done.items())
+    # A run of one row runs nothing of the others (rows are independent) and tables every cell of the folder.
+    only = run_ablation(dataclasses.replace(config, modalities=["state"]), progress=False)
+    assert only == rows and all(p.stat().st_mtime_ns == t for p, t in done.items())
     with pytest.raises(ValueError, match="evaluation_episodes"):  # never mixes budgets in one table
         run_ablation(dataclasses.replace(config, evaluation_episodes=3), progress=False)
     # A row may take a representation trained elsewhere: only its policy is trained. Inputs given relative
