@@ -71,6 +71,8 @@ def losses(out: dict, batch: dict, weights: LossWeights):
     parts = {"alignment": F.binary_cross_entropy_with_logits(out["aligned"], batch["aligned"])}
     if aligned.any():
         flow = out["flow"] if len(out["flow"]) < len(aligned) else out["flow"][aligned]  # decoded for them alone
+        if len(flow) != int(aligned.sum()):
+            raise ValueError(f"losses: flow decoded for {len(out['flow'])} rows, neither all nor the aligned ones")
         epe = torch.linalg.vector_norm(flow - batch["flow"][aligned], dim=1)
         parts["flow"] = epe.mean()
         parts["contact"] = F.binary_cross_entropy_with_logits(out["contact"][aligned], batch["contact"][aligned])
