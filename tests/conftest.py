@@ -55,6 +55,17 @@ def collection(tmp_path_factory):
     return folder
 
 
+@pytest.fixture(scope="session")
+def contact_episodes(tmp_path_factory):
+    """Four heuristic episodes of at most 60 steps whose believed hole is off: they land on the rim and press
+    (two train, one val, one test)."""
+    from vt_drake.dataset.collect import collect
+
+    folder = tmp_path_factory.mktemp("contact")
+    collect(folder, episodes=4, workers=2, shapes=["square"], random_share=0.0, max_steps=60, progress=False)
+    return folder
+
+
 def _features_alongside(env, loop, simulator, steps: int):
     """Steps the loop's simulator policy step by policy step, and yields the env's observation of each step
     (evaluated on the loop's Context) after checking that the deployed policy's features are exactly it."""

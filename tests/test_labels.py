@@ -9,6 +9,7 @@ from vt_drake.dataset.labels import (
     CameraModel,
     contact_accuracy,
     contact_label,
+    contact_within,
     optical_flow,
     warp_back,
 )
@@ -75,6 +76,18 @@ def test_contact_heuristic_and_its_accuracy():
 def episode(recorded):
     log = open_log(recorded[0])
     return log.load_episode(0), CameraModel.from_config(log.scenario.camera)
+
+
+def test_contact_within_a_horizon_closed_form():
+    contact = np.array([0, 0, 1, 0, 0, 0, 1], bool)
+    within, defined = contact_within(contact, 3)
+    np.testing.assert_array_equal(within, [1, 1, 1, 0, 1, 1, 1])
+    np.testing.assert_array_equal(defined, [1, 1, 1, 1, 1, 0, 0])
+    within, defined = contact_within(contact, 1)  # the paper's next-step label
+    np.testing.assert_array_equal(within, contact)
+    assert defined.all()
+    with pytest.raises(ValueError, match="contact horizon 0"):
+        contact_within(contact, 0)
 
 
 def test_camera_model_matches_drake(episode, scenario):

@@ -174,3 +174,62 @@ def test_deployed_located_policy_with_memory_sees_what_the_env_sees(scenario, tm
         simulator.Initialize()
         env._memory = hole_memory("representation_located", env.encoder)
         assert len(list(features_alongside(env, loop, simulator, 4))) == 4
+
+
+def test_experience_labels_are_the_tip_where_an_episode_completed(contact_episodes):
+    """Every frame of a completed episode carries the tip's logged position at its last step; the hole's
+    centre to within the square's clearance (the plant's truth); frames of other episodes have none."""
+    from vt_drake.dataset.manifest import read_manifest
+    from vt_drake.learning.locator_training import experience_samples
+    from vt_drake.recording.reader import open_log
+
+    samples = experience_samples(contact_episodes)
+    rows = {row["episode"]: row for row in read_manifest(contact_episodes)}
+    completed = 0
+    for part in samples.values():
+        assert np.isnan(part["label"][~part["completed"]]).all()
+        for episode in set(part["episode"][part["completed"]]):
+            row = rows[int(episode)]
+            assert row["outcome"] == "completed"
+            tip = open_log(contact_episodes / row["file"]).load_episode(0)["proprio"][-1, :3]
+            frames = part["episode"] == episode
+            np.testing.assert_array_equal(
+                part["label"][frames], np.broadcast_to(tip.astype(np.float32), (frames.sum(), 3))
+            )
+            assert np.abs(part["label"][frames, :2] - part["p_WH"][frames, :2]).max() < 0.002
+            completed += 1
+    assert completed == sum(row["outcome"] == "completed" for row in rows.values()) >= 1
+
+
+def test_a_locator_trained_by_experience_is_measured_on_the_test_frames_beside_the_compared_one(
+    contact_episodes, tmp_path, monkeypatch
+):
+    from vt_drake.learning import locator_training
+
+    save_checkpoint(tmp_path / "representation.pt", MultimodalModel(), None, 0)
+    compared = _located_model()
+    save_checkpoint(tmp_path / "compared.pt", compared, None, 0)
+    config = LocatorTrainConfig(
+        representation=str(tmp_path / "representation.pt"),
+        out=str(tmp_path / "experience"),
+        collection=str(contact_episodes),
+        compare=str(tmp_path / "compared.pt"),
+        epochs=1,
+        batch_size=16,
+    )
+    with pytest.raises(ValueError, match="0 validation frames of completed episodes"):
+        train_locator(config, progress=False)  # this collection's val episode did not complete
+    samples = locator_training.experience_samples(contact_episodes)
+    samples["val"] = samples["test"] = samples["train"]  # one completed episode in each split
+    monkeypatch.setattr(locator_training, "experience_samples", lambda collection: samples)
+    metrics = train_locator(config, progress=False)
+    frames = len(samples["train"]["image"])
+    assert metrics["samples"]["test"] == frames and metrics["test"]["n"] == metrics["test_compare"]["n"] == frames
+    expected = locator_training.errors_mm(
+        locator_training.locate_all(compared.locator, samples["test"]["image"]), samples["test"]["p_WH"]
+    )
+    assert metrics["test_compare"] == pytest.approx(expected)
+    assert metrics["label_error"]["xy_median_mm"] < 2.0
+    located = load_checkpoint(tmp_path / "experience" / "representation.pt")[0].locator
+    completed = samples["train"]["completed"]
+    np.testing.assert_allclose(located.prior[:2], samples["train"]["label"][completed, :2].mean(0), atol=1e-6)

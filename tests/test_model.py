@@ -231,3 +231,18 @@ def test_the_speed_options_change_rounding_not_the_loss_or_its_gradient():
         assert fast_parts[name] == pytest.approx(parts[name], rel=1e-5)
     for g, fast_g in zip(grads, fast_grads, strict=True):
         torch.testing.assert_close(fast_g, g, rtol=1e-3, atol=1e-6)
+
+
+def test_a_contact_horizon_conditions_the_contact_head_on_every_one_of_the_next_actions():
+    torch.manual_seed(0)
+    model = MultimodalModel(ModelConfig(contact_horizon=3)).eval()
+    image, ft, proprio = torch.rand(2, 3, 128, 128), torch.randn(2, 32, 6), torch.randn(2, 13)
+    actions = torch.zeros(2, 3, 3)
+    later = actions.clone()
+    later[:, 2, 2] = -0.01  # only the third action differs
+    with torch.no_grad():
+        a, b = model(image, ft, proprio, actions), model(image, ft, proprio, later)
+    assert not torch.allclose(a["contact"], b["contact"]) and torch.equal(a["z"], b["z"])
+    assert a["flow"].shape == (2, 2, 128, 128)
+    with pytest.raises(ValueError, match="contact_horizon 0"):
+        MultimodalModel(ModelConfig(contact_horizon=0))

@@ -71,3 +71,22 @@ def test_a_checkpoint_with_a_locator_adds_the_located_row(collection, tmp_path):
     p_HE = np.load(cache / "proprio.npy")[test, :3] - hole
     error = 1000 * np.hypot(*(p_HE - tip_in_hole(collection)[test])[:, :2].T)
     assert result["located"]["xy_median_mm"] == pytest.approx(float(np.median(error)), rel=1e-5)
+
+
+def test_probes_on_fewer_positions_fit_on_that_many_training_episodes(collection, tmp_path):
+    import torch
+
+    from vt_drake.learning.checkpoint import save_checkpoint
+    from vt_drake.learning.model import MultimodalModel
+    from vt_drake.learning.probe import run_probe
+
+    torch.manual_seed(0)
+    save_checkpoint(tmp_path / "plain.pt", MultimodalModel(), None, 0)
+    result = run_probe(collection, tmp_path / "plain.pt", positions=[1, 2])
+    one, two = result["positions"]
+    assert (one["positions"], two["positions"]) == (1, 2) and 0 < one["samples"] < two["samples"]
+    assert two["samples"] == result["samples"]["train"]  # all of the training split's episodes
+    assert two["z"] == pytest.approx(result["tip_in_hole"]["z"]["xy_median_mm"])  # the same fit, the same test
+    assert two["train_mean"] == pytest.approx(result["tip_in_hole"]["train_mean"]["xy_median_mm"])
+    with pytest.raises(ValueError, match="probe positions 3: the training split has 2 episodes"):
+        run_probe(collection, tmp_path / "plain.pt", positions=[3])

@@ -44,6 +44,7 @@ def test_samples_have_the_documented_shapes(collection):
         "flow": (2, 128, 128),
         "flow_mask": (128, 128),
         "contact": (),
+        "contact_defined": (),
         "aligned": (),
     }
     assert 0 <= sample["image"].min() and sample["image"].max() <= 1
@@ -71,19 +72,91 @@ def test_samples_are_deterministic_and_half_are_negatives(collection):
     assert not (positive["ft"] == a[negative]["ft"]).all()
 
 
+def test_a_contact_horizon_gives_the_next_actions_and_contact_within_them(contact_episodes):
+    """H = 4: the next 4 actions of the episode (its last one repeated past its end), contact on any of the
+    next 4 steps' labels, defined where all 4 lie inside the episode; H = 1 is the next-step sample."""
+    seen = {"defined": 0, "undefined": 0, "contact_later": 0}
+    for split in ("train", "val", "test"):
+        one = MultimodalDataset(contact_episodes, split, negative_share=0.0)
+        four = MultimodalDataset(contact_episodes, split, negative_share=0.0, contact_horizon=4)
+        _check_horizon_samples(one, four, seen)
+    assert min(seen.values()) > 0, seen  # every case was met
+
+
+def _check_horizon_samples(one, four, seen):
+    arrays = one._arrays
+    for n in range(len(one)):
+        i = int(one.indices[n])
+        last = int(one._episode_last[i])
+        steps = np.minimum(np.arange(i, i + 4), last)
+        sample = four[n]
+        np.testing.assert_array_equal(sample["action"].numpy(), arrays["action"][steps])
+        assert sample["contact"].item() == float(arrays["contact"][i : min(i + 4, last + 1)].any())
+        assert sample["contact_defined"].item() == float(i + 3 <= last)
+        assert one[n]["contact"].item() == float(arrays["contact"][i]) and one[n]["contact_defined"].item() == 1
+        seen["defined" if i + 3 <= last else "undefined"] += 1
+        seen["contact_later"] += int(sample["contact"].item() == 1 and not arrays["contact"][i])
+
+
+def test_onset_samples_are_the_defined_aligned_ones_not_in_contact_now(contact_episodes):
+    from vt_drake.learning.contact_baselines import onset_samples
+
+    dataset = MultimodalDataset(contact_episodes, "train", negative_share=0.0, contact_horizon=4)
+    expected = [
+        (s["contact"].item(), s["proprio"].numpy(), s["action"].numpy().ravel())
+        for s in (dataset[n] for n in range(len(dataset)))
+        if s["contact_defined"].item() and np.linalg.norm(s["ft"][-1, :3].numpy()) <= 1.5
+    ]
+    train = onset_samples(contact_episodes, 4)["train"]
+    assert len(train["label"]) == len(expected) and train["label"].any()
+    np.testing.assert_array_equal(train["label"], [e[0] for e in expected])
+    np.testing.assert_allclose(train["features"], [np.concatenate(e[1:]) for e in expected], rtol=1e-6)
+
+
+def test_training_with_a_contact_horizon_scores_its_onsets_against_the_baselines(contact_episodes, tmp_path):
+    import dataclasses
+
+    from vt_drake.learning.model import ModelConfig
+    from vt_drake.learning.train import TRAIN_PRESETS, train
+
+    config = dataclasses.replace(
+        TRAIN_PRESETS["quick"],
+        collection=str(contact_episodes),
+        out=str(tmp_path / "run"),
+        model=ModelConfig(contact_horizon=4),
+        epochs=1,
+        max_batches=1,
+        batch_size=8,
+    )
+    result = train(config, progress=False)
+    test = MultimodalDataset(contact_episodes, "test", negative_share=0.0, contact_horizon=4)
+    defined = sum(test[n]["contact_defined"].item() for n in range(len(test)))
+    for split in ("val", "test"):
+        baselines = result[split]["contact_onsets"]
+        assert set(baselines) == {"model", "persistence", "logistic", "mlp"}
+        positives = baselines["persistence"]["onset_positives"]
+        assert positives == baselines["model"]["onset_positives"] > 0  # the same samples
+        assert baselines["persistence"]["onset_f1"] == 0
+        assert baselines["persistence"]["onset_accuracy"] == 1 - positives / baselines["persistence"]["onset_samples"]
+    assert result["test"]["contact_onsets"]["logistic"]["onset_samples"] <= defined < len(test)
+
+
+def test_the_logistic_baseline_learns_a_linear_rule():
+    import torch
+
+    from vt_drake.learning.contact_baselines import _fit
+
+    x = torch.randn(2000, 5, generator=torch.Generator().manual_seed(0))
+    y = (x[:, 0] - 0.5 * x[:, 3] > 0.3).float()
+    for kind in ("logistic", "mlp"):
+        with torch.no_grad():
+            predicted = _fit(kind, x, y, seed=0)(x).squeeze(1) > 0
+        assert (predicted == (y > 0.5)).float().mean() > 0.97, kind
+
+
 def negatives_of(dataset):
     """(index, sample) of every negative of a dataset (seeded)."""
     return [(n, dataset[n]) for n in range(len(dataset)) if dataset[n]["aligned"].item() == 0]
-
-
-@pytest.fixture(scope="module")
-def contact_episodes(tmp_path_factory):
-    """Two heuristic episodes of at most 60 steps whose believed hole is off: they land on the rim and press."""
-    from vt_drake.dataset.collect import collect
-
-    folder = tmp_path_factory.mktemp("contact")
-    collect(folder, episodes=2, workers=2, shapes=["square"], random_share=0.0, max_steps=60, progress=False)
-    return folder
 
 
 def test_shifted_negatives_move_only_the_ft_window_within_the_episode(contact_episodes):
@@ -197,8 +270,9 @@ def authors_sample(f, t):
 
 
 def test_hdf5_export_has_the_authors_layout_and_timing(long_episode, tmp_path):
-    """Checked against the episode's MCAP log, through their loader's indexing and file naming."""
-    paths = export_hdf5(long_episode, tmp_path)
+    """Checked against the episode's MCAP log, through their loader's indexing and file naming; the
+    predictive contact label (a key their loader ignores) against the episode's next-step labels."""
+    paths = export_hdf5(long_episode, tmp_path, contact_horizon=5)
     row = read_manifest(long_episode)[0]
     stem = row["file"].removesuffix(".mcap")
     assert [p.name for p in paths] == [f"{stem}_{k}_1000.h5" for k in range(3)]
@@ -221,6 +295,11 @@ def test_hdf5_export_has_the_authors_layout_and_timing(long_episode, tmp_path):
                 np.testing.assert_allclose(sample["action"][:3], log["action"][g], rtol=1e-6)
                 assert sample["contact_next"] == bool(labelled["contact"][g])  # contact during g -> g + 1
                 np.testing.assert_allclose(sample["ee_yaw_next"][:3], log["proprio"][g + 1][:3], rtol=1e-6)
+            n = len(labelled["step"])
+            expected = [
+                float(labelled["contact"][g : g + 5].any()) if g + 5 <= n else -1.0 for g in range(start, start + 50)
+            ]
+            np.testing.assert_array_equal(f["contact_within_5"][:], expected)
 
 
 def test_hdf5_export_drops_episodes_shorter_than_a_file(collection, tmp_path):

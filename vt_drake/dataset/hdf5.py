@@ -28,6 +28,9 @@ Their loader (stanford-iprl-lab/multimodal_representation,
   Other keys as in their data: image (uint8), depth_data (m), optical_flow (px), ee_pos,
   ee_ori (quaternion w x y z), ee_vel, ee_vel_ori, joint_pos, joint_vel (at t).
   Their ``ee_yaw`` and ``ee_yaw_delta`` keys are not written (their loader does not read them).
+- With ``contact_horizon`` H, one more key their loader ignores: ``contact_within_{H}[t]`` = our
+  predictive label of image t (``labels.contact_within``): 1 if there is contact on any of the H
+  policy steps after t, 0 if not, and −1 where the horizon runs past the episode's end (no label).
 """
 
 from pathlib import Path
@@ -35,7 +38,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from vt_drake.dataset.labels import CONTACT_FORCE
+from vt_drake.dataset.labels import CONTACT_FORCE, contact_within
 from vt_drake.dataset.manifest import read_manifest
 from vt_drake.dataset.training import labelled_episode
 
@@ -54,9 +57,13 @@ def _previous(rows: np.ndarray) -> np.ndarray:
     return np.concatenate([np.zeros_like(rows[:1]), rows[:-1]])
 
 
-def authors_arrays(labelled: dict) -> dict[str, np.ndarray]:
+def authors_arrays(labelled: dict, contact_horizon: int | None = None) -> dict[str, np.ndarray]:
     """An episode's rows in their layout and timing (see the module docstring)."""
     n = len(labelled["step"])
+    extra = {}
+    if contact_horizon is not None:
+        within, defined = contact_within(labelled["contact"], contact_horizon)
+        extra[f"contact_within_{contact_horizon}"] = np.where(defined, within, -1).astype(np.float32)
     proprio = labelled["proprio"]
     forces = _previous(labelled["ft_next"])
     position, velocity = proprio[:, :3], proprio[:, 7:10]
@@ -74,6 +81,7 @@ def authors_arrays(labelled: dict) -> dict[str, np.ndarray]:
         "ee_vel_ori": proprio[:, 10:13].astype(np.float32),
         "joint_pos": labelled["joints"][:, :7].astype(np.float32),
         "joint_vel": labelled["joints"][:, 7:].astype(np.float32),
+        **extra,
     }
 
 
@@ -85,9 +93,10 @@ def file_starts(steps: int) -> list[int]:
     return starts if starts[-1] + ROWS == steps else [*starts, steps - ROWS]
 
 
-def export_hdf5(collection, out_dir) -> list[Path]:
+def export_hdf5(collection, out_dir, contact_horizon: int | None = None) -> list[Path]:
     """Writes every episode of a collection (vt-collect folder) as 50-row HDF5 files in the authors'
-    layout; returns the paths written. Point their trainer's dataset folder at ``out_dir``."""
+    layout (with ``contact_horizon``, its ``contact_within_{H}`` key too); returns the paths written.
+    Point their trainer's dataset folder at ``out_dir``."""
     collection, out_dir = Path(collection), Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written, cameras = [], {}
@@ -95,7 +104,7 @@ def export_hdf5(collection, out_dir) -> list[Path]:
         labelled = labelled_episode(collection / row["file"], cameras)
         if labelled is None:
             continue
-        arrays = authors_arrays(labelled)
+        arrays = authors_arrays(labelled, contact_horizon)
         for k, start in enumerate(file_starts(len(labelled["step"]))):
             path = out_dir / f"{Path(row['file']).stem}_{k}{SUFFIX}"
             with h5py.File(path, "w") as f:

@@ -11,6 +11,11 @@ Contact at the next control cycle: the heuristic the paper uses, a
 threshold on the F/T force magnitude over the samples of the next policy
 step (``CONTACT_FORCE``); ``contact_accuracy`` measures it against the
 plant's ground truth recorded in ``/task/contact``.
+
+Contact within the next H policy steps (``contact_within``, the predictive
+objective of the hole issue): contact on any of the steps t .. t+H-1, under
+the H actions to be taken; H = 1 is the paper's next-step label. Steps whose
+horizon runs past the episode's end have no label (``defined`` False).
 """
 
 import dataclasses
@@ -115,6 +120,19 @@ def optical_flow(depth, label, poses_t, poses_t1, body_ids, camera: CameraModel)
 def contact_label(ft_next: np.ndarray, threshold: float = CONTACT_FORCE) -> np.ndarray:
     """(N, S, 6) F/T samples of each next step -> (N,) bool: |f| > threshold on any sample."""
     return np.linalg.norm(ft_next[..., :3], axis=-1).max(axis=-1) > threshold
+
+
+def contact_within(contact: np.ndarray, horizon: int) -> tuple[np.ndarray, np.ndarray]:
+    """(N,) next-step contact labels of one episode's steps -> (within, defined), both (N,) bool:
+    within[t] = contact on any step t .. t+horizon-1; defined[t] = t + horizon <= N (the whole horizon
+    lies inside the episode; ``within`` is computed over what is left where it does not)."""
+    if horizon < 1:
+        raise ValueError(f"contact horizon {horizon}: expected at least 1 policy step")
+    contact = np.asarray(contact, bool)
+    counts = np.concatenate([[0], np.cumsum(contact)])
+    t = np.arange(len(contact))
+    within = counts[np.minimum(t + horizon, len(contact))] > counts[t]
+    return within, t + horizon <= len(contact)
 
 
 def contact_accuracy(predicted: np.ndarray, truth: np.ndarray) -> dict:

@@ -12,7 +12,11 @@ N and N·m, proprio (13,) [p_WE, quaternion, v_WE, ω_WE], action (3,) the next
 action (m), all in SI units (the model standardises them with the training
 split's per-channel mean and std, saved in the cache's stamp), flow (2,128,128)
 in pixels and flow_mask (128,128), contact (the F/T heuristic for the next
-step, float 0/1), and aligned (1 for time-aligned streams, 0 for a negative).
+step, float 0/1), contact_defined (1), and aligned (1 for time-aligned streams, 0 for a negative).
+With ``contact_horizon`` H > 1 (the predictive objective, ``labels.contact_within``): action
+(H,3) the next H actions (the episode's last one repeated past its end), contact the
+contact within those H steps, contact_defined 0 where the horizon runs past the episode's
+end (the loss and the metrics leave those samples out).
 Negatives (``negative_share`` of the samples, half by default; fewer when shifted, below),
 chosen from (seed, epoch, index), always inside the sample's own split:
 
@@ -38,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vt_drake.dataset.labels import CONTACT_FORCE, CameraModel, contact_label, optical_flow
+from vt_drake.dataset.labels import CONTACT_FORCE, CameraModel, contact_label, contact_within, optical_flow
 from vt_drake.dataset.manifest import read_manifest
 from vt_drake.recording.reader import open_log
 from vt_drake.scenario import dump_scenario
@@ -217,6 +221,7 @@ class MultimodalDataset:
         negative_share: float = 0.5,
         split_seed: int = 0,
         negatives: str = "shifted",
+        contact_horizon: int = 1,
     ):
         if split not in SPLITS:
             raise ValueError(f"split {split!r}: expected one of {sorted(SPLITS)}")
@@ -233,6 +238,8 @@ class MultimodalDataset:
         episode = np.asarray(self._arrays["episode"])
         self._episode_last = np.searchsorted(episode, episode, side="right") - 1  # sorted by episode
         self._ft_in_memory = np.array(self._arrays["ft"]) if negatives == "shifted" else None
+        self.contact_horizon = contact_horizon
+        self.contact, self.contact_defined = horizon_labels(self._arrays["contact"], episode, contact_horizon)
 
     def __len__(self):
         return len(self.indices)
@@ -286,6 +293,10 @@ class MultimodalDataset:
 
         i = int(self.indices[n])
         a = self._arrays
+        if self.contact_horizon == 1:
+            action = np.array(a["action"][i])
+        else:  # the next H actions, the episode's last one repeated past its end
+            action = np.array(a["action"][np.minimum(np.arange(i, i + self.contact_horizon), self._episode_last[i])])
         rng = np.random.default_rng([self.seed, self.epoch, i])
         negative = None if rng.random() >= self.negative_share else self._negative(i, rng)
         aligned = negative is None
@@ -294,12 +305,22 @@ class MultimodalDataset:
             "image": torch.from_numpy(np.ascontiguousarray(a["image"][i].transpose(2, 0, 1))).float() / 255.0,
             "ft": torch.from_numpy(np.array(a["ft"][j])),
             "proprio": torch.from_numpy(np.array(a["proprio"][k])),
-            "action": torch.from_numpy(np.array(a["action"][i])),
+            "action": torch.from_numpy(action),
             "flow": torch.from_numpy(a["flow"][i].astype(np.float32).transpose(2, 0, 1)),
             "flow_mask": torch.from_numpy(np.array(a["flow_mask"][i])),
-            "contact": torch.tensor(float(a["contact"][i])),
+            "contact": torch.tensor(float(self.contact[i])),
+            "contact_defined": torch.tensor(float(self.contact_defined[i])),
             "aligned": torch.tensor(float(aligned)),
         }
+
+
+def horizon_labels(contact, episode, horizon: int) -> tuple[np.ndarray, np.ndarray]:
+    """``labels.contact_within`` of every episode of a cache's samples (``contact`` the next-step labels,
+    ``episode`` sorted, each episode's samples contiguous from its step 0): (within, defined), (N,) bool."""
+    contact, episode = np.asarray(contact, bool), np.asarray(episode)
+    starts = np.flatnonzero(np.diff(episode, prepend=episode[:1] - 1))
+    parts = [contact_within(c, horizon) for c in np.split(contact, starts[1:])]
+    return np.concatenate([w for w, _ in parts]), np.concatenate([d for _, d in parts])
 
 
 def seed_epoch(loader, epoch: int, seed: int = 0) -> None:

@@ -1,5 +1,16 @@
-"""Training the hole locator (``learning.locator``) on render-only samples, checking it on another scenario's
-renders, and attaching it to a representation checkpoint (``vt-train-locator``)."""
+"""Training the hole locator (``learning.locator``) on render-only samples, or on a collection's logged frames
+labelled by the robot's own experience; checking it on another scenario's renders; attaching it to a
+representation checkpoint (``vt-train-locator``).
+
+Labelled by experience (``collection`` set; the hole issue): no render and no plant truth in training.
+The box does not move within an episode, so every frame of an episode that completed an insertion is
+labelled with where the robot measured its tip when it completed (p_WE of the episode's last logged
+step, one step before completion, from the arm's kinematics): xy the hole's centre to within the
+clearance, z the tip's depth then (the located observation's height is relative to it). Episodes that
+did not complete are not trained on. Trained on the collection's train split, validated on its val
+split, and tested on every frame of its test split against the plant's truth of the hole (p_WE − p_HE,
+H ∥ W), beside the ``compare`` checkpoint's locator (the render-trained one) on the same frames.
+"""
 
 import dataclasses
 import json
@@ -15,6 +26,7 @@ from tqdm import tqdm
 from vt_drake.dataset.renders import render_samples
 from vt_drake.learning.checkpoint import load_checkpoint, save_checkpoint
 from vt_drake.learning.locator import HoleLocator, LocatorConfig, errors_mm, locate_all
+from vt_drake.recording.reader import open_log
 from vt_drake.run_config import COUNT, POSITIVE, SEED
 from vt_drake.scenario import dump_scenario, load_scenario
 
@@ -35,6 +47,10 @@ class LocatorTrainConfig:
     lr: float = 3e-3  # one-cycle peak
     seed: int = 0
     model: LocatorConfig = dataclasses.field(default_factory=LocatorConfig)
+    # A vt-collect folder: train on its logged frames labelled by experience (the module docstring), not on
+    # renders (samples, validation, test, tip_low, tip_high and scenario are then unused).
+    collection: str = ""
+    compare: str = "models/pretrained/square-full/representation.pt"  # its locator, on the same test frames
 
     LIMITS: ClassVar[dict] = {
         **dict.fromkeys(("samples", "validation", "test", "epochs", "batch_size"), COUNT),
@@ -59,31 +75,43 @@ def check_locator(checkpoint, scenario: str, count: int, seed: int, tip_low, tip
     }
 
 
-def train_locator(config: LocatorTrainConfig, progress: bool = True) -> dict:
-    """Renders the samples, trains the locator, writes ``out/representation.pt`` (the representation with the
-    locator attached) and ``out/locator.json`` (test errors beside the train mean's); returns the metrics."""
+def experience_samples(collection, split_seed: int = 0) -> dict[str, dict]:
+    """A collection's frames by split (its cache's): image (N,128,128,3) uint8, p_WH (N,3) the plant's truth
+    (for testing), episode (N,), and ``label`` (N,3) the experience label (NaN in episodes that did not
+    complete), with ``completed`` (N,) bool (see the module docstring)."""
+    from vt_drake.dataset.manifest import read_manifest
+    from vt_drake.dataset.training import build_cache
+    from vt_drake.learning.probe import tip_in_hole
 
-    if config.samples - config.validation < config.batch_size:
-        raise ValueError(
-            f"locator: samples - validation ({config.samples - config.validation}) leaves less than one batch"
-            f" ({config.batch_size}) to train on"
-        )
-    out = Path(config.out)
-    model, state = load_checkpoint(config.representation)
-    scenario_yaml = dump_scenario(load_scenario(config.scenario))
-    out.mkdir(parents=True, exist_ok=True)  # after the inputs are read: a bad one leaves no folder
-    began = time.perf_counter()
-    train = render_samples(scenario_yaml, config.tip_low, config.tip_high, config.samples, config.seed * 10**7)
-    test = render_samples(
-        scenario_yaml, config.tip_low, config.tip_high, config.test, config.seed * 10**7 + config.samples
-    )
-    render_seconds = time.perf_counter() - began
-    fit = slice(0, len(train["image"]) - config.validation)
-    torch.manual_seed(config.seed)
-    locator = HoleLocator(config.model)
-    locator.set_labels(train["p_WH"][fit])
-    images = torch.from_numpy(train["image"][fit]).permute(0, 3, 1, 2)  # uint8, made float per batch
-    labels = (torch.from_numpy(train["p_WH"][fit, :2]) - locator.label_mean) / locator.label_std
+    folder = Path(collection)
+    cache = build_cache(folder, split_seed)
+    split = json.loads((cache / "stamp.json").read_text())["split"]
+    episode = np.load(cache / "episode.npy")
+    proprio = np.load(cache / "proprio.npy", mmap_mode="r")
+    images = np.load(cache / "image.npy", mmap_mode="r")
+    p_WH = proprio[:, :3] - tip_in_hole(folder)  # H ∥ W (the square scenario's box yaw is 0)
+    label = np.full((len(episode), 3), np.nan, np.float32)
+    for row in read_manifest(folder):
+        if row["outcome"] == "completed":
+            label[episode == row["episode"]] = open_log(folder / row["file"]).load_episode(0)["proprio"][-1, :3]
+    out = {}
+    for name, episodes in split.items():
+        keep = np.isin(episode, episodes)
+        out[name] = {
+            "image": np.asarray(images[keep]),
+            "p_WH": p_WH[keep],
+            "episode": episode[keep],
+            "label": label[keep],
+            "completed": ~np.isnan(label[keep, 0]),
+        }
+    return out
+
+
+def fit_locator(locator, images, labels, validation_images, validation_labels, config, progress=True) -> list:
+    """Trains ``locator`` (its label statistics set) on uint8 ``images`` (N,128,128,3) and p_WH ``labels``
+    (N,≥2, m); returns the validation curve (``errors_mm`` an epoch)."""
+    images = torch.from_numpy(np.ascontiguousarray(images)).permute(0, 3, 1, 2)  # uint8, made float per batch
+    labels = (torch.from_numpy(np.ascontiguousarray(labels[:, :2])) - locator.label_mean) / locator.label_std
     steps = max(1, len(labels) // config.batch_size)  # (seeds that no posture reaches are skipped)
     optimiser = torch.optim.Adam(locator.parameters(), config.lr)
     schedule = torch.optim.lr_scheduler.OneCycleLR(optimiser, config.lr, total_steps=config.epochs * steps)
@@ -97,18 +125,110 @@ def train_locator(config: LocatorTrainConfig, progress: bool = True) -> dict:
             loss.backward()
             optimiser.step()
             schedule.step()
-        validation = errors_mm(locate_all(locator, train["image"][fit.stop :]), train["p_WH"][fit.stop :])
+        validation = errors_mm(locate_all(locator, validation_images), validation_labels)
         history.append({"epoch": epoch + 1, **validation})
-    mean = np.broadcast_to(locator.prior, test["p_WH"].shape)
+    return history
+
+
+def _experience_metrics(config: LocatorTrainConfig, progress: bool) -> tuple:
+    """(locator, metrics) trained by experience (the module docstring)."""
+    began = time.perf_counter()
+    samples = experience_samples(config.collection)
+    train, val, test = samples["train"], samples["val"], samples["test"]
+    if train["completed"].sum() < config.batch_size or not val["completed"].any():
+        raise ValueError(
+            f"{config.collection}: {int(train['completed'].sum())} training and {int(val['completed'].sum())}"
+            " validation frames of completed episodes; the experience locator needs a batch and a validation frame"
+        )
+    torch.manual_seed(config.seed)
+    locator = HoleLocator(config.model)
+    locator.set_labels(train["label"][train["completed"]])
+    history = fit_locator(
+        locator,
+        train["image"][train["completed"]],
+        train["label"][train["completed"]],
+        val["image"][val["completed"]],
+        val["label"][val["completed"]],
+        config,
+        progress,
+    )
     metrics = {
+        "test": errors_mm(locate_all(locator, test["image"]), test["p_WH"]),
+        "test_train_mean_baseline": errors_mm(np.broadcast_to(locator.prior, test["p_WH"].shape), test["p_WH"]),
+        "label_error": errors_mm(train["label"][train["completed"]], train["p_WH"][train["completed"]]),
+        "validation_curve": history,
+        "samples": {
+            "train": int(train["completed"].sum()),
+            "validation": int(val["completed"].sum()),
+            "test": len(test["image"]),
+        },
+        "episodes": {
+            name: {
+                "completed": len(np.unique(part["episode"][part["completed"]])),
+                "all": len(np.unique(part["episode"])),
+            }
+            for name, part in samples.items()
+        },
+        "train_seconds": time.perf_counter() - began,
+    }
+    if config.compare:
+        compared = load_checkpoint(config.compare)[0].locator
+        if compared is None:
+            raise ValueError(f"locator compare {config.compare}: no hole locator in it")
+        metrics["test_compare"] = errors_mm(locate_all(compared, test["image"]), test["p_WH"])
+    return locator, metrics
+
+
+def _render_metrics(config: LocatorTrainConfig, progress: bool) -> tuple:
+    """(locator, metrics) trained on render-only samples."""
+    if config.samples - config.validation < config.batch_size:
+        raise ValueError(
+            f"locator: samples - validation ({config.samples - config.validation}) leaves less than one batch"
+            f" ({config.batch_size}) to train on"
+        )
+    scenario_yaml = dump_scenario(load_scenario(config.scenario))
+    began = time.perf_counter()
+    train = render_samples(scenario_yaml, config.tip_low, config.tip_high, config.samples, config.seed * 10**7)
+    test = render_samples(
+        scenario_yaml, config.tip_low, config.tip_high, config.test, config.seed * 10**7 + config.samples
+    )
+    render_seconds = time.perf_counter() - began
+    fit = slice(0, len(train["image"]) - config.validation)
+    torch.manual_seed(config.seed)
+    locator = HoleLocator(config.model)
+    locator.set_labels(train["p_WH"][fit])
+    history = fit_locator(
+        locator,
+        train["image"][fit],
+        train["p_WH"][fit],
+        train["image"][fit.stop :],
+        train["p_WH"][fit.stop :],
+        config,
+        progress,
+    )
+    mean = np.broadcast_to(locator.prior, test["p_WH"].shape)
+    return locator, {
         "test": errors_mm(locate_all(locator, test["image"]), test["p_WH"]),
         "test_train_mean_baseline": errors_mm(mean, test["p_WH"]),
         "validation_curve": history,
         "samples": {"train": fit.stop, "validation": config.validation, "test": len(test["image"])},
         "render_seconds": render_seconds,
         "train_seconds": time.perf_counter() - began - render_seconds,
-        "config": dataclasses.asdict(config),
     }
+
+
+def train_locator(config: LocatorTrainConfig, progress: bool = True) -> dict:
+    """Trains the locator (on renders, or by experience on ``config.collection``), writes ``out/representation.pt``
+    (the representation with the locator attached) and ``out/locator.json`` (test errors beside the train
+    mean's); returns the metrics."""
+    model, state = load_checkpoint(config.representation)
+    if config.collection:
+        locator, metrics = _experience_metrics(config, progress)
+    else:
+        locator, metrics = _render_metrics(config, progress)
+    metrics["config"] = dataclasses.asdict(config)
+    out = Path(config.out)
+    out.mkdir(parents=True, exist_ok=True)  # after the inputs are read: a bad one leaves no folder
     model.locator = locator
     save_checkpoint(out / "representation.pt", model, None, state["epoch"], state.get("extra"))
     (out / "locator.json").write_text(json.dumps(metrics, indent=1))

@@ -6,7 +6,8 @@ Inputs, in SI units as the station and the dataset give them: image
 model standardises them itself: F/T and proprio per channel with the training
 split's mean and std (buffers, set once by ``set_normalisation`` and saved in
 the checkpoint, so the policy cannot pair a model with another's statistics),
-the action divided by ``action_scale`` (the scenario's per-step bound), so
+the action (or the next ``contact_horizon`` actions, (B,H,3)) divided by ``action_scale``
+(the scenario's per-step bound), so
 that no input reaches the first layer a thousand times smaller than its
 weights. Encoders: image, 6 stride-2 convolutions (FlowNet-like) + FC -> 128;
 F/T, 5 causal stride-2 1-D convolutions -> 64; proprio, 2-layer MLP -> 32.
@@ -45,6 +46,9 @@ class ModelConfig:
     proprio_dim: int = 13
     ft_window: int = 32
     action_scale: float = 0.01  # m; actions are divided by it (the scenario's control.max_action)
+    # Policy steps H of the contact objective: contact within the next H steps, under the next H actions
+    # (labels.contact_within; the action encoder reads all H). 1: the paper's next-step contact.
+    contact_horizon: int = 1
 
 
 class CausalConv1d(nn.Module):
@@ -150,7 +154,9 @@ class MultimodalModel(nn.Module):
         self.force_encoder = ForceEncoder(64)
         self.proprio_encoder = _mlp([config.proprio_dim, 64, 32])
         self.fusion = _mlp([config.z_dim + 64 + 32, 256, config.z_dim])
-        self.action_encoder = _mlp([3, 32, config.action_dim])
+        if config.contact_horizon < 1:
+            raise ValueError(f"contact_horizon {config.contact_horizon}: expected at least 1 policy step")
+        self.action_encoder = _mlp([3 * config.contact_horizon, 32, config.action_dim])
         self.flow_decoder = FlowDecoder(config.z_dim + config.action_dim)
         self.contact_head = _mlp([config.z_dim + config.action_dim, 64, 1])
         self.alignment_head = _mlp([config.z_dim, 64, 1])
@@ -186,7 +192,8 @@ class MultimodalModel(nn.Module):
         ``flow_rows`` (B,) bool: decode the flow of those rows only (the flow then has their count of
         rows): training learns flow on the aligned samples alone, and the decoder is most of the cost."""
         z, skips = self._represent(image, ft, proprio)
-        conditioned = torch.cat([z, self.action_encoder(action / self.config.action_scale)], dim=1)
+        actions = action.reshape(len(action), -1)  # (B,3), or (B,H,3) the next H actions
+        conditioned = torch.cat([z, self.action_encoder(actions / self.config.action_scale)], dim=1)
         if flow_rows is None:
             flow = self.flow_decoder(conditioned, skips)
         else:

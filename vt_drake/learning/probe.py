@@ -12,7 +12,9 @@ Baselines on the same test split: the train mean of p_HE, and the majority
 class for contact. Errors are in millimetres. A checkpoint with a hole locator
 (``learning.locator``) adds the row ``located``: p_WE − p̂_WH of the test
 images as the ``representation_located`` observation has it, nothing fitted
-(H ∥ W: the box's yaw is the scenario's 0).
+(H ∥ W: the box's yaw is the scenario's 0). ``positions``: the hole probes again with their
+training split cut to that many episodes (box positions: the box is placed once an episode; a
+seeded choice, the same test split), so that a table says what more positions buy.
 """
 
 import json
@@ -24,8 +26,8 @@ import torch
 from vt_drake.dataset.manifest import read_manifest
 from vt_drake.dataset.training import build_cache
 from vt_drake.learning.checkpoint import load_checkpoint
+from vt_drake.learning.contact_baselines import f1_score
 from vt_drake.learning.locator import locate_all
-from vt_drake.learning.train import f1_score
 from vt_drake.recording.reader import open_log
 
 RIDGE = (1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0)
@@ -134,7 +136,7 @@ def _position_errors(predicted, truth) -> dict:
     }
 
 
-def run_probe(collection, checkpoint) -> dict:
+def run_probe(collection, checkpoint, positions=()) -> dict:
     """The probes' test-split errors (see the module docstring)."""
     model, _ = load_checkpoint(checkpoint)
     cache = build_cache(collection)
@@ -161,6 +163,21 @@ def run_probe(collection, checkpoint) -> dict:
     if model.locator is not None:
         located = locate_all(model.locator, np.load(cache / "image.npy", mmap_mode="r")[test])
         result["tip_in_hole"]["located"] = _position_errors(proprio[test, :3] - located, target[test])
+    order = np.random.default_rng(0).permutation(split["train"])
+    result["positions"] = []
+    for count in positions:
+        if count > len(order):
+            raise ValueError(f"probe positions {count}: the training split has {len(order)} episodes")
+        fit = np.isin(episode_of, order[:count])
+        row = {"positions": int(count), "samples": int(fit.sum())}
+        row["train_mean"] = _position_errors(target[fit].mean(axis=0)[None], target[test])["xy_median_mm"]
+        for name in ("z", "proprio"):
+            x = inputs[name]
+            predicted, _ = ridge(x[fit], target[fit], x[val], target[val], x[test])
+            row[name] = _position_errors(predicted, target[test])["xy_median_mm"]
+            nonlinear = mlp(x[fit], target[fit], x[val], target[val], x[test])
+            row[f"{name} (MLP)"] = _position_errors(nonlinear, target[test])["xy_median_mm"]
+        result["positions"].append(row)
     for name, x in inputs.items():
         predicted, strength = ridge(x[train], target[train], x[val], target[val], x[test])
         result["tip_in_hole"][name] = {**_position_errors(predicted, target[test]), "ridge": strength}

@@ -20,6 +20,7 @@ from tqdm import tqdm
 
 from vt_drake.dataset.training import NEGATIVES
 from vt_drake.learning.checkpoint import read_checkpoint, save_checkpoint
+from vt_drake.learning.contact_baselines import contact_baselines, f1_score
 from vt_drake.learning.model import ModelConfig, MultimodalModel
 from vt_drake.reporting import pyplot, write_csv
 from vt_drake.run_config import COUNT, NATURAL, POSITIVE, SEED, load_presets
@@ -75,25 +76,26 @@ def losses(out: dict, batch: dict, weights: LossWeights):
             raise ValueError(f"losses: flow decoded for {len(out['flow'])} rows, neither all nor the aligned ones")
         epe = torch.linalg.vector_norm(flow - batch["flow"][aligned], dim=1)
         parts["flow"] = epe.mean()
-        parts["contact"] = F.binary_cross_entropy_with_logits(out["contact"][aligned], batch["contact"][aligned])
+        # Not where the contact horizon runs past the episode (a batch without the key: every label defined).
+        scored = aligned & (batch["contact_defined"] > 0.5) if "contact_defined" in batch else aligned
+        if scored.any():
+            parts["contact"] = F.binary_cross_entropy_with_logits(out["contact"][scored], batch["contact"][scored])
+        else:
+            parts["contact"] = out["contact"].sum() * 0
     else:
         parts["flow"] = parts["contact"] = out["flow"].sum() * 0
     total = weights.flow * parts["flow"] + weights.contact * parts["contact"] + weights.alignment * parts["alignment"]
     return total, {k: float(v.detach()) for k, v in parts.items()}
 
 
-def f1_score(predicted: np.ndarray, true: np.ndarray) -> float:
-    """F1 of boolean predictions (0 when there is no positive at all)."""
-    tp = np.sum(predicted & true)
-    return float(2 * tp / max(2 * tp + np.sum(predicted & ~true) + np.sum(~predicted & true), 1))
-
-
 @torch.no_grad()
 def evaluate(model, loader, device) -> dict:
     """Metrics against trivial baselines: zero flow; for contact the majority class and persistence
     (contact next if the newest F/T sample of the window is above the label's threshold, the
-    strongest trivial predictor: contact tends to continue), and the model's F1 on the onsets
-    alone (samples not in contact now), where persistence cannot help; chance alignment."""
+    strongest trivial predictor: contact tends to continue), and the model's F1 and accuracy on the
+    onsets alone (samples not in contact now), where persistence cannot help; chance alignment.
+    Contact is scored on the samples whose label is defined (the whole horizon inside the episode).
+    (The proprioception-only baselines of the onsets: ``learning.contact_baselines``.)"""
     from vt_drake.dataset.labels import CONTACT_FORCE
 
     model.eval()
@@ -113,9 +115,10 @@ def evaluate(model, loader, device) -> dict:
             sums["zero_epe_moving"] += zero[moving].sum().item()
             sums["pixels"] += error.numel()
             sums["moving"] += moving.sum().item()
-            contact_pred.append((out["contact"][keep] > 0).cpu().numpy())
-            contact_true.append((batch["contact"][keep] > 0.5).cpu().numpy())
-            newest = torch.linalg.vector_norm(batch["ft"][keep][:, -1, :3], dim=-1)  # N, SI units
+            scored = keep & (batch["contact_defined"] > 0.5) if "contact_defined" in batch else keep
+            contact_pred.append((out["contact"][scored] > 0).cpu().numpy())
+            contact_true.append((batch["contact"][scored] > 0.5).cpu().numpy())
+            newest = torch.linalg.vector_norm(batch["ft"][scored][:, -1, :3], dim=-1)  # N, SI units
             persist_pred.append((newest > CONTACT_FORCE).cpu().numpy())
         aligned_pred.append((out["aligned"] > 0).cpu().numpy())
         aligned_true.append((batch["aligned"] > 0.5).cpu().numpy())
@@ -134,6 +137,7 @@ def evaluate(model, loader, device) -> dict:
         "contact_persistence_f1": f1_score(pp, ct),
         # Onsets: samples not in contact now (persistence predicts "no contact"; its onset F1 is 0).
         "contact_onset_f1": f1_score(cp[~pp], ct[~pp]),
+        "contact_onset_accuracy": float(np.mean(cp[~pp] == ct[~pp])) if np.any(~pp) else float("nan"),
         "contact_onset_positives": int(np.sum(ct[~pp])),
         "alignment_accuracy": float(np.mean(ap == at)),
         "alignment_chance_baseline": float(max(at.mean(), 1 - at.mean())),
@@ -156,9 +160,16 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
     cache_info = json.loads((build_cache(config.collection) / "stamp.json").read_text())  # names a bad collection
     out.mkdir(parents=True, exist_ok=True)
     dataset_version = cache_info["stamp"]
+    horizon = config.model.contact_horizon
     loaders = {
         split: make_loader(
-            config.collection, split, config.batch_size, config.workers, config.seed, negatives=config.negatives
+            config.collection,
+            split,
+            config.batch_size,
+            config.workers,
+            config.seed,
+            negatives=config.negatives,
+            contact_horizon=horizon,
         )
         for split in ("train", "val", "test")
     }
@@ -236,9 +247,23 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
     for kind in NEGATIVES:  # alignment against either kind of negative, on the same samples
         for split in ("val", "test"):
             loader = make_loader(
-                config.collection, split, config.batch_size, config.workers, config.seed, negatives=kind
+                config.collection,
+                split,
+                config.batch_size,
+                config.workers,
+                config.seed,
+                negatives=kind,
+                contact_horizon=horizon,
             )
             result[split][f"alignment_accuracy_{kind}"] = evaluate(model, loader, device)["alignment_accuracy"]
+    if horizon > 1:  # the model's onsets beside the proprioception-only baselines, on the same samples (all aligned)
+        for split, scores in contact_baselines(config.collection, horizon, seed=config.seed).items():
+            loader = make_loader(
+                config.collection, split, config.batch_size, config.workers, negative_share=0.0, contact_horizon=horizon
+            )
+            metrics = evaluate(model, loader, device)
+            model_scores = {k: metrics[f"contact_{k}"] for k in ("onset_f1", "onset_accuracy", "onset_positives")}
+            result[split]["contact_onsets"] = {"model": model_scores, **scores}
     _write_curves(out, history)
     flow_figure(model, _most_moving(loaders["test"].dataset), FIGURE_ACTIONS, out / "flow_predictions.png", device)
     (out / "metrics.json").write_text(json.dumps({**result, "history": history}, indent=1))
@@ -291,10 +316,12 @@ def flow_figure(model, sample: dict, actions, path, device="cpu") -> None:
     model.eval()
     actions = torch.as_tensor(np.asarray(actions), dtype=torch.float32, device=device)
     k = len(actions)
+    horizon = model.config.contact_horizon
+    conditioning = actions if horizon == 1 else actions[:, None].expand(k, horizon, 3)  # the action held H steps
     image, ft, proprio = (
         sample[name].to(device).unsqueeze(0).expand(k, *sample[name].shape) for name in ("image", "ft", "proprio")
     )
-    flow = model(image, ft, proprio, actions)["flow"]
+    flow = model(image, ft, proprio, conditioning)["flow"]
     flow = flow.permute(0, 2, 3, 1).cpu().numpy()
     scale = max(float(np.linalg.norm(flow, axis=-1).max()), 1e-6)
     figure, axes = plt.subplots(1, k + 1, figsize=(3 * (k + 1), 3.2))
