@@ -1,5 +1,6 @@
 """The training view: split, samples, determinism, cache staleness, HDF5 export, pictures."""
 
+import json
 import os
 
 import h5py
@@ -229,6 +230,22 @@ def test_cache_is_rebuilt_when_a_log_changes(collection):
     os.utime(first, ns=(first.stat().st_atime_ns, first.stat().st_mtime_ns + 1))
     build_cache(collection)
     assert (cache / "stamp.json").read_text() != stamp
+
+
+def test_a_log_whose_length_is_not_its_manifest_rows_is_named_and_no_cache_replaced(collection, tmp_path):
+    import shutil
+
+    copy = tmp_path / "copy"
+    shutil.copytree(collection, copy, ignore=shutil.ignore_patterns("cache*"))
+    build_cache(copy)
+    stamp = (copy / "cache" / "stamp.json").read_text()
+    rows = read_manifest(copy)
+    rows[1]["steps"] += 1
+    (copy / "manifest.jsonl").write_text("".join(json.dumps(row) + "\n" for row in rows))
+    with pytest.raises(ValueError, match=f"{rows[1]['file']}: .* labelled steps, but its manifest row says"):
+        build_cache(copy, force=True)
+    assert (copy / "cache" / "stamp.json").read_text() == stamp  # the cache already built is kept
+    assert not list(copy.glob("cache.*"))  # and the half-built one removed
 
 
 def test_processes_building_one_cache_at_once_each_get_the_whole_cache(collection, tmp_path):

@@ -171,22 +171,34 @@ def build_cache(collection, split_seed: int = 0, force: bool = False) -> Path:
     cache = folder / f"cache.{os.getpid()}.partial"
     shutil.rmtree(cache, ignore_errors=True)
     cache.mkdir()
-    per_episode, cameras = [], {}
-    for row in sorted(rows, key=lambda r: r["episode"]):
+    # Written episode by episode into memory maps sized from the manifest (a log of N steps labels N − 1),
+    # so that a collection need not fit in memory (100k states hold about 26 GB of labelled arrays).
+    rows = sorted(rows, key=lambda r: r["episode"])
+    counts = [max(row["steps"] - 1, 0) for row in rows]
+    arrays = {
+        name: np.lib.format.open_memmap(cache / f"{name}.npy", mode="w+", dtype=dtype, shape=(sum(counts), *shape))
+        for name, (dtype, shape) in FIELDS.items()
+    }
+    offset, episodes, cameras = 0, [], {}
+    for row, count in zip(rows, counts, strict=True):
         labelled = labelled_episode(folder / row["file"], cameras)
-        if labelled is not None:
-            labelled["episode"] = np.full(len(labelled["step"]), row["episode"])
-            per_episode.append(labelled)
-    total = sum(len(e["step"]) for e in per_episode)
-    for name, (dtype, shape) in FIELDS.items():
-        array = np.lib.format.open_memmap(cache / f"{name}.npy", mode="w+", dtype=dtype, shape=(total, *shape))
-        offset = 0
-        for e in per_episode:
-            array[offset : offset + len(e["step"])] = e[name].astype(dtype)
-            offset += len(e["step"])
+        n = 0 if labelled is None else len(labelled["step"])
+        if n != count:
+            del arrays
+            shutil.rmtree(cache)
+            raise ValueError(
+                f"{folder / row['file']}: {n} labelled steps, but its manifest row says {row['steps']} steps"
+            )
+        if not n:
+            continue
+        labelled["episode"] = np.full(n, row["episode"])
+        for name, (dtype, _) in FIELDS.items():
+            arrays[name][offset : offset + n] = labelled[name].astype(dtype)
+        offset, episodes = offset + n, [*episodes, int(row["episode"])]
+    for array in arrays.values():
         array.flush()
-        del array
-    episodes = sorted({int(e["episode"][0]) for e in per_episode})
+    del arrays
+    total = offset
     split = split_episodes(episodes, split_seed)
     episode_of = np.load(cache / "episode.npy")
     train = np.isin(episode_of, split["train"])
