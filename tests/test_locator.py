@@ -12,7 +12,7 @@ from pydrake.common.schema import UniformVector
 
 from vt_drake.dataset.renders import render_samples
 from vt_drake.learning.checkpoint import load_checkpoint, save_checkpoint
-from vt_drake.learning.locator import HoleLocator, SpatialSoftmax
+from vt_drake.learning.locator import HoleLocator, SpatialSoftmax, locate_all
 from vt_drake.learning.locator_training import LocatorTrainConfig, check_locator, train_locator
 from vt_drake.learning.model import ModelConfig, MultimodalModel
 from vt_drake.policies.observation import hole_memory, observation_ports, observation_size, observe
@@ -217,7 +217,7 @@ def test_a_locator_trained_by_experience_is_measured_on_the_test_frames_beside_t
         epochs=1,
         batch_size=16,
     )
-    with pytest.raises(ValueError, match="0 validation frames of completed episodes"):
+    with pytest.raises(ValueError, match="0 validation frames of completed"):
         train_locator(config, progress=False)  # this collection's val episode did not complete
     samples = locator_training.experience_samples(contact_episodes)
     samples["val"] = samples["test"] = samples["train"]  # one completed episode in each split
@@ -233,3 +233,26 @@ def test_a_locator_trained_by_experience_is_measured_on_the_test_frames_beside_t
     located = load_checkpoint(tmp_path / "experience" / "representation.pt")[0].locator
     completed = samples["train"]["completed"]
     np.testing.assert_allclose(located.prior[:2], samples["train"]["label"][completed, :2].mean(0), atol=1e-6)
+
+
+def test_the_consistency_term_makes_the_estimates_of_one_episode_agree(contact_episodes):
+    """Labels that follow the arm (the tip's own position) teach a locator to read the arm; the term (frames of
+    one episode see one box) makes its estimates within each episode spread less, trained alike."""
+    from vt_drake.learning.locator_training import experience_samples, fit_locator
+
+    train = experience_samples(contact_episodes)["train"]
+    config = LocatorTrainConfig(epochs=25, batch_size=16, lr=3e-3)
+
+    def spread(weight):
+        torch.manual_seed(0)
+        locator = HoleLocator()
+        locator.set_labels(train["p_WE"])
+        pairs = (train["image"], train["episode"], weight) if weight else None
+        check = (train["image"][:4], train["p_WE"][:4])
+        fit_locator(locator, train["image"], train["p_WE"], *check, config, progress=False, consistency=pairs)
+        located = locate_all(locator, train["image"])
+        return np.mean([located[train["episode"] == e, :2].std(0).sum() for e in set(train["episode"])])
+
+    without = spread(0.0)
+    assert without > 0.002  # m: without the term the estimates follow the arm within an episode
+    assert spread(10.0) < 0.5 * without

@@ -51,6 +51,14 @@ class LocatorTrainConfig:
     # renders (samples, validation, test, tip_low, tip_high and scenario are then unused).
     collection: str = ""
     compare: str = "models/pretrained/square-full/representation.pt"  # its locator, on the same test frames
+    # m: by experience, train only on frames whose tip (the robot's own p_WE) is at least this far (xy) from
+    # the episode's label. An episode that completes converges on the hole, so the arm's place in the image
+    # says where the hole is; trained on every frame, a locator reads the arm, not the box (docs/learning.md).
+    min_tip_distance: float = 0.0
+    # By experience: the weight of a self-supervised term on every training-split episode (any policy, any
+    # outcome): two frames of one episode must locate the same hole (the box does not move within an
+    # episode, the arm does), which a locator reading the arm's place violates. 0: off.
+    consistency: float = 0.0
 
     LIMITS: ClassVar[dict] = {
         **dict.fromkeys(("samples", "validation", "test", "epochs", "batch_size"), COUNT),
@@ -77,8 +85,9 @@ def check_locator(checkpoint, scenario: str, count: int, seed: int, tip_low, tip
 
 def experience_samples(collection, split_seed: int = 0) -> dict[str, dict]:
     """A collection's frames by split (its cache's): image (N,128,128,3) uint8, p_WH (N,3) the plant's truth
-    (for testing), episode (N,), and ``label`` (N,3) the experience label (NaN in episodes that did not
-    complete), with ``completed`` (N,) bool (see the module docstring)."""
+    (for testing), p_WE (N,3) the tip, episode (N,), policy (N,) the episode's, and ``label`` (N,3) the
+    experience label (NaN in episodes that did not complete), with ``completed`` (N,) bool (see the module
+    docstring)."""
     from vt_drake.dataset.manifest import read_manifest
     from vt_drake.dataset.training import build_cache
     from vt_drake.learning.probe import tip_in_hole
@@ -91,7 +100,9 @@ def experience_samples(collection, split_seed: int = 0) -> dict[str, dict]:
     images = np.load(cache / "image.npy", mmap_mode="r")
     p_WH = proprio[:, :3] - tip_in_hole(folder)  # H ∥ W (the square scenario's box yaw is 0)
     label = np.full((len(episode), 3), np.nan, np.float32)
+    policy = np.full(len(episode), "", object)
     for row in read_manifest(folder):
+        policy[episode == row["episode"]] = row["policy"]
         if row["outcome"] == "completed":
             label[episode == row["episode"]] = open_log(folder / row["file"]).load_episode(0)["proprio"][-1, :3]
     out = {}
@@ -100,27 +111,44 @@ def experience_samples(collection, split_seed: int = 0) -> dict[str, dict]:
         out[name] = {
             "image": np.asarray(images[keep]),
             "p_WH": p_WH[keep],
+            "p_WE": np.asarray(proprio[keep, :3]),
             "episode": episode[keep],
+            "policy": policy[keep],
             "label": label[keep],
             "completed": ~np.isnan(label[keep, 0]),
         }
     return out
 
 
-def fit_locator(locator, images, labels, validation_images, validation_labels, config, progress=True) -> list:
+def fit_locator(
+    locator, images, labels, validation_images, validation_labels, config, progress=True, consistency=None
+) -> list:
     """Trains ``locator`` (its label statistics set) on uint8 ``images`` (N,128,128,3) and p_WH ``labels``
-    (N,≥2, m); returns the validation curve (``errors_mm`` an epoch)."""
+    (N,≥2, m); returns the validation curve (``errors_mm`` an epoch). ``consistency``: (images (M,128,128,3),
+    episode (M,) contiguous, weight): each step adds weight × the squared difference of the locator's outputs
+    on a batch of frame pairs from one episode each (the box does not move within an episode)."""
     images = torch.from_numpy(np.ascontiguousarray(images)).permute(0, 3, 1, 2)  # uint8, made float per batch
     labels = (torch.from_numpy(np.ascontiguousarray(labels[:, :2])) - locator.label_mean) / locator.label_std
     steps = max(1, len(labels) // config.batch_size)  # (seeds that no posture reaches are skipped)
     optimiser = torch.optim.Adam(locator.parameters(), config.lr)
     schedule = torch.optim.lr_scheduler.OneCycleLR(optimiser, config.lr, total_steps=config.epochs * steps)
     rng, history = np.random.default_rng(config.seed), []
+    if consistency is not None:
+        pair_images, pair_episode, weight = consistency
+        pair_images = torch.from_numpy(np.ascontiguousarray(pair_images)).permute(0, 3, 1, 2)
+        first = np.searchsorted(pair_episode, pair_episode, side="left")
+        count = np.searchsorted(pair_episode, pair_episode, side="right") - first
+        pair_rng = np.random.default_rng([config.seed, 1])
     for epoch in range(config.epochs):
         order = rng.permutation(len(labels))
         for step in tqdm(range(steps), desc=f"locator epoch {epoch + 1}", disable=not progress):
             i = torch.from_numpy(np.sort(order[step * config.batch_size : (step + 1) * config.batch_size]))
             loss = F.mse_loss(locator(images[i].float() / 255), labels[i])
+            if consistency is not None:
+                a = pair_rng.integers(len(pair_episode), size=config.batch_size)
+                b = first[a] + (pair_rng.random(len(a)) * count[a]).astype(int)  # a frame of a's episode
+                both = locator(pair_images[np.concatenate([a, b])].float() / 255)
+                loss = loss + weight * F.mse_loss(both[: len(a)], both[len(a) :])
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()
@@ -135,31 +163,46 @@ def _experience_metrics(config: LocatorTrainConfig, progress: bool) -> tuple:
     began = time.perf_counter()
     samples = experience_samples(config.collection)
     train, val, test = samples["train"], samples["val"], samples["test"]
-    if train["completed"].sum() < config.batch_size or not val["completed"].any():
+
+    def used(part):  # frames of completed episodes whose tip is far enough from the label
+        distance = np.hypot(*(part["p_WE"][:, :2] - np.nan_to_num(part["label"][:, :2])).T)
+        return part["completed"] & (distance >= config.min_tip_distance)
+
+    fit, check = used(train), used(val)
+    if fit.sum() < config.batch_size or not check.any():
         raise ValueError(
-            f"{config.collection}: {int(train['completed'].sum())} training and {int(val['completed'].sum())}"
-            " validation frames of completed episodes; the experience locator needs a batch and a validation frame"
+            f"{config.collection}: {int(fit.sum())} training and {int(check.sum())} validation frames of completed"
+            f" episodes (tip ≥ {config.min_tip_distance} m from the label); the experience locator needs a batch"
+            " and a validation frame"
         )
     torch.manual_seed(config.seed)
     locator = HoleLocator(config.model)
-    locator.set_labels(train["label"][train["completed"]])
+    locator.set_labels(train["label"][fit])
+    pairs = (train["image"], train["episode"], config.consistency) if config.consistency else None
     history = fit_locator(
         locator,
-        train["image"][train["completed"]],
-        train["label"][train["completed"]],
-        val["image"][val["completed"]],
-        val["label"][val["completed"]],
+        train["image"][fit],
+        train["label"][fit],
+        val["image"][check],
+        val["label"][check],
         config,
         progress,
+        pairs,
     )
+    located = locate_all(locator, test["image"])
     metrics = {
-        "test": errors_mm(locate_all(locator, test["image"]), test["p_WH"]),
+        "test": errors_mm(located, test["p_WH"]),
+        # The arm's place says where the hole is only in episodes that go there: random-policy frames tell.
+        "test_by_policy": {
+            policy: errors_mm(located[test["policy"] == policy], test["p_WH"][test["policy"] == policy])
+            for policy in sorted(set(test["policy"]))
+        },
         "test_train_mean_baseline": errors_mm(np.broadcast_to(locator.prior, test["p_WH"].shape), test["p_WH"]),
-        "label_error": errors_mm(train["label"][train["completed"]], train["p_WH"][train["completed"]]),
+        "label_error": errors_mm(train["label"][fit], train["p_WH"][fit]),
         "validation_curve": history,
         "samples": {
-            "train": int(train["completed"].sum()),
-            "validation": int(val["completed"].sum()),
+            "train": int(fit.sum()),
+            "validation": int(check.sum()),
             "test": len(test["image"]),
         },
         "episodes": {
