@@ -34,6 +34,8 @@ def main(argv=None):
     for name, errors in result["tip_in_hole"].items():
         rmse = ", ".join(f"{v:.1f}" for v in errors["rmse_mm"])
         print(f"p_HE from {name:<10} RMSE x,y,z [{rmse}] mm, xy median {errors['xy_median_mm']:.1f} mm")
+    for name, errors in result["hole"].items():
+        print(f"p_WH from {name:<10} xy median {errors['xy_median_mm']:.1f} mm, 90th pct {errors['xy_p90_mm']:.1f} mm")
     for name, scores in result["contact"].items():
         print(f"contact from {name:<10} accuracy {scores['accuracy']:.3f}  F1 {scores['f1']:.3f}")
     for row in result["positions"]:

@@ -88,5 +88,7 @@ def test_probes_on_fewer_positions_fit_on_that_many_training_episodes(collection
     assert two["samples"] == result["samples"]["train"]  # all of the training split's episodes
     assert two["z"] == pytest.approx(result["tip_in_hole"]["z"]["xy_median_mm"])  # the same fit, the same test
     assert two["train_mean"] == pytest.approx(result["tip_in_hole"]["train_mean"]["xy_median_mm"])
+    assert two["hole z"] == pytest.approx(result["hole"]["z"]["xy_median_mm"])
+    assert two["hole train_mean"] == pytest.approx(result["hole"]["train_mean"]["xy_median_mm"])
     with pytest.raises(ValueError, match="probe positions 3: the training split has 2 episodes"):
         run_probe(collection, tmp_path / "plain.pt", positions=[3])

@@ -14,7 +14,8 @@ class for contact. Errors are in millimetres. A checkpoint with a hole locator
 images as the ``representation_located`` observation has it, nothing fitted
 (H ∥ W: the box's yaw is the scenario's 0). ``positions``: the hole probes again with their
 training split cut to that many episodes (box positions: the box is placed once an episode; a
-seeded choice, the same test split), so that a table says what more positions buy.
+seeded choice, the same test split), so that a table says what more positions buy. ``hole``: the
+hole's place p_WH (= p_WE − p_HE) from z and from proprio, beside the train mean's (and the locator's).
 """
 
 import json
@@ -163,6 +164,13 @@ def run_probe(collection, checkpoint, positions=()) -> dict:
     if model.locator is not None:
         located = locate_all(model.locator, np.load(cache / "image.npy", mmap_mode="r")[test])
         result["tip_in_hole"]["located"] = _position_errors(proprio[test, :3] - located, target[test])
+    # The hole's place itself, p_WH = p_WE − p_HE (H ∥ W): where the tip is does not tell it, but for the
+    # steps a policy spends at the hole (p_HE ≈ 0, the bulk of a heuristic episode), so p_HE's median
+    # flatters any input there.
+    hole = proprio[:, :3] - target
+    result["hole"] = {"train_mean": _position_errors(hole[train].mean(axis=0)[None], hole[test])}
+    if model.locator is not None:
+        result["hole"]["located"] = _position_errors(located, hole[test])
     order = np.random.default_rng(0).permutation(split["train"])
     result["positions"] = []
     for count in positions:
@@ -170,14 +178,20 @@ def run_probe(collection, checkpoint, positions=()) -> dict:
             raise ValueError(f"probe positions {count}: the training split has {len(order)} episodes")
         fit = np.isin(episode_of, order[:count])
         row = {"positions": int(count), "samples": int(fit.sum())}
-        row["train_mean"] = _position_errors(target[fit].mean(axis=0)[None], target[test])["xy_median_mm"]
-        for name in ("z", "proprio"):
-            x = inputs[name]
-            predicted, _ = ridge(x[fit], target[fit], x[val], target[val], x[test])
-            row[name] = _position_errors(predicted, target[test])["xy_median_mm"]
-            nonlinear = mlp(x[fit], target[fit], x[val], target[val], x[test])
-            row[f"{name} (MLP)"] = _position_errors(nonlinear, target[test])["xy_median_mm"]
+        for prefix, y in (("", target), ("hole ", hole)):
+            row[f"{prefix}train_mean"] = _position_errors(y[fit].mean(axis=0)[None], y[test])["xy_median_mm"]
+            for name in ("z", "proprio"):
+                x = inputs[name]
+                predicted, _ = ridge(x[fit], y[fit], x[val], y[val], x[test])
+                row[f"{prefix}{name}"] = _position_errors(predicted, y[test])["xy_median_mm"]
+                nonlinear = mlp(x[fit], y[fit], x[val], y[val], x[test])
+                row[f"{prefix}{name} (MLP)"] = _position_errors(nonlinear, y[test])["xy_median_mm"]
         result["positions"].append(row)
+    for name in ("z", "proprio"):
+        predicted, strength = ridge(inputs[name][train], hole[train], inputs[name][val], hole[val], inputs[name][test])
+        result["hole"][name] = {**_position_errors(predicted, hole[test]), "ridge": strength}
+        nonlinear = mlp(inputs[name][train], hole[train], inputs[name][val], hole[val], inputs[name][test])
+        result["hole"][f"{name} (MLP)"] = _position_errors(nonlinear, hole[test])
     for name, x in inputs.items():
         predicted, strength = ridge(x[train], target[train], x[val], target[val], x[test])
         result["tip_in_hole"][name] = {**_position_errors(predicted, target[test]), "ridge": strength}
