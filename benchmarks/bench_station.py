@@ -2,26 +2,38 @@
 
   python benchmarks/bench_station.py [--scenario square] [--seconds 5]
 
-1. bare plant with contact: the world alone (plant + scene graph), the peg
-   pressed into the hole: the torques of a finished insertion plus Drake's
-   C++ PID holding that posture (so the contact persists; its cost is nil);
-2. the same + the RGB camera rendered at 20 Hz (a zero-order hold samples it);
-3. the full closed loop: station (interpolator, impedance, OSC at 200 Hz,
-   F/T at 1 kHz, reward) + heuristic policy at 20 Hz, with a 20 Hz hold on
-   camera.rgb so the camera renders as it does when recorded or read by a
-   learned policy (a heuristic episode: reach, insert, hold);
-4. (3) with depth and label images also consumed at 20 Hz: what they cost
-   when someone uses them (unconsumed, they are never rendered);
-5. (3) with Drake's default sampled plant output ports, which our default
-   plant config turns off (see vt_drake/scenario.py);
-6. (1) with one empty Python periodic update at 1 kHz: what the simulator's
-   call into a Python event costs before the event does anything.
+The like-for-like rows (the target's): the full closed loop is run once and
+its torque command logged; the bare plant then replays those torques from the
+same initial state, and follows the loop's trajectory bit for bit (the script
+checks the final state), so the replay rows simulate exactly the loop's
+contacts and differ from it only by what the station adds:
+
+1. the full closed loop: station (interpolator, impedance, OSC at 200 Hz, F/T
+   at 1 kHz, episode statistics at 1 kHz, reward) + heuristic policy at 20 Hz,
+   with a 20 Hz hold on camera.rgb so the camera renders as it does when
+   recorded or read by a learned policy (a heuristic episode: reach, insert, hold);
+2. the plant replaying (1)'s torques; 3. the same + the RGB camera at 20 Hz
+   (a zero-order hold samples it): the floor the target names;
+4. (3) + the F/T sensor alone, (3) + the episode statistics alone: what each
+   1 kHz system costs, with the plant's work it asks for;
+5. (3) + what the station asks of the plant at 1 kHz, evaluated in C++ (zero-order
+   holds on the reaction forces, contact results, body poses and generalized
+   contact forces) and two empty Python updates at 1 kHz: the floor of any station
+   whose 1 kHz sensing is Python.
+
+Then the older rows: the bare plant and plant + camera holding a snapshot (the
+peg pressed at the bottom of the hole, 4 s into a heuristic episode: one
+contact state for all 5 s, not the loop's), (1) with depth and label images
+also consumed at 20 Hz (unconsumed, they are never rendered), (1) with Drake's
+default sampled plant output ports (our default plant config turns them off:
+vt_drake/scenario.py), and the snapshot plant with one empty Python periodic
+update at 1 kHz (what the simulator's call into a Python event costs).
 Prints each RTF (simulated s / wall s), median and best of ``--repeats``
 rounds (this VM's timings vary by ±15 %), the ratios the targets name, and the
-per-frame render costs the rows imply. Then one more run of (3) with a timer
+per-frame render costs the rows imply. Then one more run of (1) with a timer
 on every call the simulator makes into our Python systems: where the loop's
-time goes, per system (each including what its callbacks evaluate), the rest
-being the plant's steps and the simulator (C++).
+time goes, per system (each including what its callbacks evaluate, the plant's
+work included), the rest being the plant's steps and the simulator (C++).
 """
 
 import argparse
@@ -42,17 +54,18 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.controllers import PidController
 from pydrake.systems.framework import DiagramBuilder, EventStatus, LeafSystem
-from pydrake.systems.primitives import Adder, ConstantVectorSource, ZeroOrderHold
+from pydrake.systems.primitives import Adder, ConstantVectorSource, LogVectorOutput, TrajectorySource, ZeroOrderHold
+from pydrake.trajectories import PiecewisePolynomial
 
 import vt_drake.policies
 import vt_drake.systems
 from vt_drake.closed_loop import build_closed_loop, run_episode
 from vt_drake.scenario import load_scenario
-from vt_drake.station import add_camera, add_world
+from vt_drake.station import add_camera, add_episode_statistics, add_ft_sensor, add_world
 
 
 def hold(builder, port, period):
-    """A 20 Hz zero-order hold on an abstract (image) port: forces it to render every period."""
+    """A zero-order hold on an abstract port: evaluates it every period (on an image port, renders it)."""
     zoh = builder.AddSystem(ZeroOrderHold(period, AbstractValue.Make(port.Allocate().get_value())))
     builder.Connect(port, zoh.get_input_port())
 
@@ -145,15 +158,84 @@ def time_world(scenario, snapshot, seconds, camera: bool, python_event: bool = F
         hold(builder, rgb.get_output_port(), scenario.control.policy_period)
     if python_event:
         builder.AddSystem(EmptyUpdate(scenario.ft.period))
+    return seconds / run_world(builder, world, x, (p_box, yaw), seconds)[0]
+
+
+def run_world(builder, world, x, box_pose, seconds):
+    """(wall s, final plant state) of ``seconds`` simulated from plant state ``x``, the box at ``box_pose``."""
     simulator = Simulator(builder.Build())
-    plant_context = plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
-    plant.SetPositionsAndVelocities(plant_context, x)
-    world.box.joint.set_pose(plant_context, p_box, yaw)
+    plant_context = world.plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+    world.plant.SetPositionsAndVelocities(plant_context, x)
+    world.box.joint.set_pose(plant_context, *box_pose)
     world.box.joint.Lock(plant_context)
     simulator.Initialize()
     start = time.perf_counter()
     simulator.AdvanceTo(seconds)
-    return seconds / (time.perf_counter() - start)
+    return time.perf_counter() - start, world.plant.GetPositionsAndVelocities(plant_context)
+
+
+def loop_torques(scenario, seed, seconds):
+    """The closed loop's run of ``time_closed_loop``, its torque command logged: (initial plant state, box
+    pose, ZOH trajectory of the torque as the plant reads it, final plant state). The OSC updates its torque
+    every control period; the plant's step at the same instant reads the torque held before that update
+    (every discrete update at an instant reads the same state), so the logged torque of the update at t
+    acts on the plant's steps after t, t + the plant step included."""
+    loop = build_closed_loop(scenario, "heuristic")
+    builder = DiagramBuilder()
+    builder.AddNamedSystem("closed_loop", loop.diagram)
+    hold(builder, loop.diagram.GetOutputPort("camera.rgb"), scenario.control.policy_period)
+    step, period = scenario.plant_config.time_step, scenario.control.control_period
+    log = LogVectorOutput(loop.diagram.GetOutputPort("control.torque"), builder, step)
+    simulator = Simulator(builder.Build())
+    context = simulator.get_mutable_context()
+    loop.reset(context, seed)
+    simulator.Initialize()
+    plant, joint = loop.station.plant, loop.station.box.joint
+    plant_context = plant.GetMyContextFromRoot(context)
+    x0 = plant.GetPositionsAndVelocities(plant_context)
+    box_pose = (joint.get_translation(plant_context), joint.get_rotation(plant_context))
+    simulator.AdvanceTo(seconds)
+    data = log.FindLog(context)
+    every = round(period / step)  # a sample taken one step after each update holds that update's torque
+    times, torques = data.sample_times()[1::every] - step, data.data()[:, 1::every]
+    breaks = np.append(times, times[-1] + period) + step
+    torque = PiecewisePolynomial.ZeroOrderHold(breaks, np.hstack([torques, torques[:, -1:]]))
+    return x0, box_pose, torque, plant.GetPositionsAndVelocities(plant_context)
+
+
+def time_replay(scenario, replay, seconds, camera=True, sensors=(), floor=False):
+    """(RTF, |final state − the loop's| max) of the plant replaying the loop's torques (``loop_torques``),
+    with the RGB camera at 20 Hz, the ``sensors`` named (``ft``, ``statistics``: the station's own systems),
+    and with ``floor`` the plant's 1 kHz outputs the station reads held in C++ plus two empty Python
+    updates at 1 kHz (the module docstring)."""
+    x0, box_pose, torque, x_final = replay
+    builder = DiagramBuilder()
+    world = add_world(builder, scenario)
+    plant = world.plant
+    source = builder.AddSystem(TrajectorySource(torque))
+    builder.Connect(source.get_output_port(), plant.get_actuation_input_port(world.arm.instance))
+    if camera:
+        _, rgb = add_camera(builder, world, scenario.camera)
+        hold(builder, rgb.get_output_port(), scenario.control.policy_period)
+    if "ft" in sensors:
+        add_ft_sensor(builder, world, scenario)
+    if "statistics" in sensors:
+        saturation = builder.AddSystem(ConstantVectorSource([0.0])).get_output_port()
+        add_episode_statistics(builder, world, scenario, saturation)
+    if floor:
+        step = scenario.plant_config.time_step
+        for port in (
+            plant.get_reaction_forces_output_port(),
+            plant.get_contact_results_output_port(),
+            plant.get_body_poses_output_port(),
+        ):
+            hold(builder, port, step)
+        zoh = builder.AddSystem(ZeroOrderHold(step, plant.num_velocities(world.arm.instance)))
+        builder.Connect(plant.get_generalized_contact_forces_output_port(world.arm.instance), zoh.get_input_port())
+        builder.AddSystem(EmptyUpdate(step))
+        builder.AddSystem(EmptyUpdate(step))
+    wall, x = run_world(builder, world, x0, box_pose, seconds)
+    return seconds / wall, float(np.abs(x - x_final).max())
 
 
 def time_rgb_alone(scenario, snapshot, frames=100):
@@ -205,15 +287,28 @@ def main():
     sampled = dataclasses.replace(scenario, plant_config=sampled_config)
     print(f"scenario {args.scenario}, {args.seconds:g} s simulated per row, cores {sorted(os.sched_getaffinity(0))}")
     snapshot = contact_snapshot(scenario, args.seed)
+    replay = loop_torques(scenario, args.seed, args.seconds)
+    differences = []
+
+    def replayed(**kwargs):
+        rtf, difference = time_replay(scenario, replay, args.seconds, **kwargs)
+        differences.append(difference)
+        return rtf
+
     measurements = {
-        "bare plant with contact": lambda: time_world(scenario, snapshot, args.seconds, camera=False),
-        "plant + camera (RGB, 20 Hz)": lambda: time_world(scenario, snapshot, args.seconds, camera=True),
         "full closed loop (RGB)": lambda: time_closed_loop(scenario, args.seed, args.seconds),
+        "replay: plant": lambda: replayed(camera=False),
+        "replay: plant + camera (RGB, 20 Hz)": lambda: replayed(),
+        "replay: + F/T sensor": lambda: replayed(sensors=("ft",)),
+        "replay: + episode statistics": lambda: replayed(sensors=("statistics",)),
+        "replay: + 1 kHz outputs in C++": lambda: replayed(floor=True),
+        "snapshot: bare plant with contact": lambda: time_world(scenario, snapshot, args.seconds, camera=False),
+        "snapshot: plant + camera (RGB, 20 Hz)": lambda: time_world(scenario, snapshot, args.seconds, camera=True),
         "full closed loop + depth + label": lambda: time_closed_loop(
             scenario, args.seed, args.seconds, consume=("camera.rgb", "camera.depth", "camera.label")
         ),
         "full closed loop, sampled plant ports": lambda: time_closed_loop(sampled, args.seed, args.seconds),
-        "bare + empty Python 1 kHz update": lambda: time_world(
+        "snapshot: + empty Python 1 kHz update": lambda: time_world(
             scenario, snapshot, args.seconds, camera=False, python_event=True
         ),
     }
@@ -224,23 +319,30 @@ def main():
             runs[name].append(measure())
     surfaces = ", ".join(f"{name} {faces} polygons" for name, faces in snapshot[4])
     print(f"(snapshot: {snapshot[3].name.lower()} insertion; peg contact surfaces: {surfaces})")
-    print(f"{'':36s} {'median':>7s} {'best':>7s}   all {args.repeats} runs")
+    print(f"{'':40s} {'median':>7s} {'best':>7s}   all {args.repeats} runs")
     median = {name: statistics.median(r) for name, r in runs.items()}
     for name, r in runs.items():
-        print(f"{name:36s} {median[name]:7.2f} {max(r):7.2f}   " + " ".join(f"{x:.2f}" for x in r))
-    full, camera = median["full closed loop (RGB)"], median["plant + camera (RGB, 20 Hz)"]
-    print(f"full loop cost / plant+camera cost (medians): {camera / full:.2f} (target <= 1.5)")
+        print(f"{name:40s} {median[name]:7.2f} {max(r):7.2f}   " + " ".join(f"{x:.2f}" for x in r))
+    print(f"replays: final plant state within {max(differences):.1e} of the loop's (bit for bit: 0)")
+    full, camera = median["full closed loop (RGB)"], median["replay: plant + camera (RGB, 20 Hz)"]
+    print(f"full loop cost / replayed plant+camera cost (medians): {camera / full:.2f} (target <= 1.2)")
+    for row in ("replay: + F/T sensor", "replay: + episode statistics", "replay: + 1 kHz outputs in C++"):
+        print(f"  {row[8:]}: {1 / median[row] - 1 / camera:+.3f} wall s per simulated s")
+    floor = median["replay: + 1 kHz outputs in C++"]
+    print(f"  a station with Python at 1 kHz cannot cost less than x{camera / floor:.2f} the replay + camera")
+    snapshot_camera = median["snapshot: plant + camera (RGB, 20 Hz)"]
+    print(f"full loop cost / snapshot plant+camera cost (not like for like): {snapshot_camera / full:.2f}")
     print(f"full loop real-time factor (median): {full:.2f} (target >= 2)")
     depth_label = median["full closed loop + depth + label"]
     print(f"depth + label, when consumed: x{full / depth_label:.2f} the loop's cost (unconsumed: never rendered)")
     frames = 1 / scenario.control.policy_period  # camera frames per simulated s
-    rgb_ms = (1 / camera - 1 / median["bare plant with contact"]) / frames * 1e3
+    rgb_ms = (1 / camera - 1 / median["replay: plant"]) / frames * 1e3
     depth_label_ms = (1 / depth_label - 1 / full) / frames * 1e3
     print(f"per frame: RGB {rgb_ms:.1f} ms, depth + label {depth_label_ms:.1f} ms (wall, inside the simulation)")
     print(f"RGB frames rendered back to back, outside a simulation: {time_rgb_alone(scenario, snapshot):.1f} ms")
     sampled_cost = full / median["full closed loop, sampled plant ports"]
     print(f"sampled plant output ports: x{sampled_cost:.2f} the loop's cost")
-    event_s = 1 / median["bare + empty Python 1 kHz update"] - 1 / median["bare plant with contact"]
+    event_s = 1 / median["snapshot: + empty Python 1 kHz update"] - 1 / median["snapshot: bare plant with contact"]
     print(f"an empty Python update event: {event_s * scenario.ft.period * 1e6:.0f} us a call")
 
     with callback_timers() as totals:

@@ -471,6 +471,41 @@ def safety_limits(scenario: Scenario) -> tuple[np.ndarray, float]:
     return np.asarray(safety.external_torque_limits, dtype=float), safety.max_contact_force or np.inf
 
 
+def add_ft_sensor(builder: DiagramBuilder, world: World, scenario: Scenario) -> ForceTorqueSensor:
+    """The wrist F/T sensor (``ft_sensor``) on the weld between sensor and peg, wired to the plant."""
+    plant = world.plant
+    ft = builder.AddNamedSystem(
+        "ft_sensor", ForceTorqueSensor(plant, world.arm.weld, scenario.ft.period, scenario.ft.window)
+    )
+    builder.Connect(plant.get_reaction_forces_output_port(), ft.GetInputPort("reaction_forces"))
+    builder.Connect(plant.get_body_poses_output_port(), ft.GetInputPort("body_poses"))
+    return ft
+
+
+def add_episode_statistics(builder: DiagramBuilder, world: World, scenario: Scenario, saturation) -> EpisodeStatistics:
+    """``EpisodeStatistics`` (``episode_statistics``: peak forces and the protective stop, every plant step),
+    wired to the plant and to ``saturation`` (an output port: the OSC's)."""
+    plant, arm, control = world.plant, world.arm, scenario.control
+    statistics = builder.AddNamedSystem(
+        "episode_statistics",
+        EpisodeStatistics(
+            plant,
+            plant.GetCollisionGeometriesForBody(arm.peg_body),
+            int(arm.peg_body.index()),
+            scenario.plant_config.time_step,
+            control.control_period,
+            control.policy_period,
+            *safety_limits(scenario),
+        ),
+    )
+    builder.Connect(plant.get_contact_results_output_port(), statistics.GetInputPort("contact_results"))
+    builder.Connect(
+        plant.get_generalized_contact_forces_output_port(arm.instance), statistics.GetInputPort("external_torque")
+    )
+    builder.Connect(saturation, statistics.GetInputPort("saturation"))
+    return statistics
+
+
 def build_station(scenario: Scenario, meshcat=None):
     """Builds the station Diagram for ``scenario`` (see the module docstring).
 
@@ -534,9 +569,7 @@ def build_station(scenario: Scenario, meshcat=None):
     builder.Connect(plant.get_state_output_port(arm.instance), osc.GetInputPort("joint_state"))
     builder.Connect(osc.GetOutputPort("torque"), plant.get_actuation_input_port(arm.instance))
 
-    ft = add("ft_sensor", ForceTorqueSensor(plant, arm.weld, scenario.ft.period, scenario.ft.window))
-    builder.Connect(plant.get_reaction_forces_output_port(), ft.GetInputPort("reaction_forces"))
-    builder.Connect(plant.get_body_poses_output_port(), ft.GetInputPort("body_poses"))
+    ft = add_ft_sensor(builder, world, scenario)
     sensed = add_sensor_noise(builder, scenario, ft, proprio)
 
     peg_geometries = plant.GetCollisionGeometriesForBody(arm.peg_body)
@@ -559,23 +592,7 @@ def build_station(scenario: Scenario, meshcat=None):
     builder.Connect(plant.get_contact_results_output_port(), reward.GetInputPort("contact_results"))
     builder.Connect(plant.get_body_spatial_velocities_output_port(), reward.GetInputPort("body_spatial_velocities"))
 
-    statistics = add(
-        "episode_statistics",
-        EpisodeStatistics(
-            plant,
-            peg_geometries,
-            int(arm.peg_body.index()),
-            scenario.plant_config.time_step,
-            control.control_period,
-            control.policy_period,
-            *safety_limits(scenario),
-        ),
-    )
-    builder.Connect(plant.get_contact_results_output_port(), statistics.GetInputPort("contact_results"))
-    builder.Connect(
-        plant.get_generalized_contact_forces_output_port(arm.instance), statistics.GetInputPort("external_torque")
-    )
-    builder.Connect(osc.GetOutputPort("saturation"), statistics.GetInputPort("saturation"))
+    statistics = add_episode_statistics(builder, world, scenario, osc.GetOutputPort("saturation"))
     builder.Connect(statistics.GetOutputPort("step_peak_contact_force"), reward.GetInputPort("step_contact_force"))
 
     camera, rgb = add_camera(builder, world, scenario.camera)

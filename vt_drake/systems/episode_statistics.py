@@ -26,6 +26,9 @@ def peg_contact_force(results, peg_geometries, peg_body: int) -> np.ndarray:
 
 # Names of the limits a protective stop reports (``protective_stop``'s index): the joints, then the force.
 STOP_LIMITS = tuple(f"joint {j}" for j in range(1, 8)) + ("contact force",)
+# EpisodeStatistics' discrete state, by slot.
+_PEAK, _COUNTS, _TORQUE, _STEP, _STOP, _SIZE = slice(0, 1), slice(1, 3), slice(3, 10), slice(10, 12), slice(12, 15), 15
+_STEP_PEAK = slice(11, 12)
 
 
 def stop_reason(stop) -> str | None:
@@ -88,61 +91,60 @@ class EpisodeStatistics(LeafSystem):
         )
         self._saturation = self.DeclareVectorInputPort("saturation", 1)
         self._external_torque = self.DeclareVectorInputPort("external_torque", 7)
-        self._peak = self.DeclareDiscreteState(1)
-        self._counts = self.DeclareDiscreteState(2)  # [saturated samples, control samples]
-        self._peak_torque = self.DeclareDiscreteState(7)
-        self._step_peak = self.DeclareDiscreteState([-1.0, 0.0])  # [policy period index, its peak force]
-        self._stop = self.DeclareDiscreteState([-1.0, 0.0, 0.0])
-        self.DeclareStateOutputPort("peak_contact_force", self._peak)
-        self.DeclareVectorOutputPort(
-            "saturation_share",
-            1,
-            self._calc_share,
-            prerequisites_of_calc={self.discrete_state_ticket(self._counts)},
-        )
-        self.DeclareStateOutputPort("peak_external_torque", self._peak_torque)
-        self.DeclareVectorOutputPort(
-            "step_peak_contact_force",
-            1,
-            lambda context, output: output.SetAtIndex(0, context.get_discrete_state(self._step_peak).GetAtIndex(1)),
-            prerequisites_of_calc={self.discrete_state_ticket(self._step_peak)},
-        )
-        self.DeclareStateOutputPort("protective_stop", self._stop)
+        # One discrete state vector (read and written once per plant step: each access is a Python call):
+        # [peak force, saturated samples, control samples, peak |torque| (7), policy period index, its peak
+        # force, stop (limit index or -1, time, value)].
+        initial = np.zeros(_SIZE)
+        initial[_STEP.start] = -1.0
+        initial[_STOP.start] = -1.0
+        self.DeclareDiscreteState(initial)
+        self.DeclareVectorOutputPort("peak_contact_force", 1, self._slice(_PEAK), self._prerequisites())
+        self.DeclareVectorOutputPort("saturation_share", 1, self._calc_share, self._prerequisites())
+        self.DeclareVectorOutputPort("peak_external_torque", 7, self._slice(_TORQUE), self._prerequisites())
+        self.DeclareVectorOutputPort("step_peak_contact_force", 1, self._slice(_STEP_PEAK), self._prerequisites())
+        self.DeclareVectorOutputPort("protective_stop", 3, self._slice(_STOP), self._prerequisites())
         self.DeclarePeriodicDiscreteUpdateEvent(contact_period, 0.0, self._update_contact)
         self.DeclarePeriodicDiscreteUpdateEvent(control_period, 0.0, self._update_counts)
 
+    def _prerequisites(self):
+        return {self.xd_ticket()}
+
+    @staticmethod
+    def _slice(part: slice):
+        return lambda context, output: output.SetFromVector(context.get_discrete_state_vector().value()[part])
+
     def _update_contact(self, context, discrete_state):
+        # Events at one instant share ``discrete_state`` (the 200 Hz count's too): write this event's slots only.
+        state = context.get_discrete_state_vector().value()
+        next_state = discrete_state.get_mutable_value(0)
         force = float(
             np.linalg.norm(peg_contact_force(self._contacts.Eval(context), self._peg_geometries, self._peg_body))
         )
         torque = np.abs(self._external_torque.Eval(context))
-        peak = context.get_discrete_state(self._peak).GetAtIndex(0)
-        discrete_state.get_mutable_vector(self._peak).SetAtIndex(0, max(peak, force))
-        peak_torque = context.get_discrete_state(self._peak_torque).value()
-        discrete_state.get_mutable_vector(self._peak_torque).SetFromVector(np.maximum(peak_torque, torque))
-        period, step_peak = context.get_discrete_state(self._step_peak).value()
+        next_state[_PEAK] = max(state[0], force)
+        next_state[_TORQUE] = np.maximum(state[_TORQUE], torque)
+        period, step_peak = state[_STEP]
         now = float(np.floor(context.get_time() / self._policy_period + 1e-9))
-        step_peak = force if now != period else max(step_peak, force)
-        discrete_state.get_mutable_vector(self._step_peak).SetFromVector([now, step_peak])
-        if context.get_discrete_state(self._stop).GetAtIndex(0) < 0:
+        next_state[_STEP] = now, force if now != period else max(step_peak, force)
+        if state[_STOP.start] < 0:
             excess = torque - self._torque_limits
             stop = None
             if force > self._force_limit:
                 stop = [7.0, context.get_time(), force]
-            elif np.any(excess > 0):
+            elif excess.max() > 0:
                 joint = int(np.argmax(excess / self._torque_limits))
                 stop = [joint, context.get_time(), torque[joint]]
             if stop is not None:  # the simulation ends here: the simulator returns from AdvanceTo
-                discrete_state.get_mutable_vector(self._stop).SetFromVector(stop)
+                next_state[_STOP] = stop
                 return EventStatus.ReachedTermination(self, f"protective stop ({stop_reason(stop)})")
         return EventStatus.Succeeded()
 
     def _update_counts(self, context, discrete_state):
-        saturated, samples = context.get_discrete_state(self._counts).value()
+        saturated, samples = context.get_discrete_state_vector().value()[_COUNTS]
         now = float(self._saturation.Eval(context)[0] > 0.0)
-        discrete_state.get_mutable_vector(self._counts).SetFromVector([saturated + now, samples + 1.0])
+        discrete_state.get_mutable_value(0)[_COUNTS] = saturated + now, samples + 1.0
         return EventStatus.Succeeded()
 
     def _calc_share(self, context, output):
-        saturated, samples = context.get_discrete_state(self._counts).value()
+        saturated, samples = context.get_discrete_state_vector().value()[_COUNTS]
         output.SetAtIndex(0, saturated / samples if samples else 0.0)

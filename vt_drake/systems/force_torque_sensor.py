@@ -56,8 +56,9 @@ class ForceTorqueSensor(LeafSystem):
             "reaction_forces", plant.get_reaction_forces_output_port().Allocate()
         )
         self._poses = self.DeclareAbstractInputPort("body_poses", plant.get_body_poses_output_port().Allocate())
-        self._ring = self.DeclareDiscreteState(_RAW * window)
-        self._count = self.DeclareDiscreteState(1)  # samples taken; the next goes to row count mod W
+        # One discrete state vector: the ring (W rows of _RAW), then the samples taken (the next goes to
+        # row count mod W); one access per sample, each a Python call.
+        self.DeclareDiscreteState(_RAW * window + 1)
         self.DeclareVectorOutputPort(
             "wrench",
             6,
@@ -73,11 +74,11 @@ class ForceTorqueSensor(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._sample)
 
     def _raw(self, context) -> np.ndarray:
-        return context.get_discrete_state(self._ring).value().reshape(self._size, _RAW)
+        return context.get_discrete_state_vector().value()[:-1].reshape(self._size, _RAW)
 
     def _newest(self, context) -> int:
         """The ring row of the newest sample (row W−1 before the first: all rows are 0 then)."""
-        return (int(context.get_discrete_state(self._count).GetAtIndex(0)) - 1) % self._size
+        return (int(context.get_discrete_state_vector().GetAtIndex(_RAW * self._size)) - 1) % self._size
 
     def readings(self, context) -> np.ndarray:
         """The window's readings (W×6), oldest first."""
@@ -87,10 +88,10 @@ class ForceTorqueSensor(LeafSystem):
     def _sample(self, context, discrete_state):
         F_PS_S = self._reaction.Eval(context)[self._weld]
         R_WS = self._poses.Eval(context)[self._peg].rotation()
-        count = discrete_state.get_mutable_value(self._count)
-        row = _RAW * (int(count[0]) % self._size)
-        ring = discrete_state.get_mutable_value(self._ring)
-        ring[row : row + 6] = F_PS_S.get_coeffs()
-        ring[row + 6 : row + _RAW] = self._weight_W @ R_WS.matrix()  # = R_WSᵀ m g_W
-        count[0] += 1
+        state = discrete_state.get_mutable_value(0)
+        count = int(state[-1])
+        row = _RAW * (count % self._size)
+        state[row : row + 6] = F_PS_S.get_coeffs()
+        state[row + 6 : row + _RAW] = self._weight_W @ R_WS.matrix()  # = R_WSᵀ m g_W
+        state[-1] = count + 1
         return EventStatus.Succeeded()
