@@ -28,7 +28,7 @@ def peg_contact_force(results, peg_geometries, peg_body: int) -> np.ndarray:
 STOP_LIMITS = tuple(f"joint {j}" for j in range(1, 8)) + ("contact force",)
 # EpisodeStatistics' discrete state, by slot.
 _PEAK, _COUNTS, _TORQUE, _STEP, _STOP, _SIZE = slice(0, 1), slice(1, 3), slice(3, 10), slice(10, 12), slice(12, 15), 15
-_STEP_PEAK = slice(11, 12)
+_STEP_PEAK = slice(_STEP.stop - 1, _STEP.stop)  # the policy period's peak force, after its index
 
 
 def stop_reason(stop) -> str | None:
@@ -98,16 +98,14 @@ class EpisodeStatistics(LeafSystem):
         initial[_STEP.start] = -1.0
         initial[_STOP.start] = -1.0
         self.DeclareDiscreteState(initial)
-        self.DeclareVectorOutputPort("peak_contact_force", 1, self._slice(_PEAK), self._prerequisites())
-        self.DeclareVectorOutputPort("saturation_share", 1, self._calc_share, self._prerequisites())
-        self.DeclareVectorOutputPort("peak_external_torque", 7, self._slice(_TORQUE), self._prerequisites())
-        self.DeclareVectorOutputPort("step_peak_contact_force", 1, self._slice(_STEP_PEAK), self._prerequisites())
-        self.DeclareVectorOutputPort("protective_stop", 3, self._slice(_STOP), self._prerequisites())
+        xd = {self.xd_ticket()}
+        self.DeclareVectorOutputPort("peak_contact_force", 1, self._slice(_PEAK), xd)
+        self.DeclareVectorOutputPort("saturation_share", 1, self._calc_share, xd)
+        self.DeclareVectorOutputPort("peak_external_torque", 7, self._slice(_TORQUE), xd)
+        self.DeclareVectorOutputPort("step_peak_contact_force", 1, self._slice(_STEP_PEAK), xd)
+        self.DeclareVectorOutputPort("protective_stop", 3, self._slice(_STOP), xd)
         self.DeclarePeriodicDiscreteUpdateEvent(contact_period, 0.0, self._update_contact)
         self.DeclarePeriodicDiscreteUpdateEvent(control_period, 0.0, self._update_counts)
-
-    def _prerequisites(self):
-        return {self.xd_ticket()}
 
     @staticmethod
     def _slice(part: slice):
@@ -121,7 +119,7 @@ class EpisodeStatistics(LeafSystem):
             np.linalg.norm(peg_contact_force(self._contacts.Eval(context), self._peg_geometries, self._peg_body))
         )
         torque = np.abs(self._external_torque.Eval(context))
-        next_state[_PEAK] = max(state[0], force)
+        next_state[_PEAK] = max(state[_PEAK][0], force)
         next_state[_TORQUE] = np.maximum(state[_TORQUE], torque)
         period, step_peak = state[_STEP]
         now = float(np.floor(context.get_time() / self._policy_period + 1e-9))
