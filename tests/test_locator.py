@@ -256,3 +256,29 @@ def test_the_consistency_term_makes_the_estimates_of_one_episode_agree(contact_e
     without = spread(0.0)
     assert without > 0.002  # m: without the term the estimates follow the arm within an episode
     assert spread(10.0) < 0.5 * without
+
+
+def test_experience_hole_labels_are_the_completion_or_the_episodes_median_estimate(contact_episodes, tmp_path):
+    """The representation's hole labels: the tip where a completed episode completed (every frame of it); in
+    any other episode, the median over its frames of the experience locator's estimates, one label for all."""
+    from vt_drake.dataset.training import build_cache, completion_labels, experience_hole_labels
+
+    model = _located_model()
+    save_checkpoint(tmp_path / "located.pt", model, None, 0)
+    labels = experience_hole_labels(contact_episodes, tmp_path / "located.pt")
+    cache = build_cache(contact_episodes)
+    episode = np.load(cache / "episode.npy")
+    completed = completion_labels(contact_episodes, episode)
+    located = locate_all(model.locator, np.load(cache / "image.npy"))
+    assert labels.shape == (len(episode), 2)
+    kinds = set()
+    for number in np.unique(episode):
+        rows = episode == number
+        done = not np.isnan(completed[rows, 0]).any()
+        kinds.add(done)
+        expected = completed[rows, :2] if done else np.median(located[rows, :2], axis=0)
+        np.testing.assert_allclose(labels[rows], np.broadcast_to(expected, (rows.sum(), 2)), atol=1e-7)
+    assert kinds == {True, False}  # both rules are exercised
+    save_checkpoint(tmp_path / "plain.pt", MultimodalModel(), None, 0)
+    with pytest.raises(ValueError, match="no hole locator in it"):
+        experience_hole_labels(contact_episodes, tmp_path / "plain.pt")

@@ -246,3 +246,22 @@ def test_a_contact_horizon_conditions_the_contact_head_on_every_one_of_the_next_
     assert a["flow"].shape == (2, 2, 128, 128)
     with pytest.raises(ValueError, match="contact_horizon 0"):
         MultimodalModel(ModelConfig(contact_horizon=0))
+
+
+def test_the_hole_head_reads_z_alone_in_metres_and_is_absent_by_default():
+    """Off by default (the paper's three heads; old checkpoints keep their layout); on, it maps z to the
+    hole's xy in metres through the training labels' standardisation."""
+    assert not any(k.startswith("hole") for k in MultimodalModel().state_dict())
+    assert "hole" not in MultimodalModel()(*batch())
+    torch.manual_seed(0)
+    model = MultimodalModel(ModelConfig(hole_head=True)).eval()
+    model.set_hole_labels(np.array([[0.55, -0.05], [0.65, 0.05]]))
+    np.testing.assert_allclose(model.hole_mean.numpy(), [0.60, 0.0], atol=1e-7)
+    np.testing.assert_allclose(model.hole_std.numpy(), np.full(2, np.std([-0.05, 0.05], ddof=1) + 1e-6), rtol=1e-5)
+    image, ft, proprio, action = batch()
+    out = model(image, ft, proprio, action)
+    expected = model.hole_head(out["z"]) * model.hole_std + model.hole_mean
+    torch.testing.assert_close(out["hole"], expected)
+    other_action = model(image, ft, proprio, torch.randn(4, 3))["hole"]
+    torch.testing.assert_close(other_action, out["hole"])  # z alone: the action does not reach it
+    assert model.parameter_counts()["hole_head"] == 128 * 64 + 64 + 64 * 2 + 2

@@ -92,3 +92,25 @@ def test_probes_on_fewer_positions_fit_on_that_many_training_episodes(collection
     assert two["hole train_mean"] == pytest.approx(result["hole"]["train_mean"]["xy_median_mm"])
     with pytest.raises(ValueError, match="probe positions 3: the training split has 2 episodes"):
         run_probe(collection, tmp_path / "plain.pt", positions=[3])
+
+
+def test_a_representation_with_a_hole_head_adds_its_row_against_the_plant_truth(collection, tmp_path):
+    import torch
+
+    from vt_drake.dataset.training import build_cache
+    from vt_drake.learning.checkpoint import save_checkpoint
+    from vt_drake.learning.model import ModelConfig, MultimodalModel
+    from vt_drake.learning.probe import encode_all, run_probe
+
+    torch.manual_seed(0)
+    model = MultimodalModel(ModelConfig(hole_head=True))
+    model.set_hole_labels(np.array([[0.55, -0.08], [0.65, 0.08]]))
+    save_checkpoint(tmp_path / "head.pt", model, None, 0)
+    result = run_probe(collection, tmp_path / "head.pt")["hole"]
+    cache = build_cache(collection)
+    test = np.isin(np.load(cache / "episode.npy"), json.loads((cache / "stamp.json").read_text())["split"]["test"])
+    with torch.no_grad():
+        head = model.hole_head(torch.from_numpy(encode_all(model, collection)[test])) * model.hole_std + model.hole_mean
+    truth = np.load(cache / "proprio.npy")[test, :3] - tip_in_hole(collection)[test]  # p_WH = p_WE − p_HE
+    error = 1000 * np.hypot(*(head.numpy() - truth[:, :2]).T)
+    assert result["hole head"]["xy_median_mm"] == pytest.approx(float(np.median(error)), rel=1e-5)

@@ -340,3 +340,15 @@ def test_colour_wheel_and_figure(collection, tmp_path):
 def test_empty_collection_is_named(tmp_path):
     with pytest.raises(ValueError, match="no manifest rows"):
         build_cache(tmp_path)
+
+
+def test_hole_labels_travel_with_their_sample_and_a_wrong_shape_is_named(collection):
+    dataset = MultimodalDataset(collection, "train")
+    states = len(dataset._arrays["episode"])
+    labels = np.stack([np.arange(states), -np.arange(states)], axis=1).astype(np.float32) / 1000
+    with_holes = MultimodalDataset(collection, "train", hole_labels=labels)
+    for n in (0, len(with_holes) - 1):
+        np.testing.assert_array_equal(with_holes[n]["hole"].numpy(), labels[with_holes.indices[n]])
+        assert set(with_holes[n]) - set(dataset[n]) == {"hole"}
+    with pytest.raises(ValueError, match=rf"hole labels: shape \({states - 1}, 2\), expected \({states}, 2\)"):
+        MultimodalDataset(collection, "train", hole_labels=labels[1:])

@@ -16,7 +16,8 @@ step, float 0/1), contact_defined (1), and aligned (1 for time-aligned streams, 
 With ``contact_horizon`` H > 1 (the predictive objective, ``labels.contact_within``): action
 (H,3) the next H actions (the episode's last one repeated past its end), contact the
 contact within those H steps, contact_defined 0 where the horizon runs past the episode's
-end (the loss and the metrics leave those samples out).
+end (the loss and the metrics leave those samples out). With ``hole_labels`` ((N, 2) m, W, one per
+cache state: ``experience_hole_labels``), hole (2,) the sample's.
 Negatives (``negative_share`` of the samples, half by default; fewer when shifted, below),
 chosen from (seed, epoch, index), always inside the sample's own split:
 
@@ -222,6 +223,40 @@ def build_cache(collection, split_seed: int = 0, force: bool = False) -> Path:
     return final
 
 
+def completion_labels(folder: Path, episode: np.ndarray) -> np.ndarray:
+    """(N, 3) m, W, one per cache state of ``episode`` (N,): in an episode that completed an insertion, the tip
+    where the robot measured it when it completed (p_WE of the episode's last logged step); NaN elsewhere."""
+    label = np.full((len(episode), 3), np.nan, np.float32)
+    for row in read_manifest(folder):
+        if row["outcome"] == "completed":
+            label[episode == row["episode"]] = open_log(folder / row["file"]).load_episode(0)["proprio"][-1, :3]
+    return label
+
+
+def experience_hole_labels(collection, locator, split_seed: int = 0) -> np.ndarray:
+    """(N, 2) m, W, one per state of the collection's cache, for the representation's hole objective
+    (``TrainConfig.hole_locator``): the hole's xy as the robot knows it by experience. In an episode that
+    completed, the tip where it completed (``completion_labels``); in any other, the median over the
+    episode's frames of the experience-trained ``locator``'s estimates (a checkpoint path; the box does not
+    move within an episode). No render and no plant truth; deterministic given the logs and the locator."""
+    from vt_drake.learning.checkpoint import load_checkpoint
+    from vt_drake.learning.locator import locate_all
+
+    folder = Path(collection)
+    model = load_checkpoint(locator)[0]
+    if model.locator is None:
+        raise ValueError(f"hole locator {locator}: no hole locator in it (vt-train-locator makes one)")
+    cache = build_cache(folder, split_seed)
+    episode = np.load(cache / "episode.npy")
+    located = locate_all(model.locator, np.load(cache / "image.npy", mmap_mode="r"))[:, :2]
+    labels = completion_labels(folder, episode)[:, :2]
+    for number in np.unique(episode):
+        rows = episode == number
+        if np.isnan(labels[rows, 0]).any():
+            labels[rows] = np.median(located[rows], axis=0)
+    return labels
+
+
 class MultimodalDataset:
     """torch-style Dataset over one split of a collection's cache (see the module docstring)."""
 
@@ -234,6 +269,7 @@ class MultimodalDataset:
         split_seed: int = 0,
         negatives: str = "shifted",
         contact_horizon: int = 1,
+        hole_labels: np.ndarray | None = None,
     ):
         if split not in SPLITS:
             raise ValueError(f"split {split!r}: expected one of {sorted(SPLITS)}")
@@ -252,6 +288,9 @@ class MultimodalDataset:
         self._ft_in_memory = np.array(self._arrays["ft"]) if negatives == "shifted" else None
         self.contact_horizon = contact_horizon
         self.contact, self.contact_defined = horizon_labels(self._arrays["contact"], episode, contact_horizon)
+        if hole_labels is not None and np.shape(hole_labels) != (len(episode), 2):
+            raise ValueError(f"hole labels: shape {np.shape(hole_labels)}, expected ({len(episode)}, 2), one per state")
+        self.hole_labels = None if hole_labels is None else np.asarray(hole_labels, np.float32)
 
     def __len__(self):
         return len(self.indices)
@@ -313,7 +352,9 @@ class MultimodalDataset:
         negative = None if rng.random() >= self.negative_share else self._negative(i, rng)
         aligned = negative is None
         j, k = (i, i) if aligned else negative
+        hole = {} if self.hole_labels is None else {"hole": torch.from_numpy(self.hole_labels[i])}
         return {
+            **hole,
             "image": torch.from_numpy(np.ascontiguousarray(a["image"][i].transpose(2, 0, 1))).float() / 255.0,
             "ft": torch.from_numpy(np.array(a["ft"][j])),
             "proprio": torch.from_numpy(np.array(a["proprio"][k])),

@@ -26,7 +26,6 @@ from tqdm import tqdm
 from vt_drake.dataset.renders import render_samples
 from vt_drake.learning.checkpoint import load_checkpoint, save_checkpoint
 from vt_drake.learning.locator import HoleLocator, LocatorConfig, errors_mm, locate_all
-from vt_drake.recording.reader import open_log
 from vt_drake.run_config import COUNT, POSITIVE, SEED
 from vt_drake.scenario import dump_scenario, load_scenario
 
@@ -89,7 +88,7 @@ def experience_samples(collection, split_seed: int = 0) -> dict[str, dict]:
     experience label (NaN in episodes that did not complete), with ``completed`` (N,) bool (see the module
     docstring)."""
     from vt_drake.dataset.manifest import read_manifest
-    from vt_drake.dataset.training import build_cache
+    from vt_drake.dataset.training import build_cache, completion_labels
     from vt_drake.learning.probe import tip_in_hole
 
     folder = Path(collection)
@@ -99,12 +98,10 @@ def experience_samples(collection, split_seed: int = 0) -> dict[str, dict]:
     proprio = np.load(cache / "proprio.npy", mmap_mode="r")
     images = np.load(cache / "image.npy", mmap_mode="r")
     p_WH = proprio[:, :3] - tip_in_hole(folder)  # H ∥ W (the square scenario's box yaw is 0)
-    label = np.full((len(episode), 3), np.nan, np.float32)
+    label = completion_labels(folder, episode)
     policy = np.full(len(episode), "", object)
     for row in read_manifest(folder):
         policy[episode == row["episode"]] = row["policy"]
-        if row["outcome"] == "completed":
-            label[episode == row["episode"]] = open_log(folder / row["file"]).load_episode(0)["proprio"][-1, :3]
     out = {}
     for name, episodes in split.items():
         keep = np.isin(episode, episodes)

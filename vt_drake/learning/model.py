@@ -15,7 +15,8 @@ Fusion: concat (224) -> 2-layer MLP -> the 128-d representation z. Heads:
 the action encoder (2-layer MLP on the next action) conditions the flow
 decoder (6 upsampling layers with 4 skips from the image encoder -> flow
 (B,2,128,128) in pixels) and the contact head (2-layer MLP on [z, action]);
-the alignment head is a 2-layer MLP on z alone.
+the alignment head is a 2-layer MLP on z alone; with ``hole_head``, so is the hole head (xy, m,
+W: the hole issue's fourth objective, a departure from the paper).
 
 ``encode()`` is deterministic (no sampling, eval-mode layers) and batch-size
 independent: it is what the policy reads. Modality masking for the ablations
@@ -49,6 +50,9 @@ class ModelConfig:
     # Policy steps H of the contact objective: contact within the next H steps, under the next H actions
     # (labels.contact_within; the action encoder reads all H). 1: the paper's next-step contact.
     contact_horizon: int = 1
+    # A fourth head, on z alone: the hole's xy (m, W), trained on labels the robot measured itself
+    # (``TrainConfig.hole_locator``; the hole issue). Off: the paper's three objectives.
+    hole_head: bool = False
 
 
 class CausalConv1d(nn.Module):
@@ -160,6 +164,10 @@ class MultimodalModel(nn.Module):
         self.flow_decoder = FlowDecoder(config.z_dim + config.action_dim)
         self.contact_head = _mlp([config.z_dim + config.action_dim, 64, 1])
         self.alignment_head = _mlp([config.z_dim, 64, 1])
+        if config.hole_head:
+            self.hole_head = _mlp([config.z_dim, 64, 2])  # standardised by hole_mean, hole_std (buffers)
+            self.register_buffer("hole_mean", torch.zeros(2))
+            self.register_buffer("hole_std", torch.ones(2))
         self.register_buffer("ft_mean", torch.zeros(6))
         self.register_buffer("ft_std", torch.ones(6))
         self.register_buffer("proprio_mean", torch.zeros(config.proprio_dim))
@@ -175,6 +183,12 @@ class MultimodalModel(nn.Module):
                     f"normalisation {name}: shape {tuple(value.shape)}, expected {tuple(getattr(self, name).shape)}"
                 )
             getattr(self, name).copy_(value)
+
+    def set_hole_labels(self, labels) -> None:
+        """The hole head's standardisation: the training labels' (N, 2) mean and std per axis."""
+        labels = torch.as_tensor(np.asarray(labels), dtype=torch.float32)
+        self.hole_mean.copy_(labels.mean(0))
+        self.hole_std.copy_(labels.std(0) + 1e-6)
 
     def _represent(self, image, ft, proprio):
         ft = (ft - self.ft_mean) / self.ft_std
@@ -198,7 +212,9 @@ class MultimodalModel(nn.Module):
             flow = self.flow_decoder(conditioned, skips)
         else:
             flow = self.flow_decoder(conditioned[flow_rows], [s[flow_rows] for s in skips])
+        hole = {"hole": self.hole_head(z) * self.hole_std + self.hole_mean} if self.config.hole_head else {}
         return {
+            **hole,
             "z": z,
             "flow": flow,
             "contact": self.contact_head(conditioned).squeeze(1),
@@ -233,6 +249,7 @@ class MultimodalModel(nn.Module):
             "flow_decoder": self.flow_decoder,
             "contact_head": self.contact_head,
             "alignment_head": self.alignment_head,
+            **({"hole_head": self.hole_head} if self.config.hole_head else {}),
         }
         counts = {name: sum(p.numel() for p in block.parameters()) for name, block in blocks.items()}
         counts["encoders"] = sum(counts[k] for k in ("image_encoder", "force_encoder", "proprio_encoder", "fusion"))

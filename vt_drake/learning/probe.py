@@ -15,7 +15,8 @@ images as the ``representation_located`` observation has it, nothing fitted
 (H ∥ W: the box's yaw is the scenario's 0). ``positions``: the hole probes again with their
 training split cut to that many episodes (box positions: the box is placed once an episode; a
 seeded choice, the same test split), so that a table says what more positions buy. ``hole``: the
-hole's place p_WH (= p_WE − p_HE) from z and from proprio, beside the train mean's (and the locator's).
+hole's place p_WH (= p_WE − p_HE) from z and from proprio, beside the train mean's (and the locator's, and
+that of the representation's hole head, ``ModelConfig.hole_head``, when it has one: its xy only).
 """
 
 import json
@@ -171,6 +172,10 @@ def run_probe(collection, checkpoint, positions=()) -> dict:
     result["hole"] = {"train_mean": _position_errors(hole[train].mean(axis=0)[None], hole[test])}
     if model.locator is not None:
         result["hole"]["located"] = _position_errors(located, hole[test])
+    if model.config.hole_head:  # the representation's own hole head (trained on experience labels), not fitted here
+        with torch.no_grad():
+            head = model.hole_head(torch.from_numpy(z[test])) * model.hole_std + model.hole_mean
+        result["hole"]["hole head"] = _position_errors(head.numpy(), hole[test, :2])
     order = np.random.default_rng(0).permutation(split["train"])
     result["positions"] = []
     for count in positions:

@@ -1,9 +1,9 @@
 """Self-supervised training of the representation (spec.md section 4), CleanRL-style: one readable loop.
 
 Loss = w_flow · flow endpoint error (mean over all pixels) + w_contact · contact BCE
-+ w_alignment · alignment BCE. Flow and contact are learned on the time-aligned
-samples only (a negative's F/T and proprio belong to another moment); alignment
-on all. Adam, seeded; a checkpoint (model, optimiser, config, dataset version)
++ w_alignment · alignment BCE [+ w_hole · hole MSE, with ``hole_locator``]. Flow and contact
+are learned on the time-aligned samples only (a negative's F/T and proprio belong to another
+moment); alignment and the hole on all. Adam, seeded; a checkpoint (model, optimiser, config, dataset version)
 after every epoch, so a rerun resumes; curves to CSV and PNG.
 """
 
@@ -31,6 +31,7 @@ class LossWeights:
     flow: float = 1.0
     contact: float = 1.0
     alignment: float = 1.0
+    hole: float = 1.0  # with TrainConfig.hole_locator: the mean squared xy error in HOLE_SCALE units
 
 
 @dataclasses.dataclass
@@ -53,6 +54,14 @@ class TrainConfig:
     # (they change float rounding, not the loss).
     channels_last: bool = False  # images and convolutions in channels-last memory layout
     decode_aligned_only: bool = False  # the flow decoded for the aligned samples alone (the loss reads no other)
+    # The hole objective (the hole issue; a departure from the paper): a checkpoint holding an experience-trained
+    # hole locator (vt-train-locator --collection), whose episode medians label the episodes that did not complete
+    # (dataset.training.experience_hole_labels); the model then has its hole head. "": the paper's three objectives.
+    hole_locator: str = ""
+    # A representation checkpoint to start from (its weights, not its optimiser; a head it lacks starts fresh),
+    # trained on the same collection (its normalisation must be the cache's). "": from scratch. A run that
+    # resumes from its own last.pt ignores it.
+    init: str = ""
 
     LIMITS: ClassVar[dict] = {
         **dict.fromkeys(("epochs", "batch_size"), COUNT),
@@ -66,10 +75,15 @@ class TrainConfig:
 TRAIN_PRESETS = load_presets(TrainConfig, "representation")  # quick, cpu, paper (vt_drake/presets.yaml)
 
 
+HOLE_SCALE = 0.01  # m: the hole objective's unit of error (a 3 mm error costs 0.09)
+
+
 def losses(out: dict, batch: dict, weights: LossWeights):
     """(total, parts) for one batch; see the module docstring."""
     aligned = batch["aligned"] > 0.5
     parts = {"alignment": F.binary_cross_entropy_with_logits(out["aligned"], batch["aligned"])}
+    if "hole" in out:  # on every sample: the hole is in the image, whichever F/T window came with it
+        parts["hole"] = F.mse_loss(out["hole"] / HOLE_SCALE, batch["hole"] / HOLE_SCALE)
     if aligned.any():
         flow = out["flow"] if len(out["flow"]) < len(aligned) else out["flow"][aligned]  # decoded for them alone
         if len(flow) != int(aligned.sum()):
@@ -84,7 +98,7 @@ def losses(out: dict, batch: dict, weights: LossWeights):
             parts["contact"] = out["contact"].sum() * 0
     else:
         parts["flow"] = parts["contact"] = out["flow"].sum() * 0
-    total = weights.flow * parts["flow"] + weights.contact * parts["contact"] + weights.alignment * parts["alignment"]
+    total = sum(getattr(weights, name) * value for name, value in parts.items())
     return total, {k: float(v.detach()) for k, v in parts.items()}
 
 
@@ -100,7 +114,7 @@ def evaluate(model, loader, device) -> dict:
 
     model.eval()
     sums = dict.fromkeys(["epe", "epe_moving", "zero_epe", "zero_epe_moving", "pixels", "moving"], 0.0)
-    contact_pred, contact_true, persist_pred, aligned_pred, aligned_true = [], [], [], [], []
+    contact_pred, contact_true, persist_pred, aligned_pred, aligned_true, hole_error = [], [], [], [], [], []
     for batch in loader:
         batch = {k: v.to(device) for k, v in batch.items()}
         out = model(batch["image"], batch["ft"], batch["proprio"], batch["action"])
@@ -121,11 +135,16 @@ def evaluate(model, loader, device) -> dict:
             newest = torch.linalg.vector_norm(batch["ft"][scored][:, -1, :3], dim=-1)  # N, SI units
             persist_pred.append((newest > CONTACT_FORCE).cpu().numpy())
         aligned_pred.append((out["aligned"] > 0).cpu().numpy())
+        if "hole" in out and "hole" in batch:
+            hole_error.append(torch.linalg.vector_norm(out["hole"] - batch["hole"], dim=1).cpu().numpy())
         aligned_true.append((batch["aligned"] > 0.5).cpu().numpy())
     model.train()
     cp, ct, pp = (np.concatenate(x) for x in (contact_pred, contact_true, persist_pred))
     ap, at = np.concatenate(aligned_pred), np.concatenate(aligned_true)
+    # The hole head against its experience labels (its error against the plant's truth: vt-probe).
+    hole = {"hole_label_error_mm": 1000 * float(np.median(np.concatenate(hole_error)))} if hole_error else {}
     return {
+        **hole,
         "flow_epe": sums["epe"] / max(sums["pixels"], 1),
         "flow_epe_zero_baseline": sums["zero_epe"] / max(sums["pixels"], 1),
         "flow_epe_moving": sums["epe_moving"] / max(sums["moving"], 1),
@@ -152,7 +171,7 @@ def _device(name: str):
 
 def train(config: TrainConfig, progress: bool = True) -> dict:
     """Trains (or resumes) and returns the final validation and test metrics."""
-    from vt_drake.dataset.training import build_cache, make_loader, seed_epoch
+    from vt_drake.dataset.training import build_cache, experience_hole_labels, make_loader, seed_epoch
 
     torch.manual_seed(config.seed)
     device = _device(config.device)
@@ -161,6 +180,11 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     dataset_version = cache_info["stamp"]
     horizon = config.model.contact_horizon
+    if config.model.hole_head and not config.hole_locator:
+        raise ValueError(
+            "model.hole_head: the hole head trains on labels that hole_locator gives; set it, or leave both"
+        )
+    hole_labels = experience_hole_labels(config.collection, config.hole_locator) if config.hole_locator else None
     loaders = {
         split: make_loader(
             config.collection,
@@ -170,13 +194,16 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
             config.seed,
             negatives=config.negatives,
             contact_horizon=horizon,
+            hole_labels=hole_labels,
         )
         for split in ("train", "val", "test")
     }
-    model = MultimodalModel(config.model).to(device)
+    model = MultimodalModel(dataclasses.replace(config.model, hole_head=hole_labels is not None)).to(device)
     layout = torch.channels_last if config.channels_last else torch.contiguous_format
     model = model.to(memory_format=layout)
     model.set_normalisation(cache_info["normalisation"])
+    if hole_labels is not None:
+        model.set_hole_labels(hole_labels[loaders["train"].dataset.indices])
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
     start_epoch, history = 0, []
     last = out / "last.pt"
@@ -187,6 +214,8 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
         model.load_state_dict(state["model"])
         optimizer.load_state_dict(state["optimizer"])
         start_epoch, history = state["epoch"], state["extra"]["history"]
+    elif config.init:
+        _start_from(model, config.init, device)
     for epoch in range(start_epoch, config.epochs):
         seed_epoch(loaders["train"], epoch, config.seed)
         began, seen, running = time.perf_counter(), 0, []
@@ -268,6 +297,21 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
     flow_figure(model, _most_moving(loaders["test"].dataset), FIGURE_ACTIONS, out / "flow_predictions.png", device)
     (out / "metrics.json").write_text(json.dumps({**result, "history": history}, indent=1))
     return result
+
+
+def _start_from(model, path, device) -> None:
+    """Loads the weights of the representation checkpoint ``path`` into ``model`` (``TrainConfig.init``): its
+    normalisation must equal the model's (the same collection's cache); heads it lacks keep their fresh
+    weights, its hole locator is not taken."""
+    weights = {k: v for k, v in read_checkpoint(path, device)["model"].items() if not k.startswith("locator.")}
+    for name in ("ft_mean", "ft_std", "proprio_mean", "proprio_std"):
+        if name in weights and not torch.allclose(weights[name], getattr(model, name), rtol=1e-4, atol=1e-6):
+            raise ValueError(f"init {path}: its {name} is not this collection's; it was trained on another one")
+    fresh = {k for k in model.state_dict() if k.startswith("hole_") and k not in weights}
+    weights.update({k: v for k, v in model.state_dict().items() if k in fresh})
+    missing, unexpected = model.load_state_dict(weights, strict=False)
+    if missing or unexpected:
+        raise ValueError(f"init {path}: not this model's layout (missing {missing}, unexpected {unexpected})")
 
 
 FIGURE_ACTIONS = [[0.01, 0, 0], [-0.01, 0, 0], [0, 0.01, 0], [0, 0, -0.01]]  # m
