@@ -39,5 +39,7 @@ def test_the_shipped_policies_act_as_pinned_on_the_golden_observation(name):
     with torch.no_grad():
         features = observe(kind, values, model)
         action = network.act(features)
-    np.testing.assert_allclose(features[128:131], [0.00108355, -0.00207092, -0.03001461], atol=2e-8)  # tip − hole
-    np.testing.assert_allclose(action, pinned, atol=2e-8)
+    # tip − hole, m: the hole is a float32 near 0.6 m, whose resolution is 6e-8 m, and CPUs' convolution kernels
+    # round it differently by an ulp (an AVX-512 AMD EPYC against the machine that pinned it): 2e-7 is three ulps.
+    np.testing.assert_allclose(features[128:131], [0.00108355, -0.00207092, -0.03001461], atol=2e-7)
+    np.testing.assert_allclose(action, pinned, atol=2e-7)  # m: that ulp moves the action by 3e-8 m
