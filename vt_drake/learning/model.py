@@ -190,6 +190,10 @@ class MultimodalModel(nn.Module):
         self.hole_mean.copy_(labels.mean(0))
         self.hole_std.copy_(labels.std(0) + 1e-6)
 
+    def locate_hole(self, z) -> torch.Tensor:
+        """The hole head's xy (B, 2), m, W, from z (B, z_dim); only with ``ModelConfig.hole_head``."""
+        return self.hole_head(z) * self.hole_std + self.hole_mean
+
     def _represent(self, image, ft, proprio):
         ft = (ft - self.ft_mean) / self.ft_std
         proprio = (proprio - self.proprio_mean) / self.proprio_std
@@ -212,7 +216,7 @@ class MultimodalModel(nn.Module):
             flow = self.flow_decoder(conditioned, skips)
         else:
             flow = self.flow_decoder(conditioned[flow_rows], [s[flow_rows] for s in skips])
-        hole = {"hole": self.hole_head(z) * self.hole_std + self.hole_mean} if self.config.hole_head else {}
+        hole = {"hole": self.locate_hole(z)} if self.config.hole_head else {}
         return {
             **hole,
             "z": z,

@@ -174,8 +174,8 @@ def run_probe(collection, checkpoint, positions=()) -> dict:
         result["hole"]["located"] = _position_errors(located, hole[test])
     if model.config.hole_head:  # the representation's own hole head (trained on experience labels), not fitted here
         with torch.no_grad():
-            head = model.hole_head(torch.from_numpy(z[test])) * model.hole_std + model.hole_mean
-        result["hole"]["hole head"] = _position_errors(head.numpy(), hole[test, :2])
+            head = model.locate_hole(torch.from_numpy(z[test])).numpy()
+        result["hole"]["hole head"] = _position_errors(head, hole[test, :2])
     order = np.random.default_rng(0).permutation(split["train"])
     result["positions"] = []
     for count in positions:

@@ -307,9 +307,8 @@ def _start_from(model, path, device) -> None:
     for name in ("ft_mean", "ft_std", "proprio_mean", "proprio_std"):
         if name in weights and not torch.allclose(weights[name], getattr(model, name), rtol=1e-4, atol=1e-6):
             raise ValueError(f"init {path}: its {name} is not this collection's; it was trained on another one")
-    fresh = {k for k in model.state_dict() if k.startswith("hole_") and k not in weights}
-    weights.update({k: v for k, v in model.state_dict().items() if k in fresh})
     missing, unexpected = model.load_state_dict(weights, strict=False)
+    missing = [k for k in missing if not k.startswith("hole_")]  # a head it lacks keeps its fresh weights
     if missing or unexpected:
         raise ValueError(f"init {path}: not this model's layout (missing {missing}, unexpected {unexpected})")
 
