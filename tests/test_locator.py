@@ -1,5 +1,5 @@
 """The hole locator: spatial softmax in closed form, render-only samples against the scenario's draws, the
-checkpoint round trip, and the located observation against its definition."""
+checkpoint round trip, and the located observations (by a locator, by the hole head) against their definitions."""
 
 import dataclasses
 import json
@@ -83,6 +83,33 @@ def test_located_observation_is_the_tip_from_the_located_hole(modalities, sample
     alone = observe("located", values, model)  # the locator alone: the same without z
     assert observation_size("located", model) == 12
     np.testing.assert_array_equal(alone, observation[128:])
+
+
+@pytest.mark.parametrize("modalities", ["full", "no_haptics"])
+def test_head_observation_is_the_tip_from_the_hole_z_places_and_proprio_ft_adds_touch(modalities, samples):
+    """representation_head: the located vector with the hole head's xy from z (height 0, W) in place of a
+    locator; representation_proprio_ft: z + proprio + the newest F/T sample; touch masked as the encoder."""
+    torch.manual_seed(0)
+    model = MultimodalModel(ModelConfig(modalities=modalities, hole_head=True)).eval()
+    model.set_hole_labels(np.array([[0.55, -0.08], [0.65, 0.08]]))
+    ft = np.arange(32 * 6, dtype=float)
+    pose, velocity = np.array([0.6, 0.01, 0.1, 1, 0, 0, 0]), np.array([0.1, -0.2, 0.3, 0.4, 0.5, 0.6])
+    values = {"camera.rgb": samples["image"][0], "ft.window": ft, "robot.ee_pose": pose, "robot.ee_velocity": velocity}
+    observation = observe("representation_head", values, model)
+    z = model.encode_observation(values["camera.rgb"], ft, pose, velocity)
+    hole = (model.hole_head(torch.from_numpy(z)[None]) * model.hole_std + model.hole_mean)[0].detach().numpy()
+    assert observation_size("representation_head", model) == len(observation) == 128 + 12
+    np.testing.assert_array_equal(observation[:128], z)
+    np.testing.assert_allclose(observation[128:131], pose[:3] - [*hole, 0.0], atol=1e-7)  # float32
+    np.testing.assert_allclose(observation[131:134], velocity[:3])
+    touch = ft[-6:] * (modalities != "no_haptics")
+    np.testing.assert_array_equal(observation[134:], touch)
+    with_ft = observe("representation_proprio_ft", values, model)
+    assert observation_size("representation_proprio_ft", model) == len(with_ft) == 128 + 19
+    np.testing.assert_array_equal(with_ft[:141], observe("representation_proprio", values, model))
+    np.testing.assert_array_equal(with_ft[141:], touch)
+    with pytest.raises(ValueError, match="hole head"):
+        observation_ports("representation_head", MultimodalModel())
 
 
 def test_train_locator_writes_a_representation_the_env_reads(scenario, tmp_path):

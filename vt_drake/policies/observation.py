@@ -6,6 +6,8 @@ Kinds (``OBSERVATIONS``), each a float32 vector computed from station outputs:
 |-------------------------|----------|-------------------------------------------------------------------|
 | representation          | z_dim    | the frozen encoder's z of (camera.rgb, ft.window, ee pose, ee velocity) |
 | representation_proprio  | z_dim+13 | z, then proprio: p_WE (m), quaternion R_WE (wxyz), v_WE (m/s), ω_WE (rad/s) |
+| representation_proprio_ft | z_dim+19 | representation_proprio, then the newest F/T sample (N, N·m, S)  |
+| representation_head     | z_dim+12 | as representation_located, the hole from z: p_WE − (head(z), 0), v_WE, F/T |
 | representation_located  | z_dim+12 | z, then p_WE − p̂_WH (m, W: tip from the located hole), v_WE (m/s), newest F/T |
 | located                 | 12       | the locator alone: representation_located without z              |
 | state                   | 12       | privileged: p_HE (m, hole H), v_HE (m/s, in H), newest F/T sample (N, N·m, S) |
@@ -20,15 +22,28 @@ plant, beside z; masked as the encoder masks: without vision the hole is the
 locator's prior (the training mean), without haptics the F/T sample is zero.
 ``located`` is that without z (the ablation's "locator alone" row: what the
 located hole and touch give a policy without the representation).
+``representation_head`` is the same vector with the hole placed by z itself: the representation's hole
+head (``ModelConfig.hole_head``, trained on the robot's own measurements, no plant truth) gives the
+xy; the height is the table top's (W's z = 0), so the third entry is the tip's height.
+``representation_proprio_ft`` adds the newest F/T sample to ``representation_proprio``.
 With a locator ``memory`` of K > 1 the hole is the median of the last K
 estimates of the episode (``hole_memory``: NaN where there is none yet).
 """
 
 import numpy as np
+import torch
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RotationMatrix
 
-OBSERVATIONS = ("representation", "representation_proprio", "representation_located", "located", "state")
+OBSERVATIONS = (
+    "representation",
+    "representation_proprio",
+    "representation_proprio_ft",
+    "representation_located",
+    "representation_head",
+    "located",
+    "state",
+)
 LOCATED = ("representation_located", "located")  # the kinds that read the checkpoint's hole locator
 STATE_SIZE = 12
 BLACK = np.zeros((128, 128, 3), dtype=np.uint8)
@@ -44,6 +59,8 @@ def observation_ports(kind: str, encoder=None) -> tuple[str, ...]:
         raise ValueError(f"observation {kind!r} needs a representation checkpoint")
     if kind in LOCATED and encoder.locator is None:
         raise ValueError(f"observation {kind!r} needs a checkpoint with a hole locator (vt-train-locator)")
+    if kind == "representation_head" and not encoder.config.hole_head:
+        raise ValueError(f"observation {kind!r} needs a representation with a hole head (vt-train-repr --hole-locator)")
     vision = ("camera.rgb",) if encoder.use_vision else ()
     return (*vision, "ft.window", "robot.ee_pose", "robot.ee_velocity")
 
@@ -52,7 +69,13 @@ def observation_size(kind: str, encoder=None) -> int:
     observation_ports(kind, encoder)  # checks kind and encoder
     if kind in ("state", "located"):
         return STATE_SIZE
-    extra = {"representation": 0, "representation_proprio": 13, "representation_located": STATE_SIZE}
+    extra = {
+        "representation": 0,
+        "representation_proprio": 13,
+        "representation_proprio_ft": 19,
+        "representation_located": STATE_SIZE,
+        "representation_head": STATE_SIZE,
+    }
     return encoder.config.z_dim + extra[kind]
 
 
@@ -84,13 +107,17 @@ def observe(kind: str, values: dict, encoder=None, memory: np.ndarray | None = N
         z = encoder.encode_observation(rgb, values["ft.window"], values["robot.ee_pose"], values["robot.ee_velocity"])
     if kind == "representation":
         return z
-    if kind in LOCATED:
-        p_WH = encoder.locator.locate(rgb[None])[0] if encoder.use_vision else encoder.locator.prior
+    newest = np.asarray(values["ft.window"], dtype=np.float32).reshape(-1, 6)[-1] * float(encoder.use_haptics)
+    if kind in (*LOCATED, "representation_head"):
+        if kind == "representation_head":
+            with torch.no_grad():
+                p_WH = np.array([*encoder.locate_hole(torch.from_numpy(z)[None])[0].numpy(), 0.0], dtype=np.float32)
+        else:
+            p_WH = encoder.locator.locate(rgb[None])[0] if encoder.use_vision else encoder.locator.prior
         if memory is not None:
             memory[:-1], memory[-1] = memory[1:].copy(), p_WH[:2]
             p_WH = np.array([*np.nanmedian(memory, axis=0), p_WH[2]], dtype=np.float32)
-        newest = np.asarray(values["ft.window"], dtype=np.float32).reshape(-1, 6)[-1] * float(encoder.use_haptics)
         tip = np.asarray(values["robot.ee_pose"][:3], dtype=np.float32) - p_WH
         return np.concatenate([z, tip, np.asarray(values["robot.ee_velocity"][:3], dtype=np.float32), newest])
     proprio = np.concatenate([values["robot.ee_pose"], values["robot.ee_velocity"]]).astype(np.float32)
-    return np.concatenate([z, proprio])
+    return np.concatenate([z, proprio, newest] if kind == "representation_proprio_ft" else [z, proprio])
