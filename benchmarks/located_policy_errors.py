@@ -2,6 +2,7 @@
 
   python benchmarks/located_policy_errors.py locator --policy logs/hole/policy-shippedz-explocated/clone.pt
   python benchmarks/located_policy_errors.py teacher --scenario square_1mm --error 0.003 --max-steps 400
+  python benchmarks/located_policy_errors.py trace --policy logs/hole/policy-zhole-proprio/clone.pt --episodes 12
 
 ``locator``: the policy (a ``representation_located`` checkpoint) drives ``PegInsertionEnv`` on held-out
 seeds (2 000 000 on, mean action); at every step the observation's tip-from-the-located-hole p_WE − p̂_WH
@@ -9,7 +10,11 @@ is compared with the plant's p_HE (H ∥ W in the shipped scenarios): the xy err
 its median and 90th percentile over the episode, and the z offset (the locator's hole height against
 the hole's top). ``teacher``: the scripted heuristic with a per-episode belief error of the hole
 (``expert_error``, std per axis, as the DAgger teacher's) drives the env: outcomes and the steps its
-completions took. Seeds 1000 on (no training or held-out episode's).
+completions took. Seeds 1000 on (no training or held-out episode's). ``trace``: any policy checkpoint drives
+the env on held-out seeds (2 000 000 on, mean action) with the heuristic labelling each step (DAgger's
+teacher, ``expert="labels"``): per step the tip in the hole frame p_HE (mm; the plant's truth), the policy's
+Δx and the teacher's (mm), and the step's peak contact force (N); then how the episode ended, the stage it
+had reached and the stop. Where a clone and its teacher part, and where the peg is when the arm stops.
 """
 
 import argparse
@@ -74,16 +79,40 @@ def teacher_outcomes(scenario: str, error: float, episodes: int, max_steps: int)
     return {"outcomes": dict(outcomes), "completion_steps_median_p90": quantiles}
 
 
+def trace(policy: str, scenario: str, episodes: int, max_steps: int) -> None:
+    network, _, kind = load_policy(policy)
+    env = PegInsertionEnv(scenario, checkpoint=policy, observation=kind, max_steps=max_steps, expert="labels")
+    for i in range(episodes):
+        observation, _ = env.reset(seed=2_000_000 + i)
+        done, k = False, 0
+        while not done:
+            p_HE = 1000 * np.asarray(env.station_output("task.peg_in_hole")[:3])
+            with torch.no_grad():
+                action = network.act(observation, None)
+            observation, _, terminated, truncated, info = env.step(action.astype(np.float32))
+            done, k = terminated or truncated, k + 1
+            force = float(env.station_output("task.step_peak_contact_force")[0])
+            teacher = 1000 * info["expert_action"]
+            actions = f"policy {np.round(1000 * action, 1)}  teacher {np.round(teacher, 1)}"
+            print(f"{k:3d} p_HE {np.round(p_HE, 1)} mm  {actions}  {force:6.1f} N")
+        ended = f"{info['outcome']} (stage {info['stage']}) after {k} steps, stop {info.get('stop')}"
+        print(f"seed {2_000_000 + i}: {ended}", flush=True)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("what", choices=("locator", "teacher"))
-    parser.add_argument("--policy", help="locator: a representation_located policy checkpoint")
+    parser.add_argument("what", choices=("locator", "teacher", "trace"))
+    parser.add_argument("--policy", help="locator: a representation_located policy checkpoint; trace: any policy")
     parser.add_argument("--scenario", default="square_1mm")
     parser.add_argument("--error", type=float, default=0.003, help="teacher: belief error std (m, per axis)")
     parser.add_argument("--episodes", type=int, default=None, help="default: 5 (locator), 12 (teacher)")
     parser.add_argument("--max-steps", type=int, default=None, help="default: 200 (locator), 400 (teacher)")
     args = parser.parse_args()
-    if args.what == "locator":
+    if args.what == "trace":
+        if not args.policy:
+            parser.error("trace needs --policy")
+        trace(args.policy, args.scenario, args.episodes or 5, args.max_steps or 500)
+    elif args.what == "locator":
         if not args.policy:
             parser.error("locator needs --policy")
         rows = locator_errors(args.policy, args.scenario, args.episodes or 5, args.max_steps or 200)

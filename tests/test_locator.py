@@ -108,8 +108,34 @@ def test_head_observation_is_the_tip_from_the_hole_z_places_and_proprio_ft_adds_
     assert observation_size("representation_proprio_ft", model) == len(with_ft) == 128 + 19
     np.testing.assert_array_equal(with_ft[:141], observe("representation_proprio", values, model))
     np.testing.assert_array_equal(with_ft[141:], touch)
-    with pytest.raises(ValueError, match="hole head"):
-        observation_ports("representation_head", MultimodalModel())
+    led = observe("representation_head_lead", values | {"control.target": pose[:3] + [0.001, -0.002, -0.003]}, model)
+    assert observation_size("representation_head_lead", model) == len(led) == 128 + 15
+    np.testing.assert_array_equal(led[:140], observation)
+    np.testing.assert_allclose(led[140:], [0.001, -0.002, -0.003], atol=1e-7)  # the command's lead
+    for kind in ("representation_head", "representation_head_lead"):
+        with pytest.raises(ValueError, match="hole head"):
+            observation_ports(kind, MultimodalModel())
+
+
+def test_deployed_head_policy_with_the_lead_sees_what_the_env_sees(scenario, tmp_path, features_alongside):
+    """The deployed policy reads the generator's target through the diagram as the env reads the station's:
+    its features at step k are the env's observation, the lead included."""
+    from pydrake.systems.analysis import Simulator
+
+    from vt_drake.closed_loop import build_closed_loop
+    from vt_drake.policies.torch_policy import PolicyNetwork, make_torch_policy, save_policy
+
+    torch.manual_seed(0)
+    save_checkpoint(tmp_path / "head.pt", MultimodalModel(ModelConfig(hole_head=True)), None, 0)
+    kind = "representation_head_lead"
+    save_policy(tmp_path / "policy.pt", tmp_path / "head.pt", PolicyNetwork(143), kind)
+    loop = build_closed_loop(scenario, make_torch_policy(tmp_path / "policy.pt", scenario))
+    simulator = Simulator(loop.diagram)
+    loop.reset(simulator.get_mutable_context(), 7)
+    simulator.Initialize()
+    env = PegInsertionEnv(scenario, checkpoint=tmp_path / "head.pt", observation=kind)
+    leads = [observation[140:] for observation in features_alongside(env, loop, simulator, 4)]
+    assert np.abs(leads[-1]).max() > 1e-4  # the policy's actions moved the target away from the tip
 
 
 def test_train_locator_writes_a_representation_the_env_reads(scenario, tmp_path):

@@ -8,6 +8,7 @@ Kinds (``OBSERVATIONS``), each a float32 vector computed from station outputs:
 | representation_proprio  | z_dim+13 | z, then proprio: p_WE (m), quaternion R_WE (wxyz), v_WE (m/s), ω_WE (rad/s) |
 | representation_proprio_ft | z_dim+19 | representation_proprio, then the newest F/T sample (N, N·m, S)  |
 | representation_head     | z_dim+12 | as representation_located, the hole from z: p_WE − (head(z), 0), v_WE, F/T |
+| representation_head_lead | z_dim+15 | representation_head, then the command's lead p_WT − p_WE (m, W)    |
 | representation_located  | z_dim+12 | z, then p_WE − p̂_WH (m, W: tip from the located hole), v_WE (m/s), newest F/T |
 | located                 | 12       | the locator alone: representation_located without z              |
 | state                   | 12       | privileged: p_HE (m, hole H), v_HE (m/s, in H), newest F/T sample (N, N·m, S) |
@@ -26,6 +27,9 @@ located hole and touch give a policy without the representation).
 head (``ModelConfig.hole_head``, trained on the robot's own measurements, no plant truth) gives the
 xy; the height is the table top's (W's z = 0), so the third entry is the tip's height.
 ``representation_proprio_ft`` adds the newest F/T sample to ``representation_proprio``.
+``representation_head_lead`` adds where the robot's own command stands, the trajectory generator's target
+T (``control.target``, the sum of the policy's clipped actions) from the tip: what the DAgger teacher's
+labels depend on (``HeuristicPolicy`` with ``follow_target``) and a memoryless policy cannot otherwise know.
 With a locator ``memory`` of K > 1 the hole is the median of the last K
 estimates of the episode (``hole_memory``: NaN where there is none yet).
 """
@@ -41,10 +45,12 @@ OBSERVATIONS = (
     "representation_proprio_ft",
     "representation_located",
     "representation_head",
+    "representation_head_lead",
     "located",
     "state",
 )
 LOCATED = ("representation_located", "located")  # the kinds that read the checkpoint's hole locator
+HEADED = ("representation_head", "representation_head_lead")  # the kinds that read the hole head
 STATE_SIZE = 12
 BLACK = np.zeros((128, 128, 3), dtype=np.uint8)
 
@@ -59,10 +65,11 @@ def observation_ports(kind: str, encoder=None) -> tuple[str, ...]:
         raise ValueError(f"observation {kind!r} needs a representation checkpoint")
     if kind in LOCATED and encoder.locator is None:
         raise ValueError(f"observation {kind!r} needs a checkpoint with a hole locator (vt-train-locator)")
-    if kind == "representation_head" and not encoder.config.hole_head:
+    if kind in HEADED and not encoder.config.hole_head:
         raise ValueError(f"observation {kind!r} needs a representation with a hole head (vt-train-repr --hole-locator)")
     vision = ("camera.rgb",) if encoder.use_vision else ()
-    return (*vision, "ft.window", "robot.ee_pose", "robot.ee_velocity")
+    lead = ("control.target",) if kind == "representation_head_lead" else ()
+    return (*vision, "ft.window", "robot.ee_pose", "robot.ee_velocity", *lead)
 
 
 def observation_size(kind: str, encoder=None) -> int:
@@ -75,6 +82,7 @@ def observation_size(kind: str, encoder=None) -> int:
         "representation_proprio_ft": 19,
         "representation_located": STATE_SIZE,
         "representation_head": STATE_SIZE,
+        "representation_head_lead": STATE_SIZE + 3,
     }
     return encoder.config.z_dim + extra[kind]
 
@@ -108,8 +116,8 @@ def observe(kind: str, values: dict, encoder=None, memory: np.ndarray | None = N
     if kind == "representation":
         return z
     newest = np.asarray(values["ft.window"], dtype=np.float32).reshape(-1, 6)[-1] * float(encoder.use_haptics)
-    if kind in (*LOCATED, "representation_head"):
-        if kind == "representation_head":
+    if kind in (*LOCATED, *HEADED):
+        if kind in HEADED:
             with torch.no_grad():
                 p_WH = np.array([*encoder.locate_hole(torch.from_numpy(z)[None])[0].numpy(), 0.0], dtype=np.float32)
         else:
@@ -117,7 +125,10 @@ def observe(kind: str, values: dict, encoder=None, memory: np.ndarray | None = N
         if memory is not None:
             memory[:-1], memory[-1] = memory[1:].copy(), p_WH[:2]
             p_WH = np.array([*np.nanmedian(memory, axis=0), p_WH[2]], dtype=np.float32)
-        tip = np.asarray(values["robot.ee_pose"][:3], dtype=np.float32) - p_WH
-        return np.concatenate([z, tip, np.asarray(values["robot.ee_velocity"][:3], dtype=np.float32), newest])
+        p_WE = np.asarray(values["robot.ee_pose"][:3], dtype=np.float32)
+        located = [z, p_WE - p_WH, np.asarray(values["robot.ee_velocity"][:3], dtype=np.float32), newest]
+        if kind == "representation_head_lead":
+            located.append(np.asarray(values["control.target"], dtype=np.float32) - p_WE)
+        return np.concatenate(located)
     proprio = np.concatenate([values["robot.ee_pose"], values["robot.ee_velocity"]]).astype(np.float32)
     return np.concatenate([z, proprio, newest] if kind == "representation_proprio_ft" else [z, proprio])

@@ -13,7 +13,13 @@ from vt_drake.learning.checkpoint import FORMAT_VERSION, load_checkpoint, read_c
 from vt_drake.policies.base import PolicySystem
 from vt_drake.policies.observation import hole_memory, observation_ports, observation_size, observe
 
-PORT_SIZES = {"ft.window": 32 * 6, "robot.ee_pose": 7, "robot.ee_velocity": 6, "task.peg_in_hole": 7}
+PORT_SIZES = {
+    "ft.window": 32 * 6,
+    "robot.ee_pose": 7,
+    "robot.ee_velocity": 6,
+    "task.peg_in_hole": 7,
+    "control.target": 3,
+}
 # How a normalised action a in [-1, 1]^3 becomes Δx (m): ``max_action · map(a)`` after clipping a.
 # "cubic" and "mixed" make slow steps easy to command and exploration noise small near a = 0 (departures
 # from the paper's linear map, for the gentle landing the protective stop asks for: docs/policy.md);
@@ -127,6 +133,7 @@ class TorchPolicy(PolicySystem):
     | robot.ee_pose     | in  | 7         | m, quaternion wxyz           | W     |
     | robot.ee_velocity | in  | 6         | m/s, rad/s                   | W     |
     | task.peg_in_hole  | in  | 7         | m, quaternion (``state`` only: ground truth) | H |
+    | control.target    | in  | 3         | m (``representation_head_lead`` only: the generator's target) | W |
     | noise             | in  | 3         | standard normal              | —     |
     | action            | out | 3         | m (Δx per step)              | W     |
     | features          | out | obs size  | — (the observation the action came from) | — |
