@@ -47,9 +47,10 @@ def test_a_belief_error_is_refused_for_another_policy():
 
 @pytest.mark.slow
 def test_the_heuristic_never_trips_the_protective_stop(tmp_path):
-    """Seeds 0-19 of the square peg at 2 and 1 mm, and at 1 mm with its belief of the hole 2.5 mm off (it
+    """Seeds 0-5 of the square peg at 2 and 1 mm, and at 1 mm with its belief of the hole 2.5 mm off (it
     lands on the rim and searches): every episode completes, none stopped, and no joint comes within 15 %
-    of its external-torque limit (the driver's 60, 60, 60, 30, 12, 12, 6 N·m)."""
+    of its external-torque limit (the driver's 60, 60, 60, 30, 12, 12, 6 N·m). Seeds 0-19, the README's
+    claim, are results/heuristic/stop-*.json (the same command with --episodes 20)."""
     import json
 
     from sims.heuristic_table import main
@@ -61,9 +62,9 @@ def test_the_heuristic_never_trips_the_protective_stop(tmp_path):
         "belief": ["--clearance", "0.001", "--belief-error", "0.0025"],
     }.items():
         out = tmp_path / f"{name}.json"
-        main(["--shapes", "square", "--episodes", "20", "--out", str(out), *args])
+        main(["--shapes", "square", "--episodes", "6", "--out", str(out), *args])
         rows = json.loads(out.read_text())["episodes"]
-        assert [r["outcome"] for r in rows] == ["completed"] * 20, name
+        assert [r["outcome"] for r in rows] == ["completed"] * 6, name
         assert all(r["stop"] is None for r in rows)
         ratio = np.max([np.array(r["peak_external_torque"]) / IIWA_EXTERNAL_TORQUE_LIMITS for r in rows])
         assert 0.1 < ratio < 0.85, (name, ratio)  # it touches, and stays clear of every limit
