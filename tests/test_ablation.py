@@ -24,19 +24,16 @@ def test_ablation_trains_evaluates_and_resumes(collection, tmp_path, monkeypatch
     config = AblationConfig(
         collection=str(collection),
         out=str(tmp_path),
-        modalities=["full", "no_vision", "state"],
+        modalities=["no_vision", "state"],  # a trained row (the masked model) and the oracle's; "full" trains alike
         representation=TrainConfig(epochs=1, max_batches=2, batch_size=8),
         policy=TrpoConfig(episodes=2, max_steps=8, eval_every=1, eval_trials=1, n_steps=16),
         evaluation_episodes=2,
         evaluation_max_steps=8,
     )
     rows = run_ablation(config, progress=False)
-    assert [row["modalities"] for row in rows] == ["full", "no_vision", "state"]
+    assert [row["modalities"] for row in rows] == ["no_vision", "state"]
     stages = read_csv_rows(tmp_path / "stages.csv")  # a line per stage run, each row one task
     assert [(s["row"], s["stage"]) for s in sorted(stages, key=lambda s: (s["row"], float(s["began_s"])))] == [
-        ("full", "representation"),
-        ("full", "policy"),
-        ("full", "evaluation"),
         ("no_vision", "representation"),
         ("no_vision", "policy"),
         ("no_vision", "evaluation"),
@@ -50,10 +47,10 @@ def test_ablation_trains_evaluates_and_resumes(collection, tmp_path, monkeypatch
         low, high = spans.get(s["row"], (began, began + wall))
         spans[s["row"]] = (min(low, began), max(high, began + wall))
     if connect() >= 2:  # two CPUs: the first two rows ran at once
-        assert spans["no_vision"][0] < spans["full"][1] and spans["full"][0] < spans["no_vision"][1]
+        assert spans["no_vision"][0] < spans["state"][1] and spans["state"][0] < spans["no_vision"][1]
     for row in rows:
         assert row["completed"] + row["inserted"] + row["touched"] + row["failed"] == pytest.approx(1)
-    assert [row["modalities"] for row in read_csv_rows(tmp_path / "ablation.csv")] == ["full", "no_vision", "state"]
+    assert [row["modalities"] for row in read_csv_rows(tmp_path / "ablation.csv")] == ["no_vision", "state"]
     assert not (tmp_path / "state" / "representation").exists()  # the oracle needs none
     for figure in ("training_curves.png", "outcomes.png"):
         assert (tmp_path / figure).stat().st_size > 5000

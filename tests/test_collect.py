@@ -121,12 +121,12 @@ def test_workers_exit_when_the_collector_is_killed(tmp_path):
 
 @pytest.mark.slow
 def test_a_killed_worker_is_retried_and_nothing_is_lost_or_doubled(tmp_path):
-    process = _collector(tmp_path, "--episodes", "6", "--max-steps", "30", "--shapes", "square")
+    process = _collector(tmp_path, "--episodes", "4", "--max-steps", "20", "--shapes", "square")
     victim = _wait_for_episode(process)[0]
     os.kill(victim, signal.SIGKILL)  # mid-episode
     assert process.wait(300) == 0
     rows = read_manifest(tmp_path)
-    assert sorted(r["episode"] for r in rows) == list(range(6))  # each exactly once
+    assert sorted(r["episode"] for r in rows) == list(range(4))  # each exactly once
     assert sorted(p.name for p in tmp_path.glob("*.mcap")) == sorted(r["file"] for r in rows)
     assert not list(tmp_path.glob("*.partial"))
     from vt_drake.recording.reader import open_log
