@@ -114,6 +114,21 @@ def test_onset_samples_are_the_defined_aligned_ones_not_in_contact_now(contact_e
     np.testing.assert_allclose(train["features"], [np.concatenate(e[1:]) for e in expected], rtol=1e-6)
 
 
+def test_extra_features_reach_the_baselines_aligned_with_their_samples(contact_episodes):
+    from vt_drake.dataset.training import build_cache, horizon_labels
+    from vt_drake.learning.contact_baselines import contact_baselines
+
+    cache = build_cache(contact_episodes)
+    within, _ = horizon_labels(np.load(cache / "contact.npy"), np.load(cache / "episode.npy"), 4)
+    # An oracle column, the label itself: the MLP scores every onset right only if each row meets its sample.
+    oracle = contact_baselines(contact_episodes, 4, extra=within[:, None].astype(np.float32), kinds=("mlp",))
+    for split in ("val", "test"):
+        assert oracle[split]["mlp"]["onset_positives"] > 0
+        assert oracle[split]["mlp"]["onset_f1"] == 1.0, split
+    with pytest.raises(ValueError, match="extra features: 3 rows"):
+        contact_baselines(contact_episodes, 4, extra=np.zeros((3, 1)), kinds=("mlp",))
+
+
 def test_training_with_a_contact_horizon_scores_its_onsets_against_the_baselines(contact_episodes, tmp_path):
     import dataclasses
 

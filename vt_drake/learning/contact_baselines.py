@@ -13,6 +13,8 @@ samples (defined, time-aligned, not in contact now: the newest F/T sample of the
 
 Both learned baselines take the decision threshold that maximises F1 on the validation split, so
 that the target (the model's onset F1 ≥ the strongest baseline's + 0.1) is against their best.
+``extra``: features of every cache sample appended to the proprio (e.g. the plant's true p_HE, an
+oracle that bounds what knowing the hole can add; or z), for ``benchmarks/contact_onset_ceiling.py``.
 """
 
 import json
@@ -33,9 +35,10 @@ def f1_score(predicted: np.ndarray, true: np.ndarray) -> float:
     return float(2 * tp / max(2 * tp + np.sum(predicted & ~true) + np.sum(~predicted & true), 1))
 
 
-def horizon_samples(collection, horizon: int, split_seed: int = 0) -> dict[str, dict]:
+def horizon_samples(collection, horizon: int, split_seed: int = 0, extra: np.ndarray | None = None) -> dict[str, dict]:
     """Per split, the samples whose contact within ``horizon`` steps is defined: features (N, 13 + 3H) the
-    proprio and the next H actions, label (N,) bool, now (N,) bool in contact now (persistence's guess)."""
+    proprio and the next H actions (then ``extra``'s columns, (cache samples, k), when given), label (N,)
+    bool, now (N,) bool in contact now (persistence's guess)."""
     cache = build_cache(collection, split_seed)
     info = json.loads((cache / "stamp.json").read_text())
     arrays = {name: np.load(cache / f"{name}.npy", mmap_mode="r") for name in ("ft", "proprio", "action", "contact")}
@@ -45,6 +48,10 @@ def horizon_samples(collection, horizon: int, split_seed: int = 0) -> dict[str, 
     last = np.searchsorted(episode, episode, side="right") - 1
     index = np.minimum(np.arange(len(episode))[:, None] + np.arange(horizon), last[:, None])
     features = np.concatenate([arrays["proprio"], np.asarray(arrays["action"])[index].reshape(len(episode), -1)], 1)
+    if extra is not None:
+        if len(extra) != len(episode):
+            raise ValueError(f"extra features: {len(extra)} rows for the cache's {len(episode)} samples")
+        features = np.concatenate([features, np.asarray(extra, np.float32).reshape(len(episode), -1)], 1)
     out = {}
     for split, episodes in info["split"].items():
         keep = np.isin(episode, episodes) & defined
@@ -52,11 +59,11 @@ def horizon_samples(collection, horizon: int, split_seed: int = 0) -> dict[str, 
     return out
 
 
-def onset_samples(collection, horizon: int, split_seed: int = 0) -> dict[str, dict]:
-    """Per split, the onset samples (see the module docstring): features (N, 13 + 3H), label (N,) bool."""
+def onset_samples(collection, horizon: int, split_seed: int = 0, extra: np.ndarray | None = None) -> dict[str, dict]:
+    """Per split, the onset samples (see the module docstring): features (N, 13 + 3H [+ k]), label (N,) bool."""
     return {
         split: {"features": part["features"][~part["now"]], "label": part["label"][~part["now"]]}
-        for split, part in horizon_samples(collection, horizon, split_seed).items()
+        for split, part in horizon_samples(collection, horizon, split_seed, extra).items()
     }
 
 
@@ -102,10 +109,12 @@ def _fit(kind: str, x: torch.Tensor, y: torch.Tensor, seed: int):
     return model
 
 
-def contact_baselines(collection, horizon: int, split_seed: int = 0, seed: int = 0) -> dict:
-    """{split: {"persistence": scores, "logistic": scores, "mlp": scores}} for val and test (``onset_scores``),
+def contact_baselines(
+    collection, horizon: int, split_seed: int = 0, seed: int = 0, extra: np.ndarray | None = None, kinds=BASELINES
+) -> dict:
+    """{split: {"persistence": scores, kind: scores for each of ``kinds``}} for val and test (``onset_scores``),
     each learned baseline with its validation-chosen threshold (``threshold``, a probability)."""
-    samples = onset_samples(collection, horizon, split_seed)
+    samples = onset_samples(collection, horizon, split_seed, extra)
     train = samples["train"]
     if not train["label"].any():
         raise ValueError(f"{collection}: no contact onset within {horizon} steps in the training split")
@@ -118,7 +127,7 @@ def contact_baselines(collection, horizon: int, split_seed: int = 0, seed: int =
         split: {"persistence": onset_scores(np.zeros(len(samples[split]["label"]), bool), samples[split]["label"])}
         for split in ("val", "test")
     }
-    for kind in BASELINES:
+    for kind in kinds:
         model = _fit(kind, inputs("train"), torch.from_numpy(train["label"].astype(np.float32)), seed)
         with torch.no_grad():
             probability = {s: torch.sigmoid(model(inputs(s)).squeeze(1)).numpy() for s in ("val", "test")}
