@@ -306,6 +306,24 @@ def test_wilson_interval_closed_form():
     assert low == pytest.approx(1 - high) and low == pytest.approx(0.3664, abs=1e-4)
 
 
+def test_pool_counts_what_the_stopped_episodes_reached_and_which_joint_stopped_them():
+    from vt_drake.rl.evaluation import episode_record, pool
+
+    def result(*episodes):
+        return {"per_episode": [episode_record(i, o, st, 10, 50.0, [0.0] * 7, stop, normalized_reward=0.5,
+                                               saturation_share=0.0, completion_steps=8.0 if o == "completed" else None)
+                                for i, (o, st, stop) in enumerate(episodes)]} | {o: 0.0 for o in OUTCOMES}  # fmt: skip
+
+    joint2, joint6 = "joint 2: 61.3 N·m at 1.234 s", "joint 6: 7.1 N·m at 2.000 s"
+    pooled = pool([
+        result(("stopped", "completed", joint2), ("completed", "completed", None)),
+        result(("stopped", "inserted", joint6), ("stopped", "completed", joint2), ("failed", "failed", None)),
+    ])  # fmt: skip
+    assert pooled["stopped_stages"] == {"completed": 2, "inserted": 1}
+    assert pooled["stopped_joints"] == {"joint 2": 2, "joint 6": 1}
+    assert pooled["stopped"] == pytest.approx(3 / 5) and pooled["episodes"] == 5
+
+
 def test_vt_evaluate_pools_seed_sets_at_a_clearance(tmp_path):
     import json
 

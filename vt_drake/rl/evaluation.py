@@ -10,6 +10,7 @@ episode at its completion and count its remaining steps at the completion
 reward (``task_reward.normalized_return``, the paper's convention).
 """
 
+import collections
 import dataclasses
 import hashlib
 import json
@@ -72,9 +73,12 @@ def wilson_interval(count: int, total: int, z: float = 1.96) -> tuple[float, flo
 def pool(results: list[dict]) -> dict:
     """``evaluate_policy`` results of several seed sets as one: every episode counted once (``per_episode``),
     each outcome's share with its 95 % interval (``wilson_interval``, ``<outcome>_interval``), the peak
-    contact force's median and max, the mean steps to completion, and each set's shares beside them."""
+    contact force's median and max, the mean steps to completion, what the stopped episodes had reached
+    (``stopped_stages``: stage: count) and which joint stopped them (``stopped_joints``: "joint J": count),
+    and each set's shares beside them."""
     episodes = [e for r in results for e in r["per_episode"]]
     outcomes = [e["outcome"] for e in episodes]
+    stopped = [e for e in episodes if e["outcome"] == "stopped"]
     peaks = [e["peak_contact_force"] for e in episodes]
     steps = [e["completion_steps"] for e in episodes if e["outcome"] == "completed"]
     return {
@@ -85,6 +89,8 @@ def pool(results: list[dict]) -> dict:
         "peak_contact_force_max": float(np.max(peaks)),
         "saturation_share": float(np.mean([e["saturation_share"] for e in episodes])),
         "completion_steps_mean": float(np.mean(steps)) if steps else None,
+        "stopped_stages": dict(collections.Counter(e["stage"] for e in stopped).most_common()),
+        "stopped_joints": dict(collections.Counter(e["stop"].split(":")[0] for e in stopped).most_common()),
         "sets": [{o: r[o] for o in OUTCOMES} | {"first_seed": r["per_episode"][0]["seed"]} for r in results],
         "per_episode": episodes,
     }
