@@ -16,7 +16,9 @@ proprio and the next H actions alone, and on them beside
 If even the oracle stays within 0.1 of the proprio MLP, no representation can meet the target on this
 collection: the onsets are as predictable from the robot's own state as from the plant's truth.
 Each row is one (H, features, seed); ``--out`` writes ``ceiling.csv`` and ``ceiling.md`` (means over
-seeds, with the spread).
+seeds, with the spread), and below it where the onsets' positives are (all splits, the plant's truth):
+how many have the tip within ``BAND`` above the box top, the share of positives among the onset samples
+in that band, and the positives' median vertical speed.
 """
 
 import argparse
@@ -26,9 +28,43 @@ import numpy as np
 
 from vt_drake.dataset.training import build_cache
 from vt_drake.learning.checkpoint import load_checkpoint
-from vt_drake.learning.contact_baselines import contact_baselines
+from vt_drake.learning.contact_baselines import contact_baselines, onset_samples
 from vt_drake.learning.probe import encode_all, tip_in_hole
 from vt_drake.reporting import write_csv
+
+BAND = 0.003  # m above the box top (p_HE z; H's origin is the hole's centre on the top face)
+
+
+def band_statistics(collection, horizon: int, truth: np.ndarray) -> dict:
+    """Where the onsets' positives are (all splits): in the band ``BAND`` above the box top, and how fast."""
+    samples = onset_samples(collection, horizon, extra=truth)
+    features = np.concatenate([part["features"] for part in samples.values()])
+    label = np.concatenate([part["label"] for part in samples.values()])
+    height, speed = features[:, -1], features[:, 9]  # p_HE z (the truth's last column); v_WE z (proprio)
+    band = (height >= 0) & (height < BAND)
+    return {
+        "horizon": horizon,
+        "positives": int(label.sum()),
+        "positives_in_band": int((label & band).sum()),
+        "band_positive_share": float(label[band].mean()),
+        "positive_speed_median": float(np.median(speed[label])),
+    }
+
+
+def band_table(collection, horizons, truth) -> list[str]:
+    """``band_statistics`` of each horizon as the lines of a markdown table."""
+    lines = [
+        f"| H | onset positives | with the tip 0-{1000 * BAND:.0f} mm above the box top | positive share there "
+        "| positives' median v_z |",
+        "|---|---|---|---|---|",
+    ]
+    for horizon in horizons:
+        b = band_statistics(collection, horizon, truth)
+        lines.append(
+            f"| {horizon} | {b['positives']} | {b['positives_in_band']} | {b['band_positive_share']:.2f} "
+            f"| {1000 * b['positive_speed_median']:.1f} mm/s |"
+        )
+    return lines
 
 
 def extra_features(collection, representation) -> dict[str, np.ndarray | None]:
@@ -84,6 +120,7 @@ def main():
                 }
                 cells = [f"{v.mean():.3f} ({v.min():.3f}-{v.max():.3f})" for v in f1.values()]
                 lines.append(f"| {horizon} | {name} | {cells[0]} | {cells[1]} | {f1['test'].mean() - base:+.3f} |")
+        lines += ["", *band_table(args.collection, args.horizons, extras["truth"])]
         (out / "ceiling.md").write_text("\n".join(lines) + "\n")
 
 
