@@ -260,8 +260,10 @@ def test_a_table_of_one_seed_set_a_cell_pools_each_row_over_its_training_seeds(t
         for evaluation in pipeline.evaluations:
             outcomes = ["completed", "completed", "stopped"] if number else ["completed", "touched"]
             episodes = [
-                {"seed": 2000000 + i, "outcome": o, "peak_contact_force": 10.0 * (i + 1), "normalized_reward": 0.5,
-                 "saturation_share": 0.0, "completion_steps": 40 if o == "completed" else None}
+                {"seed": 2000000 + i, "outcome": o, "stage": "completed", "peak_contact_force": 10.0 * (i + 1),
+                 "normalized_reward": 0.5, "saturation_share": 0.0,
+                 "completion_steps": 40 if o == "completed" else None,
+                 "stop": "joint 2: 61.0 N·m at 1.000 s" if o == "stopped" else None}
                 for i, o in enumerate(outcomes)
             ]  # fmt: skip
             result = {**summarise([0.5] * len(outcomes), outcomes), "per_episode": episodes}
