@@ -17,13 +17,27 @@ prints both rows. ``--seed A B C`` evaluates each seed set (episodes A, A+1,
 pooled (``-pooled.json``: every episode once, each outcome's share with its
 95 % Wilson interval, and each set's shares beside it). ``--clearance`` (m)
 evaluates with the hole that much larger than the peg (``-<mm>mm`` in the name).
+
+``--protocol report`` is the evaluation of every table (``vt_drake.rl.evaluation.PROTOCOLS``): the three
+report seed sets of 50 episodes, at most 500 steps to complete, then the policy held in control 2 s more
+(a protective stop in that time counts as stopped); ``--protocol validation`` is the one set on which
+recipes are chosen. Either sets the seeds, episodes, steps and hold (giving them too is an error);
+``--hold`` alone changes the hold of a hand-seeded evaluation (1 s before the protocol existed).
 """
 
 from pathlib import Path
 
-from sims.cli import Parser, command, count_arg, positive_arg, seed_arg
+from sims.cli import Parser, command, count_arg, non_negative_arg, positive_arg, seed_arg
 from vt_drake.policies import SHIPPED_POLICIES
-from vt_drake.rl.evaluation import PERTURBATIONS, evaluate_policy, evaluation_name, perturbed, save_evaluations
+from vt_drake.rl.evaluation import (
+    HOLD,
+    PERTURBATIONS,
+    PROTOCOLS,
+    evaluate_policy,
+    evaluation_name,
+    perturbed,
+    save_evaluations,
+)
 from vt_drake.scenario import load_scenario, with_clearance
 from vt_drake.systems.task_reward import OUTCOMES
 
@@ -45,9 +59,11 @@ def main(argv=None):
         "--policy", required=True, help="policy.pt (vt-train-policy), 'learned', 'learned-no-stop' or 'heuristic'"
     )
     parser.add_argument("--scenario", default="square")
-    parser.add_argument("--episodes", type=count_arg, default=20)
-    parser.add_argument("--max-steps", type=count_arg, default=500)
-    parser.add_argument("--seed", type=seed_arg, nargs="+", default=[0], help="first seed of each seed set (default 0)")
+    parser.add_argument("--protocol", choices=sorted(PROTOCOLS), help="the tables' seed sets and lengths (above)")
+    parser.add_argument("--episodes", type=count_arg, help="episodes a seed set (default 20)")
+    parser.add_argument("--max-steps", type=count_arg, help="policy steps to complete (default 500)")
+    parser.add_argument("--seed", type=seed_arg, nargs="+", help="first seed of each seed set (default 0)")
+    parser.add_argument("--hold", type=non_negative_arg, help=f"s in control after a completion (default {HOLD:g})")
     parser.add_argument(
         "--clearance", type=positive_arg, help="m: the hole this much larger than the peg (default: scenario's)"
     )
@@ -60,6 +76,25 @@ def main(argv=None):
     )
     parser.add_argument("--out", help="folder for the JSON (default: next to the policy checkpoint)")
     args = parser.parse_args(argv)
+    if args.protocol:
+        given = [
+            f"--{key.replace('_', '-')}"
+            for key in ("episodes", "max_steps", "seed", "hold")
+            if getattr(args, key) is not None
+        ]
+        if given:
+            raise ValueError(f"--protocol {args.protocol} sets {', '.join(given)}: give one or the other")
+        protocol = PROTOCOLS[args.protocol]
+        args.episodes, args.max_steps, args.seed, args.hold = (
+            protocol.episodes,
+            protocol.max_steps,
+            list(protocol.seeds),
+            protocol.hold,
+        )
+    defaults = {"episodes": 20, "max_steps": 500, "seed": [0], "hold": HOLD}
+    for key, value in defaults.items():
+        if getattr(args, key) is None:
+            setattr(args, key, value)
     policy = str(SHIPPED_POLICIES.get(args.policy, args.policy))
     scenario = load_scenario(args.scenario)
     if args.clearance is not None:
@@ -70,7 +105,9 @@ def main(argv=None):
     checkpoint = Path(policy) if str(policy).endswith(".pt") else None
     folder = Path(args.out) if args.out else (checkpoint.parent if checkpoint else Path("logs"))
     stem = checkpoint.stem if checkpoint else str(policy)
-    name = evaluation_name(stem, args.episodes, args.stochastic, args.perturb, args.clearance, args.locator_memory)
+    name = evaluation_name(
+        stem, args.episodes, args.stochastic, args.perturb, args.clearance, args.locator_memory, args.protocol
+    )
     by_set = {}
     for seed in args.seed:
         results = {}
@@ -84,6 +121,7 @@ def main(argv=None):
                 args.stochastic,
                 progress=True,
                 locator_memory=args.locator_memory,
+                hold=args.hold,
             )
         by_set[seed] = results
     pooled, paths = save_evaluations(folder, name, by_set, vars(args))

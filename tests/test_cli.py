@@ -16,6 +16,8 @@ CASES = [  # (command line, what the one line must name, outputs that must not a
     (["vt-sim", "--seed", "-1"], "--seed", []),
     (["vt-evaluate", "--policy", "missing.pt", "--out", "ev"], "missing.pt", ["ev"]),
     (["vt-evaluate", "--policy", "heuristic", "--episodes", "0", "--out", "ev"], "--episodes", ["ev"]),
+    (["vt-evaluate", "--policy", "heuristic", "--protocol", "report", "--seed", "1", "--out", "ev"], "--seed", ["ev"]),
+    (["vt-pool", "missing.json", "--out", "row/pooled.json"], "missing.json", ["row"]),
     (["vt-train-policy", "--representation", "missing.pt", "--out", "tp"], "missing.pt", ["tp"]),
     (["vt-heuristic-table", "--clearance", "-0.001", "--out", "ht/t.json"], "--clearance", ["ht"]),
     (["vt-collect", "--out", "col", "--states", "-5"], "--states", ["col"]),

@@ -154,3 +154,17 @@ def test_offline_depth_and_labels_equal_the_live_renders(recorded, recorded_defa
     for name in live:
         np.testing.assert_array_equal(offline[name], live[name], err_msg=name)
     assert offline["flow_mask"].any(axis=(1, 2)).sum() > 10  # the flow moves on most steps
+
+
+def test_kinematic_completion_is_the_first_sample_within_eps_bottom_of_the_bottom():
+    from vt_drake.dataset.labels import BELOW_BOTTOM, kinematic_completion
+
+    top, depth, eps = 0.04, 0.03, 0.003  # the bottom at 0.01 m, completed at or below 0.013 m
+    times = np.arange(6) * 0.005
+    assert kinematic_completion(times, [0.05, 0.04, 0.02, 0.0131, 0.013, 0.0105], top, depth, eps) == 0.02
+    assert kinematic_completion(times, [0.05, 0.04, 0.03, 0.02, 0.015, 0.0131], top, depth, eps) is None  # not deep
+    # Beside the box the tip reaches the table, lower than the hole's bottom: not a completion.
+    beside = [0.05, 0.02, 0.012, 0.01 - BELOW_BOTTOM - 1e-4, 0.0, 0.0]
+    assert kinematic_completion(times, beside, top, depth, eps) is None
+    assert kinematic_completion(times, [0.05, 0.02, 0.012, 0.01 - BELOW_BOTTOM + 1e-4], top, depth, eps) == 0.01
+    assert kinematic_completion([], [], top, depth, eps) is None

@@ -367,3 +367,32 @@ def test_hole_labels_travel_with_their_sample_and_a_wrong_shape_is_named(collect
         assert set(with_holes[n]) - set(dataset[n]) == {"hole"}
     with pytest.raises(ValueError, match=rf"hole labels: shape \({states - 1}, 2\), expected \({states}, 2\)"):
         MultimodalDataset(collection, "train", hole_labels=labels[1:])
+
+
+def test_completion_by_kinematics_agrees_with_the_plant_and_labels_the_last_step_before_it(contact_episodes):
+    """The hole labels' completion comes from the arm's kinematics (the tip's height against the box top),
+    not the plant's stage; on these episodes it agrees with the plant's outcome in every episode, and the
+    label is p_WE of the episode's last complete logged step (each episode ends at its completion)."""
+    from vt_drake.dataset.manifest import read_manifest
+    from vt_drake.dataset.training import build_cache, completion_labels, kinematic_completed
+    from vt_drake.recording.reader import open_log
+
+    episode = np.load(build_cache(contact_episodes) / "episode.npy")
+    labels = completion_labels(contact_episodes, episode)
+    outcomes = set()
+    for row in read_manifest(contact_episodes):
+        log = open_log(contact_episodes / row["file"])
+        done = kinematic_completed(log)
+        outcomes.add(row["outcome"])
+        assert (done is not None) == (row["outcome"] == "completed"), row
+        rows = episode == row["episode"]
+        if done is None:
+            assert np.isnan(labels[rows]).all()
+        else:
+            frames = log.load_episode(0)
+            # After the last complete logged step (an action and the reward after it), before the next ends.
+            assert frames["time"][-1] <= done < frames["time"][-1] + 2 * 0.05
+            np.testing.assert_array_equal(
+                labels[rows], np.broadcast_to(frames["proprio"][-1, :3].astype(np.float32), (rows.sum(), 3))
+            )
+    assert "completed" in outcomes and len(outcomes) > 1  # both cases are exercised

@@ -6,7 +6,7 @@ import functools
 import numpy as np
 from pydrake.common import RandomGenerator
 from pydrake.multibody.tree import BodyIndex
-from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorStatus
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import LogVectorOutput
 
@@ -171,11 +171,14 @@ def run_episode(
     stopped at its completion counts its remaining steps at the completion reward
     (one ended by a protective stop counts them at 0).
 
-    With ``settle`` > 0 it stops that many seconds after the completion instead
-    (within ``duration``), so that the statistics (peak contact force, saturation)
-    include what the policy does once it is at the bottom; the steps and the
-    reward then include those steps too (each completed step earns the completion
-    reward), and ``completion_time`` says when the insertion completed.
+    With ``settle`` > 0 it stops that many seconds after the completion instead, the
+    policy in control all the while, so that the statistics (peak contact force,
+    saturation, a protective stop) include what the policy does once it is at the
+    bottom: ``duration`` bounds the time to complete, and an insertion completed
+    less than ``settle`` before it is held past it for the whole ``settle``. The
+    steps include the held ones; the normalised reward counts the steps within
+    ``duration`` alone (each completed step earns the completion reward), and
+    ``completion_time`` says when the insertion completed.
 
     With a ``sink`` (an ``McapSink``; the loop built with ``record=True``) the
     episode is recorded; whatever happens during the simulation (a solver
@@ -212,7 +215,9 @@ def run_episode(
             sink.write_scene(loop.recorder.scene)
     try:
         simulator.Initialize()
-        simulator.AdvanceTo(duration)
+        status = simulator.AdvanceTo(duration)
+        if completed_at and settle > 0 and status.reason() != SimulatorStatus.ReturnReason.kReachedTerminationCondition:
+            simulator.AdvanceTo(completed_at[0] + settle)  # the hold of a completion near the horizon
     except BaseException as error:
         if sink is not None:
             loop.recorder.flush(context)
@@ -226,6 +231,7 @@ def run_episode(
         rewards = np.append(rewards, loop.diagram.GetOutputPort("task.reward").Eval(context)[0])
     steps = len(rewards)
     reward_sum = float(rewards.sum())
+    horizon = round(duration / scenario.control.policy_period)
     best = scenario.reward.completion
     stage = Stage(int(stage_port.Eval(context)[0]))
     peak_force = float(loop.diagram.GetOutputPort("task.peak_contact_force").Eval(context)[0])
@@ -253,11 +259,7 @@ def run_episode(
         steps=steps,
         reward_sum=reward_sum,
         normalized_reward=normalized_return(
-            reward_sum,
-            steps,
-            round(duration / scenario.control.policy_period),
-            stage == Stage.COMPLETED and not stop,
-            best,
+            float(rewards[:horizon].sum()), min(steps, horizon), horizon, stage == Stage.COMPLETED and not stop, best
         ),
         peak_contact_force=peak_force,
         peak_external_torque=peak_torque,

@@ -25,7 +25,7 @@ def fixed_scenario(scenario, tip_start, box=BOX, **peg):
 
 
 def box_top(scenario) -> float:
-    return scenario.box.hole_depth + scenario.box.bottom_thickness
+    return scenario.box.top
 
 
 def run_logged(scenario, policy, duration, ports, period=0.005):

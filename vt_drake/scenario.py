@@ -65,6 +65,11 @@ class BoxConfig:
     yaw: float = 0.0  # rad; the controller holds the peg at this yaw
     friction: float = 0.3
 
+    @property
+    def top(self) -> float:
+        """m, W: the height of the box's top face (the rim) above the table; a real cell calibrates it."""
+        return self.bottom_thickness + self.hole_depth
+
 
 @dataclasses.dataclass
 class ControlConfig:

@@ -156,3 +156,23 @@ def warp_back(image_t1: np.ndarray, flow: np.ndarray) -> np.ndarray:
     height, width = flow.shape[:2]
     rows, columns = np.mgrid[0:height, 0:width].astype(np.float32)
     return cv2.remap(image_t1, columns + flow[..., 0], rows + flow[..., 1], cv2.INTER_LINEAR)
+
+
+# m: how far below the hole's bottom the tip may read and still be in the hole (the peg's and the box's
+# compliance are hundredths of a millimetre); lower, the tip is beside the box, on the table.
+BELOW_BOTTOM = 0.002
+
+
+def kinematic_completion(times, tip_heights, box_top: float, hole_depth: float, eps_bottom: float):
+    """When the robot's own kinematics say an insertion completed: the first sample (``times`` s,
+    ``tip_heights`` m: p_WE's z from the joint encoders through the arm's model) with the tip within
+    ``eps_bottom`` of the hole's bottom, ``hole_depth`` below the rim at ``box_top`` (a calibrated height),
+    as the plant's completed stage asks of the tip's depth. Nowhere over the box but in the hole is the
+    tip that low; an episode whose tip goes lower than ``BELOW_BOTTOM`` under the bottom went beside the
+    box (the table is the box's bottom thickness lower) and did not complete. None: not completed."""
+    heights = np.asarray(tip_heights, float)
+    bottom = box_top - hole_depth
+    if not len(heights) or heights.min() < bottom - BELOW_BOTTOM:
+        return None
+    reached = np.flatnonzero(heights <= bottom + eps_bottom)
+    return float(np.asarray(times, float)[reached[0]]) if len(reached) else None

@@ -43,7 +43,14 @@ from pathlib import Path
 
 import numpy as np
 
-from vt_drake.dataset.labels import CONTACT_FORCE, CameraModel, contact_label, contact_within, optical_flow
+from vt_drake.dataset.labels import (
+    CONTACT_FORCE,
+    CameraModel,
+    contact_label,
+    contact_within,
+    kinematic_completion,
+    optical_flow,
+)
 from vt_drake.dataset.manifest import read_manifest
 from vt_drake.recording.reader import open_log
 from vt_drake.scenario import dump_scenario
@@ -224,13 +231,39 @@ def build_cache(collection, split_seed: int = 0, force: bool = False) -> Path:
 
 
 def completion_labels(folder: Path, episode: np.ndarray) -> np.ndarray:
-    """(N, 3) m, W, one per cache state of ``episode`` (N,): in an episode that completed an insertion, the tip
-    where the robot measured it when it completed (p_WE of the episode's last logged step); NaN elsewhere."""
+    """(N, 3) m, W, one per cache state of ``episode`` (N,): ``completion_label`` of each state's episode
+    (NaN where it did not complete). No plant stage or pose is read."""
     label = np.full((len(episode), 3), np.nan, np.float32)
     for row in read_manifest(folder):
-        if row["outcome"] == "completed":
-            label[episode == row["episode"]] = open_log(folder / row["file"]).load_episode(0)["proprio"][-1, :3]
+        tip = completion_label(open_log(folder / row["file"]))
+        if tip is not None:
+            label[episode == row["episode"]] = tip
     return label
+
+
+def completion_label(log) -> np.ndarray | None:
+    """(3,) m, W: where the robot measured the tip when episode 0 of ``log`` completed by the arm's own
+    kinematics (``kinematic_completed``): p_WE of the last complete logged policy step at or before then.
+    None: not completed."""
+    done = kinematic_completed(log)
+    if done is None:
+        return None
+    frames = log.load_episode(0)
+    return frames["proprio"][frames["time"] <= done + 1e-9][-1, :3]
+
+
+def kinematic_completed(log) -> float | None:
+    """When episode 0 of ``log`` (an ``McapLog``) completed by the arm's kinematics: ``labels.
+    kinematic_completion`` over every logged tip position (``/robot/ee``, the arm's forward kinematics of
+    its joint positions, 200 Hz), against the box top and hole depth of the log's scenario (s from the
+    episode's start; None: not completed)."""
+    scenario = log.scenario
+    episode = log.episodes()[0]
+    start = episode.start_ns
+    samples = [(t, ee["position"][2]) for _, t, ee in log.messages("/robot/ee", start_ns=start, end_ns=episode.end_ns)]
+    times = np.array([t - start for t, _ in samples], float) / 1e9
+    heights = np.array([z for _, z in samples])
+    return kinematic_completion(times, heights, scenario.box.top, scenario.box.hole_depth, scenario.reward.eps_bottom)
 
 
 def experience_hole_labels(collection, locator, split_seed: int = 0) -> np.ndarray:

@@ -5,9 +5,17 @@ and what reaching them took.
 system) or the heuristic in the closed loop, the way it is deployed, and also reports the peak
 contact force on the peg (plant ground truth) and the share of saturated
 torque commands; ``evaluate_network`` runs the same network on a
-``PegInsertionEnv`` (what training's periodic evaluation uses). Both stop an
-episode at its completion and count its remaining steps at the completion
-reward (``task_reward.normalized_return``, the paper's convention).
+``PegInsertionEnv`` (what training's periodic evaluation uses, not a reported figure).
+
+The evaluation protocol of every table (``PROTOCOLS``; ``vt-evaluate --protocol report``): 50 episodes a
+seed set of at most 500 policy steps to complete; after a completion the policy stays in control for
+``HOLD`` s more (past the horizon if need be), and a protective stop anywhere, the hold included, makes
+the episode ``stopped``, never ``completed``; the mean action is the headline, the stochastic policy
+(``--stochastic``) beside it. Recipes are chosen on the ``validation`` set alone; the three ``report``
+sets are seen by no choice. Pooled figures (``pool``, ``pool_training_seeds``) give the Wilson interval
+over episodes and, over a row's training seeds, each seed's rate with a t-interval of their mean. The
+normalised reward counts the horizon's steps, each after the completion at the completion reward
+(``task_reward.normalized_return``, the paper's convention).
 """
 
 import collections
@@ -24,7 +32,28 @@ from tqdm import tqdm
 
 from vt_drake.systems.task_reward import OUTCOMES
 
-SETTLE = 1.0  # s simulated after a completion, so that the landing's contact force is measured
+HOLD = 2.0  # s the policy stays in control after a completion (before the protocol: 1 s, "settle")
+
+
+@dataclasses.dataclass(frozen=True)
+class Protocol:
+    """The seed sets and lengths of one kind of evaluation (``PROTOCOLS``)."""
+
+    name: str
+    seeds: tuple[int, ...]  # the first seed of each set of ``episodes`` consecutive seeds
+    episodes: int = 50
+    max_steps: int = 500  # policy steps (25 s) to complete
+    hold: float = HOLD
+
+
+# Seeds disjoint from every other use: demonstrations, DAgger and TRPO episodes are hashed from (training
+# seed, worker, episode) (rl.env.episode_seed); training's periodic evaluations start at 10^6, renders at
+# 10^7 x the locator's seed, the heuristic tables at 0; the sets of 2-4 x 10^6 scored recipes before the
+# protocol existed and are neither validation nor report sets.
+PROTOCOLS = {
+    "validation": Protocol("validation", (5_000_000,)),  # every choice of recipe, variant or checkpoint
+    "report": Protocol("report", (6_000_000, 7_000_000, 8_000_000)),  # tables only; no choice looks at them
+}
 # Named perturbations of ``vt-evaluate --perturb`` (scenario.perturbations YAML, merged into the scenario).
 PERTURBATIONS = {
     "occlusion": "occlusion: {period: 2.0, duration: 0.5, phase: 1.0}",
@@ -68,6 +97,45 @@ def wilson_interval(count: int, total: int, z: float = 1.96) -> tuple[float, flo
     centre = (p + z * z / (2 * total)) / (1 + z * z / total)
     half = z * np.sqrt(p * (1 - p) / total + z * z / (4 * total * total)) / (1 + z * z / total)
     return float(max(centre - half, 0.0)), float(min(centre + half, 1.0))
+
+
+# Student's t 0.975 quantiles by degrees of freedom (the 95 % two-sided interval of a mean of n = df + 1).
+T_975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262, 10: 2.228}
+
+
+def t_interval(values, z: float = 1.96) -> tuple[float, float]:
+    """The 95 % t-interval of the mean of ``values`` (at least two; beyond 10 degrees of freedom the
+    quantile's Cornish-Fisher expansion, within 0.002 of the exact one), clipped to [0, 1] as the
+    values are shares."""
+    values = np.asarray(values, float)
+    if len(values) < 2:
+        raise ValueError(f"t_interval: {len(values)} value(s); an interval over seeds needs two at least")
+    df = len(values) - 1
+    t = T_975.get(df, z + (z**3 + z) / (4 * df) + (5 * z**5 + 16 * z**3 + 3 * z) / (96 * df * df))
+    half = t * values.std(ddof=1) / np.sqrt(len(values))
+    return float(max(values.mean() - half, 0.0)), float(min(values.mean() + half, 1.0))
+
+
+def pool_training_seeds(runs: dict) -> dict:
+    """A table row over its training seeds (``runs``: training seed: that seed's ``evaluate_policy``
+    results, one per seed set): ``pool`` of every episode (Wilson intervals over episodes, which take the
+    seeds' episodes as independent) and ``training_seeds``: each seed's episodes and each outcome's share,
+    and per outcome the seeds' mean with its t-interval over seeds (``t_interval``; None with one seed),
+    which carries how much the recipe's result varies from one training to the next."""
+    if not runs:
+        raise ValueError("pool_training_seeds: no training seed")
+    per_seed = {str(seed): pool(results) for seed, results in runs.items()}
+    shares = {o: [p[o] for p in per_seed.values()] for o in OUTCOMES}
+    return {
+        **pool([r for results in runs.values() for r in results]),
+        "training_seeds": {
+            "seeds": {seed: {"episodes": p["episodes"], **{o: p[o] for o in OUTCOMES}} for seed, p in per_seed.items()},
+            **{
+                o: {"mean": float(np.mean(v)), "t_interval": t_interval(v) if len(v) > 1 else None}
+                for o, v in shares.items()
+            },
+        },
+    }
 
 
 def pool(results: list[dict]) -> dict:
@@ -173,13 +241,23 @@ def _local(policy) -> str:
 
 def _episode(item) -> dict:
     """One seeded evaluation episode (a Ray task): item = (``_shipped`` policy, scenario YAML, seed, max
-    steps, stochastic, locator memory)."""
-    from vt_drake.closed_loop import run_episode, shared_loop
+    steps, stochastic, locator memory, hold)."""
+    from vt_drake.closed_loop import shared_loop
 
-    policy, text, seed, max_steps, stochastic, locator_memory = item
+    policy, text, seed, max_steps, stochastic, locator_memory, hold = item
     loop = shared_loop(text, _local(policy), stochastic, locator_memory=locator_memory)  # built once per worker
+    return protocol_episode(loop, seed, max_steps, hold)
+
+
+def protocol_episode(loop, seed: int, max_steps: int, hold: float = HOLD) -> dict:
+    """One evaluation episode of ``loop`` (a ``ClosedLoop``) as the protocol runs it: at most ``max_steps``
+    policy steps to complete, then ``hold`` s more with the policy in control (``run_episode``'s settle);
+    a protective stop at any time makes it ``stopped``. -> ``episode_record`` with the normalised reward,
+    saturated share and policy steps to the completion (None: not completed)."""
+    from vt_drake.closed_loop import run_episode
+
     scenario = loop.station.scenario
-    result = run_episode(loop, seed, max_steps * scenario.control.policy_period, settle=SETTLE)
+    result = run_episode(loop, seed, max_steps * scenario.control.policy_period, settle=hold)
     period = scenario.control.policy_period
     completion = result.completion_time / period if result.outcome == "completed" else None
     return episode_record(
@@ -206,10 +284,12 @@ def evaluate_policy(
     progress: bool = False,
     address: str | None = None,
     locator_memory: int | None = None,
+    hold: float = HOLD,
 ) -> dict:
     """``summarise`` over episodes seed, seed+1, ... of a policy in the closed loop (a ``policy.pt``, or a
-    name of ``policies.make_policy``: ``heuristic``, ``random``, ``learned``), with the
-    median and largest peak contact force (N, including 1 s after each completion: the landing counts), the
+    name of ``policies.make_policy``: ``heuristic``, ``random``, ``learned``), each run by
+    ``protocol_episode`` (``hold`` s in control after a completion), with the
+    median and largest peak contact force (N, the hold included: the landing and the bottom count), the
     mean saturated share, the mean policy steps to completion (over the completed episodes; None: none) and
     ``per_episode`` (``episode_record``: the outcome and what it took, per seed).
     Each episode is a Ray task (``vt_drake.cluster``: this machine's cores, or the cluster at ``address``); a
@@ -222,7 +302,7 @@ def evaluate_policy(
     cpus = connect(address)
     text = dump_scenario(scenario)
     shipped = _shipped(policy)
-    items = [(shipped, text, seed + i, max_steps, stochastic, locator_memory) for i in range(episodes)]
+    items = [(shipped, text, seed + i, max_steps, stochastic, locator_memory, hold) for i in range(episodes)]
     done = dict(tqdm(run(_episode, items, 2 * cpus), total=episodes, unit="episode", disable=not progress))
     results = [done[item] for item in items]  # in seed order
     peaks = [r["peak_contact_force"] for r in results]
@@ -237,14 +317,18 @@ def evaluate_policy(
     }
 
 
-def evaluation_name(stem: str, episodes: int, stochastic=False, perturb=None, clearance=None, memory=None) -> str:
-    """An evaluation's file name (no suffix): ``<stem>[-memory<K>].evaluation-<mean|stochastic>-<episodes>
-    [-<perturb>][-<mm>mm]`` (``clearance`` in m; None: the scenario's), as ``vt-evaluate`` names it."""
+def evaluation_name(
+    stem: str, episodes: int, stochastic=False, perturb=None, clearance=None, memory=None, protocol=None
+) -> str:
+    """An evaluation's file name (no suffix): ``<stem>[-memory<K>].<kind>-<mean|stochastic>[-<episodes>]
+    [-<perturb>][-<mm>mm]`` (``clearance`` in m; None: the scenario's), as ``vt-evaluate`` names it: kind
+    is a ``PROTOCOLS`` name (its episode count implied) or ``evaluation`` (seeds given by hand)."""
     memory = "" if memory is None else f"-memory{memory}"
     mode = "stochastic" if stochastic else "mean"
+    count = "" if protocol else f"-{episodes}"
     perturb = f"-{perturb}" if perturb else ""
     clearance = "" if clearance is None else f"-{clearance * 1000:g}mm"
-    return f"{stem}{memory}.evaluation-{mode}-{episodes}{perturb}{clearance}"
+    return f"{stem}{memory}.{protocol or 'evaluation'}-{mode}{count}{perturb}{clearance}"
 
 
 def save_evaluations(folder, name: str, by_set: dict[int, dict[str, dict]], args: dict) -> tuple[dict, list[Path]]:
