@@ -6,6 +6,7 @@ import pytest
 from vt_drake.closed_loop import build_closed_loop
 from vt_drake.policies.heuristic import HeuristicPolicy
 from vt_drake.rl.evaluation import HOLD, PROTOCOLS, pool_training_seeds, protocol_episode, t_interval
+from vt_drake.rl.evaluation import held as outcome_held
 from vt_drake.systems.task_reward import OUTCOMES, Stage
 
 
@@ -34,7 +35,9 @@ def test_a_policy_that_presses_after_completing_counts_as_stopped(scenario):
     held = protocol_episode(loop, 0, 500)
     assert held["outcome"] == "stopped" and held["stage"] == "completed"
     assert held["stop"].startswith("joint") and held["steps"] > at_completion["steps"]
-    assert held["completion_steps"] is None
+    assert held["completion_steps"] is None and held["stop_time"] > held["completion_time"]
+    # What a hold of 0 s would have said of the same episode, from its record alone.
+    assert outcome_held(held, 0.0) == "completed" and outcome_held(held, HOLD) == "stopped"
 
 
 def test_a_policy_that_completes_and_holds_counts_as_completed(heuristic_loop, scenario):
@@ -56,6 +59,14 @@ def test_a_completion_at_the_horizon_is_held_past_it(heuristic_loop, scenario):
     assert 0 < record["normalized_reward"] <= 1
     short = protocol_episode(heuristic_loop, 0, horizon - 3)  # not completed by its horizon: ends there
     assert short["outcome"] != "completed" and short["steps"] == horizon - 3
+
+
+def test_a_shorter_hold_sees_only_the_stops_inside_it():
+    stopped = {"outcome": "stopped", "completion_time": 3.0, "stop_time": 4.5}
+    assert [outcome_held(stopped, h) for h in (1.0, 1.5, 2.0)] == ["completed", "stopped", "stopped"]
+    before = {"outcome": "stopped", "completion_time": None, "stop_time": 2.0}  # stopped before completing
+    assert outcome_held(before, 0.0) == "stopped"
+    assert outcome_held({"outcome": "failed", "completion_time": None, "stop_time": None}, 1.0) == "failed"
 
 
 def test_the_protocol_sets_are_disjoint_from_each_other_and_the_old_sets():

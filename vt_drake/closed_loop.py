@@ -128,6 +128,7 @@ class EpisodeResult:
     peak_contact_force: float  # N: the largest net contact force on the peg (plant's ground truth, every step)
     peak_external_torque: np.ndarray  # N·m, per joint: the largest |external torque| (plant's ground truth)
     stop: str | None  # the protective stop that ended the episode ("joint 2: 61.3 N·m at 1.234 s"), or None
+    stop_time: float | None  # s: when the protective stop tripped (None: it did not)
     saturation_share: float  # share of the 200 Hz torque commands scaled at an effort limit
     completion_time: float | None  # s: when the insertion completed (None: it did not, or was not watched)
     final_time: float
@@ -264,6 +265,7 @@ def run_episode(
         peak_contact_force=peak_force,
         peak_external_torque=peak_torque,
         stop=stop,
+        stop_time=float(stop_value[1]) if stop else None,
         saturation_share=saturation,
         completion_time=completed_at[0] if completed_at else None,
         final_time=context.get_time(),

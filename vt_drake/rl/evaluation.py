@@ -164,6 +164,16 @@ def pool(results: list[dict]) -> dict:
     }
 
 
+def held(record: dict, hold: float) -> str:
+    """The outcome ``record`` (a ``protocol_episode`` record, run with a hold of at least ``hold`` s) would
+    have had with the policy held in control ``hold`` s after its completion: a stop after that is not
+    seen. The simulation is deterministic, so a shorter hold runs the same episode up to its end."""
+    done, stop = record.get("completion_time"), record.get("stop_time")
+    if record["outcome"] == "stopped" and done is not None and stop > done + hold + 1e-9:
+        return "completed"
+    return record["outcome"]
+
+
 def evaluate_network(network, env, episodes: int, seed: int, deterministic: bool, forces: bool = False) -> dict:
     """``summarise`` over seeded episodes of a ``PolicyNetwork`` on an (unwrapped) ``PegInsertionEnv``:
     the mean action, or mean + std · N(0, 1) drawn from ``seed + i``. With ``forces`` also the median and
@@ -253,7 +263,8 @@ def protocol_episode(loop, seed: int, max_steps: int, hold: float = HOLD) -> dic
     """One evaluation episode of ``loop`` (a ``ClosedLoop``) as the protocol runs it: at most ``max_steps``
     policy steps to complete, then ``hold`` s more with the policy in control (``run_episode``'s settle);
     a protective stop at any time makes it ``stopped``. -> ``episode_record`` with the normalised reward,
-    saturated share and policy steps to the completion (None: not completed)."""
+    saturated share, policy steps to the completion (None: not completed), and the times (s) of the
+    completion and of a stop (None: none), which give the outcome under any shorter hold (``held``)."""
     from vt_drake.closed_loop import run_episode
 
     scenario = loop.station.scenario
@@ -271,6 +282,8 @@ def protocol_episode(loop, seed: int, max_steps: int, hold: float = HOLD) -> dic
         normalized_reward=result.normalized_reward,
         saturation_share=result.saturation_share,
         completion_steps=completion,
+        completion_time=result.completion_time,
+        stop_time=result.stop_time,
     )
 
 
