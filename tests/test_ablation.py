@@ -5,6 +5,7 @@ import json
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -16,6 +17,7 @@ from vt_drake.learning.locator import HoleLocator
 from vt_drake.learning.model import MultimodalModel
 from vt_drake.learning.train import TrainConfig
 from vt_drake.reporting import read_csv
+from vt_drake.rl.evaluation import t_interval
 from vt_drake.rl.trpo import TrpoConfig
 
 
@@ -190,6 +192,9 @@ def test_training_seeds_seed_sets_and_clearances_make_a_pooled_table(tmp_path):
             and cells[2].startswith("0, 1 (")
             and cells[3].startswith(f"{round(line['completed'] * 4)}/4 (")
         )
+        each = [other["completed"] for other in lines[2:] if other["clearance_mm"] == line["clearance_mm"]]
+        assert (line["completed_seeds_l"], line["completed_seeds_h"]) == t_interval(each)  # over training seeds
+        assert cells[4].startswith(f"{np.mean(each):.0%} (")
     stages = read_csv_rows(tmp_path / "stages.csv")
     assert sorted((s["row"], s["stage"]) for s in stages) == [
         (f"state-seed{seed}", stage) for seed in (0, 1) for stage in ("evaluation", "evaluation", "policy")

@@ -26,13 +26,15 @@ import json
 from pathlib import Path
 from typing import ClassVar
 
+import numpy as np
+
 from vt_drake.experiments.figures import outcome_columns, outcomes_figure, training_curves_figure
 from vt_drake.experiments.pipeline import Evaluation, Pipeline, run_cells, ship_inputs
 from vt_drake.learning.checkpoint import load_checkpoint
 from vt_drake.learning.model import PRESETS
 from vt_drake.learning.train import TrainConfig
 from vt_drake.reporting import read_csv, write_csv, write_text
-from vt_drake.rl.evaluation import evaluation_name, pool
+from vt_drake.rl.evaluation import evaluation_name, pool, t_interval
 from vt_drake.rl.trpo import TrpoConfig
 from vt_drake.run_config import COUNT, POSITIVE, SEED, check_limits, guard_run, load_presets
 
@@ -249,14 +251,16 @@ def _pooled_lines(config: AblationConfig, done: dict) -> list[dict]:
     for evaluation in _evaluations(config):
         mm = default_mm if evaluation.clearance is None else evaluation.clearance * 1000
         for row in config.modalities:
-            results = []
+            results, shares = [], []
             for cell_row, seed, pipeline in done.values():
                 if cell_row == row:
                     result = json.loads(Path(config.out, pipeline.policy.out, evaluation.file()).read_text())
                     results.append(result)
                     lines.append(_line(row, seed, mm, result if "sets" in result else pool([result])))
+                    shares.append(lines[-1]["completed"])
             if len(results) > 1:
-                pooled_lines.append(_line(row, "pooled", mm, pool(results)))
+                over_seeds = dict(zip(("completed_seeds_l", "completed_seeds_h"), t_interval(shares), strict=True))
+                pooled_lines.append(_line(row, "pooled", mm, pool(results)) | over_seeds)
     if lines:
         out = Path(config.out)
         shown = _summary(pooled_lines, lines)
@@ -279,12 +283,13 @@ def _summary(pooled_lines: list[dict], lines: list[dict]) -> list[dict]:
 
 def markdown_table(summary: list[dict], lines: list[dict]) -> str:
     """The ablation's table (``ablation.md``): a line per row and clearance (``_summary``), each seed's
-    completed share beside it, counts of episodes with the 95 % interval over episodes, protective stops,
-    touched and failed, and the peak contact force's median and largest value."""
+    completed share beside it, counts of episodes with the 95 % interval over episodes and (two seeds or
+    more) the 95 % t-interval of the seeds' mean share over training seeds, protective stops, touched and
+    failed, and the peak contact force's median and largest value."""
     rows = [
-        "| row | hole | seeds (completed each) | completed (95 % interval) | stopped | touched / failed "
-        "| peak force median / max |",
-        "|---|---|---|---|---|---|---|",
+        "| row | hole | seeds (completed each) | completed (95 % interval over episodes) "
+        "| over training seeds: mean (95 % t-interval) | stopped | touched / failed | peak force median / max |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for line in summary:
         key = (line["modalities"], line["clearance_mm"])
@@ -293,9 +298,14 @@ def markdown_table(summary: list[dict], lines: list[dict]) -> str:
         count = {o: round(line.get(o, 0.0) * n) for o in ("completed", "stopped", "touched", "failed")}
         each = ", ".join(str(other["seed"]) for other in seeds)
         shares = ", ".join(f"{other['completed']:.0%}" for other in seeds)
+        over = "—"
+        if "completed_seeds_l" in line:
+            mean = np.mean([other["completed"] for other in seeds])
+            over = f"{mean:.0%} ({line['completed_seeds_l']:.0%}-{line['completed_seeds_h']:.0%})"
         rows.append(
             f"| {LABELS[line['modalities']]} | {line['clearance_mm']:g} mm | {each} ({shares}) "
-            f"| {count['completed']}/{n} ({line['completed_l']:.0%}-{line['completed_h']:.0%}) | {count['stopped']} "
+            f"| {count['completed']}/{n} ({line['completed_l']:.0%}-{line['completed_h']:.0%}) | {over} "
+            f"| {count['stopped']} "
             f"| {count['touched']} / {count['failed']} "
             f"| {line['peak_contact_force_median']:.0f} / {line['peak_contact_force_max']:.0f} N |"
         )
