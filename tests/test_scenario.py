@@ -1,9 +1,11 @@
 import dataclasses
+import re
 
 import pytest
 
 from vt_drake.geometry import SHAPES
 from vt_drake.scenario import (
+    MAX_SCENARIO_BYTES,
     SafetyConfig,
     Scenario,
     dump_scenario,
@@ -57,6 +59,40 @@ def test_bad_values_are_named():
         load_scenario_string("peg: {clearance: 0.0}")
     with pytest.raises(FileNotFoundError, match="nonexistent.yaml"):
         load_scenario("nonexistent.yaml")
+
+
+@pytest.mark.parametrize(
+    "text, named",
+    [
+        ("safety: {external_torque_limits: [.nan, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5]}", "safety.external_torque_limits[0]"),
+        ("peg: {friction: .nan}", "peg.friction: nan must be finite"),
+        ("control: {max_action: .inf}", "control.max_action: inf must be finite"),
+        ("control: {kp: -.inf}", "control.kp: -inf must be finite"),
+        ("control: {control_period: 0}", "control.control_period"),
+        ("control: {policy_period: 0}", "control.policy_period"),
+        ("duration: .inf", "duration"),
+        ("duration: 1.0e9", "duration"),
+        ("camera: {width: 100000, height: 100000}", "camera.width x camera.height"),
+        ("ft: {window: 1000000000}", "ft.window"),
+        ("peg: {shape: square}\npeg: {shape: round}\n", "duplicate key 'peg'"),
+        ("peg: {size: 0.02, size: 0.03}", "duplicate key 'size'"),
+        ("x: !!python/object/apply:os.system [echo hacked]", "python/object/apply"),
+        ("peg: [", "not an accepted YAML scenario"),
+    ],
+)
+def test_hostile_scenario_values_are_refused_naming_the_key(text, named):
+    with pytest.raises(ValueError, match=re.escape(named)):
+        load_scenario_string(text)
+
+
+def test_a_scenario_file_too_large_is_refused_before_it_is_parsed(tmp_path):
+    path = tmp_path / "huge.yaml"
+    path.write_text("# padding\n" * (MAX_SCENARIO_BYTES // 10 + 1))
+    with pytest.raises(ValueError, match="over the 1000000 a scenario may have"):
+        load_scenario(path)
+    path.write_bytes(b"\xff\xfe\x00peg")
+    with pytest.raises(ValueError, match="not a text file"):
+        load_scenario(path)
 
 
 def test_with_clearance_changes_only_the_hole():

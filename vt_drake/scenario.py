@@ -8,9 +8,11 @@ whose origin is the robot base on the table top, z up.
 """
 
 import dataclasses
+import math
 from importlib import resources
 from pathlib import Path
 
+import yaml
 from pydrake.common.schema import Transform, UniformVector
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.math import RigidTransform, RollPitchYaw
@@ -320,6 +322,57 @@ class Scenario:
 
 
 SCENARIO_DIR = resources.files("vt_drake") / "scenarios"
+MAX_SCENARIO_BYTES = 1_000_000  # a shipped scenario is 2-4 kB; a file this large is not one
+MAX_CAMERA_PIXELS = 4_000_000  # width x height (2000 x 2000); the policy's camera is 128 x 128
+MAX_FT_WINDOW = 10_000  # samples (10 s at 1 kHz); the shipped window is 32
+MAX_DURATION = 3_600.0  # s of simulated time in one episode (the shipped 25 s)
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """YAML as Drake's loader reads it (its own ``!Tag`` variants as plain nodes), with no duplicate key
+    and no tag that constructs an object (``!!python/...``): what ``check_yaml`` refuses before Drake's
+    loader, which would take the last of two duplicate keys, sees the text."""
+
+
+def _node(loader, node, deep=True):
+    if isinstance(node, yaml.MappingNode):
+        seen = set()
+        for key_node, _ in node.value:
+            key = loader.construct_object(key_node, deep=True)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(None, None, f"duplicate key {key!r}", key_node.start_mark)
+            seen.add(key)
+        return loader.construct_mapping(node, deep=deep)
+    if isinstance(node, yaml.SequenceNode):
+        return loader.construct_sequence(node, deep=deep)
+    return loader.construct_scalar(node)
+
+
+_StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _node)
+_StrictLoader.add_multi_constructor("!", lambda loader, suffix, node: _node(loader, node))
+
+
+def check_yaml(text: str, source: str) -> None:
+    """Refuses, naming ``source`` and the place, a scenario text over ``MAX_SCENARIO_BYTES``, one that is not
+    YAML, one with a duplicate key, or one whose tags would construct objects."""
+    if len(text) > MAX_SCENARIO_BYTES:
+        raise ValueError(f"scenario {source}: {len(text)} bytes, over the {MAX_SCENARIO_BYTES} a scenario may have")
+    try:
+        yaml.load(text, Loader=_StrictLoader)  # noqa: S506 (a SafeLoader: no tag constructs an object)
+    except yaml.YAMLError as error:
+        raise ValueError(f"scenario {source}: not an accepted YAML scenario ({' '.join(str(error).split())})") from None
+
+
+def _non_finite(value, key: str = ""):
+    """The dotted keys of every NaN or infinite number in a parsed YAML tree."""
+    if isinstance(value, dict):
+        for name, item in value.items():
+            yield from _non_finite(item, f"{key}.{name}" if key else str(name))
+    elif isinstance(value, list):
+        for i, item in enumerate(value):
+            yield from _non_finite(item, f"{key}[{i}]")
+    elif isinstance(value, float) and not math.isfinite(value):
+        yield f"{key}: {value}"
 
 
 def shipped_scenarios() -> dict[str, Path]:
@@ -335,6 +388,14 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
         raise FileNotFoundError(
             f"scenario {str(path_or_name)!r}: no such file, and not one of the shipped scenarios {sorted(shipped)}"
         )
+    if path.stat().st_size > MAX_SCENARIO_BYTES:
+        raise ValueError(
+            f"scenario {path}: {path.stat().st_size} bytes, over the {MAX_SCENARIO_BYTES} a scenario may have"
+        )
+    try:
+        check_yaml(path.read_text(), str(path))
+    except UnicodeDecodeError:
+        raise ValueError(f"scenario {path}: not a text file") from None
     try:
         scenario = yaml_load_typed(schema=Scenario, filename=str(path))
     except RuntimeError as e:
@@ -343,7 +404,8 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
 
 
 def load_scenario_string(text: str) -> Scenario:
-    """Loads a scenario from YAML text (tests, notebooks)."""
+    """Loads a scenario from YAML text (tests, notebooks, a log's embedded scenario)."""
+    check_yaml(text, "<string>")
     try:
         scenario = yaml_load_typed(schema=Scenario, data=text)
     except RuntimeError as e:
@@ -358,10 +420,24 @@ def validate(scenario: Scenario, source: str = "<scenario>") -> Scenario:
         problems.append(f"peg.shape: {scenario.peg.shape!r} is not one of {SHAPES}")
     if len(scenario.robot.q_nominal) != 7:
         problems.append("robot.q_nominal: needs 7 joint angles")
+    problems += [
+        f"{key} must be finite" for key in _non_finite(yaml.load(dump_scenario(scenario), Loader=_StrictLoader))
+    ]
     c = scenario.control
-    ratio = c.policy_period / c.control_period
-    if c.control_period <= 0 or abs(ratio - round(ratio)) > 1e-9:
+    if not (c.control_period > 0 and c.policy_period > 0):
+        problems.append("control.control_period and control.policy_period must be positive (s)")
+    elif abs(c.policy_period / c.control_period - round(c.policy_period / c.control_period)) > 1e-9:
         problems.append("control.policy_period must be a whole multiple of control.control_period")
+    if not 0 < scenario.duration <= MAX_DURATION:
+        problems.append(f"duration: {scenario.duration} s must be positive and at most {MAX_DURATION:g}")
+    camera = scenario.camera
+    if not (0 < camera.width and 0 < camera.height and camera.width * camera.height <= MAX_CAMERA_PIXELS):
+        problems.append(
+            f"camera.width x camera.height: {camera.width} x {camera.height} must be positive and at most "
+            f"{MAX_CAMERA_PIXELS} pixels"
+        )
+    if not camera.fps > 0:
+        problems.append(f"camera.fps: {camera.fps} must be positive")
     if c.max_action <= 0:
         problems.append("control.max_action must be positive")
     if c.smoothing_steps < 1:
@@ -374,8 +450,8 @@ def validate(scenario: Scenario, source: str = "<scenario>") -> Scenario:
         problems.append("control.workspace_min/max: need 3 values each, min < max")
     if c.max_lead <= 0 or c.max_position_error <= 0:
         problems.append("control.max_lead and control.max_position_error must be positive")
-    if scenario.ft.window < 1 or scenario.ft.period <= 0:
-        problems.append("ft.window must be >= 1 and ft.period > 0")
+    if not 1 <= scenario.ft.window <= MAX_FT_WINDOW or scenario.ft.period <= 0:
+        problems.append(f"ft.window must be in [1, {MAX_FT_WINDOW}] and ft.period > 0")
     occlusion, push = scenario.perturbations.occlusion, scenario.perturbations.push
     if occlusion.kind not in ("blank", "patch"):
         problems.append(f"perturbations.occlusion.kind: {occlusion.kind!r} is not 'blank' or 'patch'")
