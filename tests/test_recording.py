@@ -14,7 +14,7 @@ from pydrake.systems.analysis import Simulator
 
 from vt_drake.closed_loop import build_closed_loop, run_episode
 from vt_drake.policies import make_constant_policy
-from vt_drake.recording.reader import LogError, RecoveredLogWarning, open_log
+from vt_drake.recording.reader import DamagedLogWarning, LogError, RecoveredLogWarning, open_log
 from vt_drake.recording.recorder import WRENCH_JSON, McapSink
 from vt_drake.recording.topics import PERTURBATION_TOPICS, SCENE_TOPIC, TOPICS, encode_json
 from vt_drake.scenario import dump_scenario, load_scenario_string
@@ -99,6 +99,25 @@ def test_truncated_file_recovers_complete_chunks(recorded, tmp_path):
     assert log.episodes()[0].info["outcome"] == "unknown"  # the episode record was in the lost tail
 
 
+def test_a_flipped_byte_inside_a_chunk_is_reported_and_its_messages_never_returned(recorded, tmp_path):
+    data = bytearray(recorded[0].read_bytes())
+    with open(recorded[0], "rb") as f:
+        chunks = make_reader(f).get_summary().chunk_indexes
+    assert len(chunks) >= 3
+    middle = chunks[1]
+    data[middle.chunk_start_offset + middle.chunk_length // 2] ^= 0x01  # one bit, inside the compressed records
+    path = tmp_path / "flipped.mcap"
+    path.write_bytes(bytes(data))
+    with pytest.warns(DamagedLogWarning, match=r"chunk 1 \(t=[0-9.]+-[0-9.]+ s\) is damaged"):
+        log = open_log(path)
+    assert [number for number, _, _ in log.damaged] == [1]
+    original = {(t, topic): data for topic, _, t, data in open_log(recorded[0]).raw_messages()}
+    read = {(t, topic): data for topic, _, t, data in log.raw_messages()}
+    assert read.items() <= original.items()  # nothing returned differs from what was written
+    lost = original.keys() - read.keys()
+    assert lost and all(middle.message_start_time <= t <= middle.message_end_time for t, _ in lost)
+
+
 def test_bad_files_are_named(tmp_path, recorded):
     text = tmp_path / "notes.mcap"
     text.write_text("not a log")
@@ -120,8 +139,9 @@ def test_bad_files_are_named(tmp_path, recorded):
     start = chunk.chunk_start_offset + chunk.chunk_length // 2  # zero a stretch at the middle of a compressed chunk
     data[start : start + 4096] = bytes(4096)
     corrupt.write_bytes(bytes(data))
-    with pytest.raises(LogError, match=r"corrupt\.mcap"):
-        list(open_log(corrupt).messages())
+    with pytest.warns(DamagedLogWarning, match=r"corrupt\.mcap: chunk 1 .* is damaged \(ZstdError"):
+        log = open_log(corrupt)
+    assert all(value is not None for _, _, value in log.messages())  # the other chunks still read
 
 
 def test_never_overwrites_unless_asked(recorded, scenario, tmp_path):

@@ -17,6 +17,7 @@ import numpy as np
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Channel, Chunk, Message, Metadata, Schema
@@ -34,6 +35,10 @@ class LogError(RuntimeError):
 
 class RecoveredLogWarning(UserWarning):
     """A truncated log was read up to its last complete chunk."""
+
+
+class DamagedLogWarning(UserWarning):
+    """A chunk of a log failed its CRC (or does not decode): its messages are left out, never returned."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -76,6 +81,7 @@ class McapLog:
     def __init__(self, path: Path):
         self.path = Path(path)
         self.recovered = None  # (messages, bytes read, file size) when read through recovery
+        self.damaged = []  # (chunk number, first and last message time ns) of each chunk that failed its CRC
         self._messages = None  # in-memory (topic, schema, log_time, data) after recovery
         try:
             with open(self.path, "rb") as f:
@@ -92,8 +98,34 @@ class McapLog:
                 raise McapError("no summary section")
         except Exception as e:  # a missing or damaged summary: read what the chunks hold
             self._recover(e)
+        else:
+            self._leave_out_damaged_chunks()
         if "vt_drake" not in self.metadata:
             raise LogError(f"{self.path}: an MCAP file, but not a vt_drake log (no 'vt_drake' metadata record)")
+
+    def _leave_out_damaged_chunks(self) -> None:
+        """Checks every chunk against its CRC; a chunk that fails (or does not decompress) is named in a
+        ``DamagedLogWarning`` with its time range and left out of the summary that reads the messages."""
+        good, damaged = [], []
+        with open(self.path, "rb") as f:
+            for number, index in enumerate(self._summary.chunk_indexes):
+                try:
+                    f.seek(index.chunk_start_offset + 1 + 8)  # past the record's opcode and length
+                    for _ in breakup_chunk(Chunk.read(ReadDataStream(f)), validate_crc=True):
+                        pass
+                except Exception as e:  # a CRC mismatch, a bad compression frame, a cut record
+                    damaged.append((number, index, e))
+                else:
+                    good.append(index)
+        for number, index, error in damaged:
+            warnings.warn(
+                f"{self.path}: chunk {number} (t={index.message_start_time / NS:.3f}-{index.message_end_time / NS:.3f}"
+                f" s) is damaged ({type(error).__name__}: {error}); its messages are left out",
+                DamagedLogWarning,
+                stacklevel=4,
+            )
+        self._summary.chunk_indexes[:] = good
+        self.damaged = [(number, index.message_start_time, index.message_end_time) for number, index, _ in damaged]
 
     def _recover(self, cause: Exception) -> None:
         size = self.path.stat().st_size
@@ -190,7 +222,9 @@ class McapLog:
             return
         try:
             with open(self.path, "rb") as f:
-                messages = make_reader(f).iter_messages(topics, starting_at=start_ns, ending_at=end_ns)
+                reader = make_reader(f)
+                reader._summary = self._summary  # noqa: SLF001 (mcap's cached summary: the damaged chunks left out)
+                messages = reader.iter_messages(topics, starting_at=start_ns, ending_at=end_ns)
                 for schema, channel, message in messages:
                     yield channel.topic, schema.name if schema else "", message.log_time, message.data
         except Exception as e:  # mcap, zstd and protobuf errors alike: name the file
