@@ -9,7 +9,9 @@ checked by the argument types below while parsing, before anything is written.
 
 import argparse
 import functools
+import signal
 import sys
+import threading
 import types
 from pathlib import Path
 
@@ -202,12 +204,23 @@ def resolve_config(schema, base, args):
         raise ValueError(f"run config: {error}") from None
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where Ctrl-C would be: every ``finally`` and log-closing handler runs as for Ctrl-C."""
+
+
+def _terminate(signum, frame):
+    raise Terminated(f"signal {signum}")
+
+
 def command(main, name: str | None = None):
     """The console script of ``main``: bad input is one line on stderr and exit status 2 (the traceback
-    too with ``--debug``); Ctrl-C exits 130 without a traceback."""
+    too with ``--debug``); Ctrl-C exits 130 and SIGTERM 143 (128 + the signal), without a traceback,
+    after what was recording is closed."""
 
     @functools.wraps(main)
     def run(argv=None):
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGTERM, _terminate)
         argv = list(sys.argv[1:] if argv is None else argv)
         debug = "--debug" in argv
         if debug:
@@ -228,10 +241,11 @@ def command(main, name: str | None = None):
                 print(text, file=sys.stderr)
                 raise SystemExit(2) from None
             raise
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as stop:
             if debug:
                 raise
-            print(f"{prog}: interrupted", file=sys.stderr)
-            raise SystemExit(130) from None
+            terminated = isinstance(stop, Terminated)
+            print(f"{prog}: {'terminated' if terminated else 'interrupted'}", file=sys.stderr)
+            raise SystemExit(143 if terminated else 130) from None
 
     return run

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import cv2
 
-from sims.cli import Parser, command, positive_arg, seed_arg
+from sims.cli import Parser, Terminated, command, positive_arg, seed_arg
 from vt_drake.closed_loop import build_closed_loop, run_episode
 from vt_drake.policies import POLICIES, make_policy
 from vt_drake.recording.recorder import McapSink
@@ -87,10 +87,11 @@ def main(argv=None):
             raise SystemExit(f"vt-sim: --record {e}") from None
         try:
             result = run_episode(loop, scenario.random_seed, duration, stop_on_completion=not args.full, sink=sink)
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as stop:  # Ctrl-C, or SIGTERM (cli.Terminated): the log is closed already
+            terminated = isinstance(stop, Terminated)
             note = f"; {args.record} is finalised up to the interruption" if args.record else ""
-            print(f"vt-sim: interrupted{note}", file=sys.stderr)
-            raise SystemExit(130) from None
+            print(f"vt-sim: {'terminated' if terminated else 'interrupted'}{note}", file=sys.stderr)
+            raise SystemExit(143 if terminated else 130) from None
     wall = time.perf_counter() - start
     print(f"scenario {args.scenario}  policy {args.policy}  seed {result.seed}")
     print(f"outcome: {result.outcome}  after {result.steps} policy steps ({result.final_time:.2f} s)")

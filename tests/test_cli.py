@@ -50,3 +50,28 @@ def test_debug_shows_the_traceback(tmp_path):
         [str(BIN / "vt-sim"), "--scenario", "nosuch", "--debug"], cwd=tmp_path, capture_output=True, text=True
     )
     assert done.returncode != 0 and "Traceback" in done.stderr and "FileNotFoundError" in done.stderr
+
+
+def test_sigterm_closes_the_log_as_ctrl_c_does_and_exits_143(tmp_path):
+    import signal
+    import time
+
+    from vt_drake.recording.reader import open_log
+
+    log = tmp_path / "term.mcap"
+    process = subprocess.Popen(
+        [str(BIN / "vt-sim"), "--record", str(log), "--duration", "20", "--full"],
+        cwd=tmp_path,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 90
+    while not (log.exists() and log.stat().st_size > 200_000) and time.monotonic() < deadline:
+        time.sleep(0.2)  # the episode is running and recording
+    process.send_signal(signal.SIGTERM)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 143, stderr
+    assert stderr.strip().splitlines() == [f"vt-sim: terminated; {log} is finalised up to the interruption"]
+    episode = open_log(log).episodes()[0]  # closed: no recovery needed, the episode record written
+    assert open_log(log).recovered is None and episode.info["error"].startswith("Terminated")
+    assert episode.end_ns > 0
