@@ -1,5 +1,7 @@
 """The evaluation protocol (rl.evaluation): the hold after a completion, and intervals over training seeds."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -154,3 +156,30 @@ def test_vt_pool_writes_a_row_and_refuses_runs_of_different_evaluations(tmp_path
     other.write_text(json.dumps({"args": args, **_result(["completed"] * 10, 7_000_000)}))
     with pytest.raises(ValueError, match="different seeds"):
         main([str(runs[0]), str(other), "--out", str(tmp_path / "mixed.json")])
+
+
+def test_a_checkpoint_copy_is_private_and_checked_against_its_hash(tmp_path, monkeypatch):
+    """A file planted under the copy's name in the shared temp folder is never used: the copy lives in this
+    user's 0700 folder and is written again whenever its bytes do not match the checkpoint's SHA-256."""
+    import hashlib
+    import os
+    import stat
+    import tempfile
+
+    import ray
+
+    from vt_drake.rl import evaluation
+
+    monkeypatch.setattr(tempfile, "gettempdir", lambda: str(tmp_path))
+    monkeypatch.setattr(ray, "get", lambda data: data)
+    data = b"the real checkpoint"
+    digest = hashlib.sha256(data).hexdigest()
+    (tmp_path / f"vt-policy-{digest[:16]}.pt").write_bytes(b"planted")  # the old, predictable name
+    path = evaluation._local((digest, data))
+    assert Path(path).read_bytes() == data and Path(path).parent == tmp_path / f"vt-drake-{os.getuid()}"
+    assert stat.S_IMODE(os.stat(Path(path).parent).st_mode) == 0o700
+    Path(path).write_bytes(b"altered")  # a copy changed after it was written is written again
+    assert Path(evaluation._local((digest, data))).read_bytes() == data
+    os.chmod(Path(path).parent, 0o777)
+    with pytest.raises(ValueError, match="not a private folder"):
+        evaluation._local((digest, data))

@@ -225,24 +225,44 @@ def episode_record(seed, outcome, stage, steps, peak_force, peak_torque, stop, *
 
 def _shipped(policy):
     """What a task needs of ``policy``: a name, or a checkpoint's bytes (through Ray's object store, so
-    that workers on any node have it, with no shared file system) under their digest."""
+    that workers on any node have it, with no shared file system) under their SHA-256."""
     if not str(policy).endswith(".pt"):
         return str(policy)
     import ray
 
     data = Path(policy).read_bytes()
-    return hashlib.sha256(data).hexdigest()[:16], ray.put(data)
+    return hashlib.sha256(data).hexdigest(), ray.put(data)
+
+
+def private_folder() -> Path:
+    """This user's folder for evaluation's checkpoint copies: ``vt-drake-<uid>`` in the system temp folder,
+    made with mode 0700. One that exists must be a real folder (not a link) owned by this user that no one
+    else can write, else the error names it: a folder planted by another user is never used."""
+    import stat
+
+    folder = Path(tempfile.gettempdir()) / f"vt-drake-{os.getuid()}"
+    try:
+        folder.mkdir(mode=0o700)
+    except FileExistsError:
+        info = os.lstat(folder)
+        if not stat.S_ISDIR(info.st_mode) or info.st_uid != os.getuid() or info.st_mode & 0o022:
+            raise ValueError(
+                f"{folder}: not a private folder of this user (a link, another owner, or writable by others)"
+            ) from None
+    return folder
 
 
 def _local(policy) -> str:
-    """A worker's name or file for a ``_shipped`` policy: the checkpoint written once per node."""
+    """A worker's name or file for a ``_shipped`` policy: the checkpoint written once per node into
+    ``private_folder``, and checked against its SHA-256 before every use (a stale or altered file is
+    written again)."""
     if isinstance(policy, str):
         return policy
     import ray
 
     digest, data = policy
-    path = Path(tempfile.gettempdir()) / f"vt-policy-{digest}.pt"
-    if not path.exists():
+    path = private_folder() / f"vt-policy-{digest}.pt"
+    if not path.exists() or hashlib.sha256(path.read_bytes()).hexdigest() != digest:
         partial = path.with_name(f"{path.name}.{os.getpid()}.partial")
         partial.write_bytes(ray.get(data))
         os.replace(partial, path)
@@ -316,7 +336,11 @@ def evaluate_policy(
     text = dump_scenario(scenario)
     shipped = _shipped(policy)
     items = [(shipped, text, seed + i, max_steps, stochastic, locator_memory, hold) for i in range(episodes)]
-    done = dict(tqdm(run(_episode, items, 2 * cpus), total=episodes, unit="episode", disable=not progress))
+    try:
+        done = dict(tqdm(run(_episode, items, 2 * cpus), total=episodes, unit="episode", disable=not progress))
+    finally:
+        if not isinstance(shipped, str):  # this node's copy of the checkpoint (workers elsewhere keep theirs)
+            (private_folder() / f"vt-policy-{shipped[0]}.pt").unlink(missing_ok=True)
     results = [done[item] for item in items]  # in seed order
     peaks = [r["peak_contact_force"] for r in results]
     completion_steps = [r["completion_steps"] for r in results if r["completion_steps"] is not None]
