@@ -9,6 +9,7 @@ checked by the argument types below while parsing, before anything is written.
 
 import argparse
 import functools
+import os
 import signal
 import sys
 import threading
@@ -18,8 +19,32 @@ from pathlib import Path
 from vt_drake.recording.reader import LogError
 from vt_drake.run_config import COUNT, LIMIT_TESTS, NATURAL, NON_NEGATIVE, POSITIVE, SEED
 
-# What bad input raises: a wrong value or name, a missing or foreign file, an output that exists.
-USAGE_ERRORS = (ValueError, FileNotFoundError, FileExistsError, IsADirectoryError, NotADirectoryError, LogError)
+# What bad input raises: a wrong value or name, a missing or foreign file, an output that exists, a folder
+# this user may not write.
+USAGE_ERRORS = (
+    ValueError,
+    FileNotFoundError,
+    FileExistsError,
+    IsADirectoryError,
+    NotADirectoryError,
+    PermissionError,
+    LogError,
+)
+
+
+def output_path(path, flag: str) -> Path:
+    """``path`` checked as an output before any work is done: not a folder, and its nearest existing folder
+    one this user may write (its missing folders are made when it is written); else the error names the
+    flag."""
+    path = Path(path)
+    if path.is_dir():
+        raise IsADirectoryError(f"{flag} {path}: is a folder")
+    folder = path.parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    if not folder.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
+        raise PermissionError(f"{flag} {path}: {folder} is not a folder this user may write")
+    return path
 
 
 class Parser(argparse.ArgumentParser):

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import cv2
 
-from sims.cli import Parser, Terminated, command, positive_arg, seed_arg
+from sims.cli import Parser, Terminated, command, output_path, positive_arg, seed_arg
 from vt_drake.closed_loop import build_closed_loop, run_episode
 from vt_drake.policies import POLICIES, make_policy
 from vt_drake.recording.recorder import McapSink
@@ -54,6 +54,9 @@ def main(argv=None):
         "--diagram", metavar="FILE.svg", help="draw the closed loop's diagram (Graphviz, station level) to this SVG"
     )
     args = parser.parse_args(argv)
+    for flag in ("record", "png", "html", "diagram"):  # checked before anything runs
+        if getattr(args, flag):
+            output_path(getattr(args, flag), f"--{flag}")
 
     scenario = load_scenario(args.scenario)
     if args.seed is not None:
@@ -71,16 +74,16 @@ def main(argv=None):
     except (ValueError, FileNotFoundError) as e:
         raise SystemExit(f"vt-sim: --policy: {e}") from None
     record = args.record
-    if args.html and not record:  # the page is made from a log: a temporary one unless --record keeps it
-        scratch = tempfile.mkdtemp(prefix="vt-sim-")
-        record = str(Path(scratch) / "episode.mcap")
-    loop = build_closed_loop(scenario, policy, meshcat=meshcat, record=bool(record))
+    loop = build_closed_loop(scenario, policy, meshcat=meshcat, record=bool(record or args.html))
     if args.diagram:
         write_diagram(loop.diagram, args.diagram)
         print(f"diagram: {args.diagram}")
     duration = scenario.duration
     start = time.perf_counter()
     with contextlib.ExitStack() as stack:
+        if args.html and not record:  # the page is made from a log: a temporary one unless --record keeps it
+            scratch = stack.enter_context(tempfile.TemporaryDirectory(prefix="vt-sim-"))
+            record = str(Path(scratch) / "episode.mcap")
         try:
             sink = stack.enter_context(McapSink(record, scenario, args.overwrite)) if record else None
         except FileExistsError as e:
@@ -89,10 +92,20 @@ def main(argv=None):
             result = run_episode(loop, scenario.random_seed, duration, stop_on_completion=not args.full, sink=sink)
         except KeyboardInterrupt as stop:  # Ctrl-C, or SIGTERM (cli.Terminated): the log is closed already
             terminated = isinstance(stop, Terminated)
-            note = f"; {args.record} is finalised up to the interruption" if args.record else ""
+            if sink:
+                sink.close()
+            note = f"; {sink.path} is finalised up to the interruption" if args.record else ""
             print(f"vt-sim: {'terminated' if terminated else 'interrupted'}{note}", file=sys.stderr)
             raise SystemExit(143 if terminated else 130) from None
-    wall = time.perf_counter() - start
+        wall = time.perf_counter() - start
+        if args.html:  # from the closed log, before a temporary one is removed with its folder
+            from vt_drake.recording.reader import open_log
+            from vt_drake.replay import replay_html
+
+            sink.close()
+            page = replay_html(open_log(sink.path), 0)
+            Path(args.html).parent.mkdir(parents=True, exist_ok=True)
+            Path(args.html).write_text(page)
     print(f"scenario {args.scenario}  policy {args.policy}  seed {result.seed}")
     print(f"outcome: {result.outcome}  after {result.steps} policy steps ({result.final_time:.2f} s)")
     if result.stop:
@@ -110,13 +123,7 @@ def main(argv=None):
     if args.record:
         print(f"log: {args.record}  (inspect with: vt-mcap info {args.record})")
     if args.html:
-        from vt_drake.recording.reader import open_log
-        from vt_drake.replay import replay_html
-
-        Path(args.html).write_text(replay_html(open_log(record), 0))
         print(f"replay page: {args.html}")
-        if not args.record:
-            shutil.rmtree(scratch, ignore_errors=True)
     if args.png:
         image = result.station_output(loop, "camera.rgb").data
         if not cv2.imwrite(args.png, cv2.cvtColor(image, cv2.COLOR_RGB2BGR)):

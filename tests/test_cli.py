@@ -14,6 +14,8 @@ CASES = [  # (command line, what the one line must name, outputs that must not a
     (["vt-sim", "--scenario", "misspelt.yaml"], "['shap']", []),
     (["vt-sim", "--policy", "missing.pt", "--record", "run.mcap"], "missing.pt", ["run.mcap"]),
     (["vt-sim", "--seed", "-1"], "--seed", []),
+    (["vt-sim", "--html", "notes.mcap/page.html"], "--html notes.mcap/page.html", []),  # checked before it runs
+    (["vt-sim", "--png", "."], "--png .: is a folder", []),
     (["vt-evaluate", "--policy", "missing.pt", "--out", "ev"], "missing.pt", ["ev"]),
     (["vt-evaluate", "--policy", "heuristic", "--episodes", "0", "--out", "ev"], "--episodes", ["ev"]),
     (["vt-evaluate", "--policy", "heuristic", "--protocol", "report", "--seed", "1", "--out", "ev"], "--seed", ["ev"]),

@@ -144,6 +144,28 @@ def test_bad_files_are_named(tmp_path, recorded):
     assert all(value is not None for _, _, value in log.messages())  # the other chunks still read
 
 
+def test_overwrite_replaces_a_log_only_with_a_complete_one(scenario, tmp_path):
+    path = tmp_path / "run.mcap"
+    with McapSink(path, scenario) as sink:
+        sink.begin_episode(1)
+        sink.end_episode(outcome="completed")
+    good = path.read_bytes()
+    with McapSink(path, scenario, overwrite=True) as sink:  # a run that fails: the old log stays
+        sink.begin_episode(2)
+        assert path.read_bytes() == good  # written beside, not over it
+        sink.end_episode(outcome="error", error="RuntimeError: solver failed")
+    assert path.read_bytes() == good
+    failed = tmp_path / "run.failed.mcap"
+    assert open_log(failed).episodes()[0].info["error"] == "RuntimeError: solver failed"  # kept, not lost
+    with McapSink(path, scenario, overwrite=True) as sink:
+        sink.begin_episode(3)
+        sink.end_episode(outcome="completed")
+    assert open_log(path).episodes()[0].seed == 3 and sorted(p.name for p in tmp_path.iterdir()) == [
+        "run.failed.mcap",
+        "run.mcap",
+    ]
+
+
 def test_never_overwrites_unless_asked(recorded, scenario, tmp_path):
     path = tmp_path / "kept.mcap"
     shutil.copy(recorded[0], path)

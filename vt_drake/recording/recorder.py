@@ -3,6 +3,7 @@
 import contextlib
 import importlib.metadata
 import json
+import os
 import platform
 import subprocess
 from pathlib import Path
@@ -73,8 +74,13 @@ class McapSink:
         if path.exists() and not overwrite:
             raise FileExistsError(f"{path}: exists; pass overwrite=True (--overwrite) to replace it")
         path.parent.mkdir(parents=True, exist_ok=True)
+        # Over an existing log, the new one is written beside it and replaces it only once it is complete
+        # (every episode ended without an error): a run that fails leaves the old log as it was and its own
+        # beside it as <stem>.failed.mcap, so nothing recorded is lost.
         self.path = path
-        self._file = open(path, "wb")  # noqa: SIM115 (closed by close())
+        self._writing = path.with_name(f".{path.name}.{os.getpid()}.partial") if path.exists() else path
+        self._failed = False
+        self._file = open(self._writing, "wb")  # noqa: SIM115 (closed by close())
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library="vt_drake")
         self._channels = {}
@@ -136,6 +142,7 @@ class McapSink:
         record = {"index": str(self._episodes), "seed": str(seed), "start_ns": str(start)}
         record["end_ns"] = str(self._last_time_ns)
         record.update({k: str(v) for k, v in outcome.items()})
+        self._failed = self._failed or outcome.get("outcome") in ("error", "interrupted")
         self._writer.add_metadata(f"episode.{self._episodes}", record)
         self._episodes += 1
         self._episode_start = None
@@ -154,6 +161,10 @@ class McapSink:
             self.end_episode(outcome="interrupted")
         self._writer.finish()
         self._file.close()
+        if self._writing != self.path:
+            if self._failed:
+                self.path = self.path.with_suffix(".failed.mcap")
+            os.replace(self._writing, self.path)
 
 
 def run_metadata(scenario: Scenario) -> dict[str, str]:
