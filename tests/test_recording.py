@@ -99,6 +99,16 @@ def test_truncated_file_recovers_complete_chunks(recorded, tmp_path):
     assert log.episodes()[0].info["outcome"] == "unknown"  # the episode record was in the lost tail
 
 
+def test_a_log_cut_before_its_first_complete_chunk_is_one_error(recorded, tmp_path):
+    data = recorded[0].read_bytes()
+    with open(recorded[0], "rb") as f:
+        first = make_reader(f).get_summary().chunk_indexes[0]
+    path = tmp_path / "cut.mcap"
+    path.write_bytes(data[: first.chunk_start_offset + first.chunk_length // 2])  # the metadata, half a chunk
+    with pytest.raises(LogError, match="cut before its first complete chunk"):
+        open_log(path)
+
+
 def test_a_flipped_byte_inside_a_chunk_is_reported_and_its_messages_never_returned(recorded, tmp_path):
     data = bytearray(recorded[0].read_bytes())
     with open(recorded[0], "rb") as f:

@@ -153,6 +153,10 @@ class McapLog:
                 stop = None
         if not messages and not metadata:
             raise LogError(f"{self.path}: unreadable MCAP ({cause}); nothing could be recovered") from None
+        if not messages:
+            raise LogError(
+                f"{self.path}: incomplete MCAP ({cause}), cut before its first complete chunk: no message to read"
+            ) from None
         messages.sort(key=lambda m: m[2])
         self._messages, self.metadata, self._summary = messages, metadata, None
         self.recovered = (len(messages), offset, size)
