@@ -20,6 +20,7 @@ CASES = [  # (command line, what the one line must name, outputs that must not a
     (["vt-evaluate", "--policy", "heuristic", "--episodes", "0", "--out", "ev"], "--episodes", ["ev"]),
     (["vt-evaluate", "--policy", "heuristic", "--protocol", "report", "--seed", "1", "--out", "ev"], "--seed", ["ev"]),
     (["vt-pool", "missing.json", "--out", "row/pooled.json"], "missing.json", ["row"]),
+    (["vt-evaluate", "--policy", "notes.pt", "--out", "ev"], "notes.pt: not a vt_drake checkpoint", ["ev"]),
     (["vt-train-policy", "--representation", "missing.pt", "--out", "tp"], "missing.pt", ["tp"]),
     (["vt-heuristic-table", "--clearance", "-0.001", "--out", "ht/t.json"], "--clearance", ["ht"]),
     (["vt-collect", "--out", "col", "--states", "-5"], "--states", ["col"]),
@@ -38,6 +39,7 @@ CASES = [  # (command line, what the one line must name, outputs that must not a
 def test_bad_input_is_one_line_and_exit_status_2(tmp_path, argv, named, outputs):
     (tmp_path / "misspelt.yaml").write_text("peg: {shap: square}\n")
     (tmp_path / "notes.mcap").write_text("not a log\n")
+    (tmp_path / "notes.pt").write_text("not a checkpoint\n")
     done = subprocess.run([str(BIN / argv[0]), *argv[1:]], cwd=tmp_path, capture_output=True, text=True, timeout=120)
     lines = done.stderr.strip().splitlines()
     assert done.returncode == 2, done.stderr

@@ -35,8 +35,9 @@ def read_checkpoint(path, device="cpu") -> dict:
         state = torch.load(path, map_location=device, weights_only=True)
     except FileNotFoundError:
         raise FileNotFoundError(f"checkpoint {path}: no such file") from None
-    except Exception as error:  # an unpickling error, a truncated or foreign file
-        raise ValueError(f"checkpoint {path}: not a vt_drake checkpoint ({type(error).__name__}: {error})") from None
+    except Exception as error:  # an unpickling error, a truncated or foreign file: its first line (torch's run on)
+        first = (str(error).strip().splitlines() or [""])[0]
+        raise ValueError(f"checkpoint {path}: not a vt_drake checkpoint ({type(error).__name__}: {first})") from None
     if not isinstance(state, dict) or not ({"model", "policy"} & set(state)):
         raise ValueError(f"checkpoint {path}: not a vt_drake checkpoint (no 'model' or 'policy' entry)")
     if state.get("format", 0) > FORMAT_VERSION:

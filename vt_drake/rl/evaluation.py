@@ -330,8 +330,12 @@ def evaluate_policy(
     from vt_drake.cluster import connect, run
     from vt_drake.scenario import dump_scenario
 
-    if str(policy).endswith(".pt") and not Path(policy).is_file():  # named before Ray starts
-        raise FileNotFoundError(f"policy {policy}: no such file")
+    if str(policy).endswith(".pt"):  # a missing or malformed checkpoint is named before Ray starts
+        if not Path(policy).is_file():
+            raise FileNotFoundError(f"policy {policy}: no such file")
+        from vt_drake.policies import make_policy
+
+        make_policy(str(policy), scenario, stochastic, locator_memory)
     cpus = connect(address)
     text = dump_scenario(scenario)
     shipped = _shipped(policy)
