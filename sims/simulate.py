@@ -20,7 +20,7 @@ from sims.cli import Parser, Terminated, command, output_path, positive_arg, see
 from vt_drake.closed_loop import build_closed_loop, run_episode
 from vt_drake.policies import POLICIES, make_policy
 from vt_drake.recording.recorder import McapSink
-from vt_drake.scenario import load_scenario
+from vt_drake.scenario import load_scenario, validate
 
 
 def write_diagram(diagram, path) -> None:
@@ -67,8 +67,8 @@ def main(argv=None):
 
         meshcat = Meshcat(MeshcatParams(host="localhost"))
         print(f"Meshcat: {meshcat.web_url()}")
-    if args.duration:  # the log's resolved scenario states the duration that runs
-        scenario = dataclasses.replace(scenario, duration=args.duration)
+    if args.duration:  # the log's resolved scenario states the duration that runs (validated: at most 1 h)
+        scenario = validate(dataclasses.replace(scenario, duration=args.duration), source=f"--duration {args.duration}")
     try:
         policy = make_policy(args.policy, scenario, args.stochastic)
     except (ValueError, FileNotFoundError) as e:

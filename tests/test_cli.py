@@ -14,6 +14,9 @@ CASES = [  # (command line, what the one line must name, outputs that must not a
     (["vt-sim", "--scenario", "misspelt.yaml"], "['shap']", []),
     (["vt-sim", "--policy", "missing.pt", "--record", "run.mcap"], "missing.pt", ["run.mcap"]),
     (["vt-sim", "--seed", "-1"], "--seed", []),
+    (["vt-sim", "--duration", "inf"], "--duration", []),
+    (["vt-sim", "--duration", "1e9", "--full", "--record", "long.mcap"], "at most 3600", ["long.mcap"]),
+    (["vt-collect", "--out", "col", "--states", "1" + "0" * 21], "at most", ["col"]),
     (["vt-sim", "--html", "notes.mcap/page.html"], "--html notes.mcap/page.html", []),  # checked before it runs
     (["vt-sim", "--png", "."], "--png .: is a folder", []),
     (["vt-evaluate", "--policy", "missing.pt", "--out", "ev"], "missing.pt", ["ev"]),

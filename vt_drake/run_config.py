@@ -16,6 +16,7 @@ file.
 import dataclasses
 import inspect
 import json
+import math
 import re
 from pathlib import Path
 
@@ -43,8 +44,8 @@ SEED_LIMIT = 2**31  # seeds are Drake RandomGenerator and NumPy seeds: 0 <= seed
 LIMIT_TESTS = {
     "a whole number >= 0": lambda v: isinstance(v, int) and v >= 0,
     "a whole number >= 1": lambda v: isinstance(v, int) and v >= 1,
-    "a number >= 0": lambda v: v >= 0,
-    "a number > 0": lambda v: v > 0,
+    "a number >= 0": lambda v: math.isfinite(v) and v >= 0,  # finite: inf and NaN are not settings
+    "a number > 0": lambda v: math.isfinite(v) and v > 0,
     f"a seed (a whole number, 0 <= seed < {SEED_LIMIT})": lambda v: isinstance(v, int) and 0 <= v < SEED_LIMIT,
 }
 NATURAL, COUNT, NON_NEGATIVE, POSITIVE, SEED = LIMIT_TESTS  # the names LIMITS use

@@ -41,6 +41,10 @@ class EpisodeSpec:
         return f"ep_{self.index:06d}.mcap"
 
 
+MAX_EPISODES = 10**6  # a collection's stated maximum: the paper's dataset is 10^5 states, about 26 GB labelled
+MAX_STATES = 10**8
+
+
 def episode_spec(index: int, collection_seed: int, shapes, random_share: float, belief_error: float, max_steps: int):
     """The deterministic plan of episode ``index``."""
     rng = np.random.default_rng([collection_seed, index])
@@ -115,6 +119,10 @@ def collect(
     CPUs of this machine or of the Ray cluster at ``address`` (``vt_drake.cluster.connect``)."""
     if (episodes is None) == (states is None):
         raise ValueError("collect: give exactly one of episodes= or states=")
+    if (episodes or 0) > MAX_EPISODES or (states or 0) > MAX_STATES:
+        raise ValueError(
+            f"collect: at most {MAX_EPISODES} episodes or {MAX_STATES} states (the paper's dataset is 100 000 states)"
+        )
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     for leftover in folder.glob("*.mcap.partial"):
