@@ -243,11 +243,14 @@ def test_short_trpo_run_writes_its_outputs_and_evaluates(scenario, representatio
     import json
 
     from sb3_contrib import TRPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
 
     from sims.evaluate import main as evaluate
     from sims.train_policy import main as train
     from vt_drake.policies.torch_policy import TorchPolicy
     from vt_drake.reporting import read_csv
+    from vt_drake.rl.env import training_env
+    from vt_drake.rl.run_state import load_model
 
     budget = {"episodes": 4, "max_steps": 16, "eval_every": 2, "eval_trials": 1, "n_steps": 32}
     flags = [f"--{name.replace('_', '-')}={value}" for name, value in budget.items()]
@@ -261,7 +264,9 @@ def test_short_trpo_run_writes_its_outputs_and_evaluates(scenario, representatio
     assert (tmp_path / "trpo.zip").exists() and (tmp_path / "curve.csv").exists()
     assert (tmp_path / "curve.png").stat().st_size > 5000
     # The exported actor (policy.pt, what TorchPolicy runs) is sb3's policy: same mean action, in metres.
-    trained = TRPO.load(tmp_path / "trpo.zip")
+    # (sb3's own loader reads the weights into a model built as training builds it; rl.run_state.)
+    trained = TRPO("MlpPolicy", DummyVecEnv([lambda: training_env(True, checkpoint=str(representation))]))
+    load_model(trained, tmp_path)
     network = TorchPolicy(tmp_path / "policy.pt", 0.05).network
     z = np.random.default_rng(0).normal(size=(5, 128)).astype(np.float32)
     expected = trained.predict(z, deterministic=True)[0] * scenario.control.max_action
@@ -296,7 +301,7 @@ def test_short_trpo_run_writes_its_outputs_and_evaluates(scenario, representatio
 
 def test_a_finished_run_remakes_its_missing_policy_file(tmp_path):
     """policy.pt is not committed for the ablation's and transfer's runs: a finished run remakes it, the
-    same network and observation statistics, from trpo.zip and vecnormalize.pkl."""
+    same network and observation statistics, from trpo.zip and vecnormalize.npz."""
     from vt_drake.rl.trpo import TrpoConfig, train_policy
 
     config = TrpoConfig(
@@ -411,11 +416,10 @@ def test_a_run_can_start_from_another_runs_policy(tmp_path):
         out=str(tmp_path / "tuned"), init_from=str(tmp_path / "first"), reward={"speed_penalty": 50.0}, **tiny
     )
     train_policy(config, progress=False)
-    import pickle
 
     def seen(run):  # observations the run's normaliser has counted
-        with open(tmp_path / run / "vecnormalize.pkl", "rb") as f:
-            return pickle.load(f).obs_rms.count
+        with np.load(tmp_path / run / "vecnormalize.npz") as saved:
+            return float(saved["obs_count"])
 
     assert seen("tuned") >= seen("first") + 10  # it went on from the first run's statistics
     assert json.loads((tmp_path / "tuned" / "progress.json").read_text())["episodes"] == 2

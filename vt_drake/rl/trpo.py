@@ -15,8 +15,9 @@ evaluated on the evaluation scenario (``scenario`` as given: the paper's reward
 unless it says otherwise), stopping at completion with the remaining steps
 counted at the completion reward (the paper's normalised reward); a row of
 ``curve.csv`` each. The run is resumable: every evaluation also saves the sb3
-model, the normaliser and ``progress.json``; rerunning the same config
-continues where it stopped, and ``max_minutes`` ends a stage cleanly.
+model, the normaliser (``rl.run_state``: formats that run no code when read) and
+``progress.json``; rerunning the same config continues where it stopped, and
+``max_minutes`` ends a stage cleanly.
 """
 
 import dataclasses
@@ -34,6 +35,14 @@ from vt_drake.policies.torch_policy import ACTION_MAPS, PolicyNetwork, save_poli
 from vt_drake.reporting import append_csv, pyplot, read_csv, write_csv
 from vt_drake.rl.env import PegInsertionEnv, make_vector_env, training_env
 from vt_drake.rl.evaluation import evaluate_network
+from vt_drake.rl.run_state import (
+    check_format,
+    load_model,
+    load_normalizer,
+    policy_parameters,
+    save_model,
+    save_normalizer,
+)
 from vt_drake.run_config import COUNT, NATURAL, NON_NEGATIVE, POSITIVE, SEED, guard_run, load_presets
 from vt_drake.scenario import dump_scenario, load_scenario, validate
 
@@ -128,20 +137,23 @@ def _training_scenario(config: TrpoConfig, out: Path) -> str:
 
 
 def export_policy(config: TrpoConfig, out) -> None:
-    """``policy.pt`` of a finished run in ``out`` from what it saved (``trpo.zip``, ``vecnormalize.pkl``),
-    with ``config.representation`` (a path from here) bundled."""
-    import pickle
+    """``policy.pt`` of a finished run in ``out`` from what it saved (``trpo.zip``, ``vecnormalize.npz``;
+    read without running code: ``rl.run_state``), with ``config.representation`` (a path from here) bundled."""
+    import gymnasium as gym
+    from stable_baselines3.common.policies import ActorCriticPolicy
 
-    from sb3_contrib import TRPO
-
-    out = Path(out)
-    model = TRPO.load(out / "trpo.zip", device="cpu")
-    normalizer = None
-    if config.normalize:
-        with open(out / "vecnormalize.pkl", "rb") as f:  # the statistics alone, without environments
-            normalizer = pickle.load(f)
+    parameters = policy_parameters(out)
+    normalizer = load_normalizer(out, None) if config.normalize else None
+    first, action = parameters["mlp_extractor.policy_net.0.weight"], parameters["action_net.weight"]
+    policy = ActorCriticPolicy(  # sb3's MlpPolicy as TRPO builds it, to read the saved weights into
+        gym.spaces.Box(-np.inf, np.inf, (first.shape[1],), np.float32),
+        gym.spaces.Box(-1.0, 1.0, (action.shape[0],), np.float32),
+        lambda _: 0.0,
+        net_arch=[first.shape[0], first.shape[0]],
+    )
+    policy.load_state_dict(parameters)
     max_action = load_scenario(config.scenario).control.max_action
-    network = PolicyNetwork.from_sb3(model.policy, max_action, normalizer, config.action_map)
+    network = PolicyNetwork.from_sb3(policy, max_action, normalizer, config.action_map)
     save_policy(out / "policy.pt", config.representation, network, config.observation)
 
 
@@ -208,9 +220,11 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
     start = out if resumed else (Path(config.init_from) if config.init_from else None)  # the model to load
     if start is not None and not (start / "trpo.zip").is_file():
         raise FileNotFoundError(f"policy config init_from: {start} has no trpo.zip")
+    if start is not None:
+        check_format(start)  # an old run folder's pickles are never read (rl.run_state)
     if config.normalize:
         if start is not None:
-            env = VecNormalize.load(str(start / "vecnormalize.pkl"), env)
+            env = load_normalizer(start, env)
         else:
             env = VecNormalize(env, norm_obs=True, norm_reward=True, gamma=config.gamma)
     hyperparameters = {
@@ -222,17 +236,16 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
         "gamma": config.gamma,
         "target_kl": config.target_kl,
     }
-    if start is not None:
-        model = TRPO.load(start / "trpo.zip", env=env, **hyperparameters)
-    else:
-        model = TRPO(
-            "MlpPolicy",
-            env,
-            seed=config.seed,
-            policy_kwargs={"net_arch": [config.hidden, config.hidden], "log_std_init": config.log_std_init},
-            verbose=0,
-            **hyperparameters,
-        )
+    model = TRPO(
+        "MlpPolicy",
+        env,
+        seed=config.seed,
+        policy_kwargs={"net_arch": [config.hidden, config.hidden], "log_std_init": config.log_std_init},
+        verbose=0,
+        **hyperparameters,
+    )
+    if start is not None:  # its weights, optimiser state and counters, read without running code
+        load_model(model, start)
     if config.demonstrations and start is None:
         normalizer = env if config.normalize else None
         if not _clone_demonstrations(config, model, normalizer, env_args, max_action, out, deadline):
@@ -247,9 +260,9 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
         return PolicyNetwork.from_sb3(model.policy, max_action, env if config.normalize else None, config.action_map)
 
     def save(episodes):
-        model.save(out / "trpo.zip")
+        save_model(model, out)
         if config.normalize:
-            env.save(str(out / "vecnormalize.pkl"))
+            save_normalizer(env, out)
         save_policy(out / "policy.pt", config.representation, network(), config.observation)
         if curve:
             write_csv(out / "curve.csv", curve)
