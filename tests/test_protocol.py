@@ -183,3 +183,16 @@ def test_a_checkpoint_copy_is_private_and_checked_against_its_hash(tmp_path, mon
     os.chmod(Path(path).parent, 0o777)
     with pytest.raises(ValueError, match="not a private folder"):
         evaluation._local((digest, data))
+
+
+def test_the_committed_protocol_table_is_what_its_command_writes(tmp_path):
+    """results/protocol/table.md (and the pages that show it) regenerate from the committed evaluations."""
+    from vt_drake.experiments.protocol import BEGIN, END, PAGES, ROOT, write_table
+
+    results, _ = write_table(tmp_path)
+    committed = (ROOT / "results/protocol/table.md").read_text()
+    assert (tmp_path / "table.md").read_text() == committed and results
+    for page in PAGES:
+        assert f"{BEGIN}\n{committed}{END}" in (ROOT / page).read_text(), page
+    shipped = next(r for r in results if r["row"].startswith("shipped") and r["hole"] == "2 mm")
+    assert shipped["episodes"] == 150 and shipped["completed"] + shipped["stopped"] <= 150

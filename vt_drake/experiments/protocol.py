@@ -162,8 +162,20 @@ def markdown(results: list[dict], pending: list[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
+BEGIN, END = "<!-- protocol table: python -m vt_drake.experiments.protocol -->", "<!-- end of the protocol table -->"
+PAGES = ("results/README.md", "results/protocol/README.md")  # the pages that show the table, between the markers
+
+
+def show_table(text: str, page: Path) -> None:
+    """Puts ``text`` (the table) between the markers of ``page``."""
+    content = page.read_text()
+    head, rest = content.split(BEGIN, 1)
+    page.write_text(f"{head}{BEGIN}\n{text}{END}{rest.split(END, 1)[1]}")
+
+
 def write_table(out: Path = ROOT / "results/protocol", root: Path = ROOT) -> tuple[list[dict], list[str]]:
-    """Writes ``table.md`` and ``table.json`` in ``out``; returns (results, the rows still pending)."""
+    """Writes ``table.md`` and ``table.json`` in ``out`` (and the table into ``PAGES`` when ``out`` is the
+    committed folder); returns (results, the rows still pending)."""
     results, pending = [], []
     for mode in ("mean", "stochastic"):
         for row in ROWS:
@@ -174,8 +186,12 @@ def write_table(out: Path = ROOT / "results/protocol", root: Path = ROOT) -> tup
                 elif mode == "mean":
                     pending.append(f"{row.label}, {hole}")
     out.mkdir(parents=True, exist_ok=True)
-    (out / "table.md").write_text(markdown(results, pending))
+    text = markdown(results, pending)
+    (out / "table.md").write_text(text)
     (out / "table.json").write_text(json.dumps(results, indent=1))
+    if out == root / "results/protocol":
+        for page in PAGES:
+            show_table(text, root / page)
     return results, pending
 
 
