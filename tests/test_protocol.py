@@ -194,5 +194,5 @@ def test_the_committed_protocol_table_is_what_its_command_writes(tmp_path):
     assert (tmp_path / "table.md").read_text() == committed and results
     for page in PAGES:
         assert f"{BEGIN}\n{committed}{END}" in (ROOT / page).read_text(), page
-    shipped = next(r for r in results if r["row"].startswith("shipped") and r["hole"] == "2 mm")
-    assert shipped["episodes"] == 150 and shipped["completed"] + shipped["stopped"] <= 150
+    for r in results:  # every row: three report sets of 50 for each of its training seeds
+        assert r["episodes"] == 150 * len(r["training_seeds"]["seeds"]) >= r["completed"] + r["stopped"]
