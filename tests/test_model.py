@@ -204,6 +204,21 @@ def test_checkpoints_load_without_executing_code_and_refuse_a_foreign_file(tmp_p
         read_checkpoint(tmp_path / "other.pt")
     with pytest.raises(FileNotFoundError, match="missing.pt: no such file"):
         read_checkpoint(tmp_path / "missing.pt")
+    # Harmless but malformed: a key missing, tensors that do not fit the model they name.
+    from vt_drake.learning.checkpoint import load_checkpoint
+    from vt_drake.policies.torch_policy import load_policy
+
+    torch.save({"model": {}, "format": FORMAT_VERSION}, tmp_path / "no-config.pt")
+    with pytest.raises(ValueError, match=r"no-config.pt: malformed \(KeyError: 'model_config'\)"):
+        load_checkpoint(tmp_path / "no-config.pt")
+    state = read_checkpoint(tmp_path / "new.pt")
+    state["model"] = {k: v[..., :1] if v.ndim else v for k, v in state["model"].items()}
+    torch.save(state, tmp_path / "misfit.pt")
+    with pytest.raises(ValueError, match=r"misfit.pt: malformed \(RuntimeError"):
+        load_checkpoint(tmp_path / "misfit.pt")
+    torch.save({"policy": {"obs_dim": 3}, "format": FORMAT_VERSION}, tmp_path / "policy.pt")
+    with pytest.raises(ValueError, match=r"policy.pt: malformed \(KeyError: 'hidden'\)"):
+        load_policy(tmp_path / "policy.pt")
 
 
 def test_the_speed_options_change_rounding_not_the_loss_or_its_gradient():

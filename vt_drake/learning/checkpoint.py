@@ -19,6 +19,7 @@ file unchanged); ``torch_policy.save_policy`` / ``load_policy`` add and read the
 ``policy`` entry. Deployed code (policies, the env) reads checkpoints through here, not the training loops.
 """
 
+import contextlib
 import dataclasses
 
 import torch
@@ -27,6 +28,17 @@ from vt_drake.learning.locator import HoleLocator, LocatorConfig
 from vt_drake.learning.model import ModelConfig, MultimodalModel
 
 FORMAT_VERSION = 1
+
+
+@contextlib.contextmanager
+def malformed(path):
+    """A checkpoint that loads but lacks a key, or whose tensors do not fit the model it names, is a
+    ValueError naming the file and the problem in one line."""
+    try:
+        yield
+    except (KeyError, TypeError, RuntimeError, AttributeError) as error:
+        first = (str(error).strip().splitlines() or [""])[0]
+        raise ValueError(f"checkpoint {path}: malformed ({type(error).__name__}: {first})") from None
 
 
 def read_checkpoint(path, device="cpu") -> dict:
@@ -66,6 +78,11 @@ def load_checkpoint(path, device="cpu", locator_memory: int | None = None):
     locator's ``memory`` (``policies.observation``: the hole is the median of the episode's last K
     estimates); None keeps the file's."""
     state = read_checkpoint(path, device)
+    with malformed(path):
+        return _rebuild(path, state, device, locator_memory), state
+
+
+def _rebuild(path, state: dict, device, locator_memory):
     model = MultimodalModel(ModelConfig(**state["model_config"]))
     locator_config = state.get("locator_config")
     if locator_memory is not None:
@@ -77,5 +94,4 @@ def load_checkpoint(path, device="cpu", locator_memory: int | None = None):
     if locator_config is not None:
         model.locator = HoleLocator(LocatorConfig(**locator_config))
     model.load_state_dict(state["model"])
-    model.to(device)
-    return model, state
+    return model.to(device)

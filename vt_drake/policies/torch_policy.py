@@ -9,7 +9,7 @@ from pydrake.systems.primitives import RandomSource
 from pydrake.systems.sensors import ImageRgb8U
 from torch import nn
 
-from vt_drake.learning.checkpoint import FORMAT_VERSION, load_checkpoint, read_checkpoint
+from vt_drake.learning.checkpoint import FORMAT_VERSION, load_checkpoint, malformed, read_checkpoint
 from vt_drake.policies.base import PolicySystem
 from vt_drake.policies.observation import hole_memory, observation_ports, observation_size, observe
 
@@ -111,11 +111,12 @@ def load_policy(path, locator_memory: int | None = None) -> tuple[PolicyNetwork,
         raise ValueError(f"{path}: not a policy checkpoint (no 'policy' entry; vt-train-policy writes policy.pt)")
     policy = state["policy"]
     model = load_checkpoint(path, locator_memory=locator_memory)[0].eval() if "model" in state else None
-    network = PolicyNetwork(
-        policy["obs_dim"], policy["hidden"], policy["max_action"], policy.get("action_map", "linear")
-    )
-    network.load_state_dict(policy["state"])
-    return network.eval(), model, policy["observation"]
+    with malformed(path):
+        network = PolicyNetwork(
+            policy["obs_dim"], policy["hidden"], policy["max_action"], policy.get("action_map", "linear")
+        )
+        network.load_state_dict(policy["state"])
+        return network.eval(), model, policy["observation"]
 
 
 class TorchPolicy(PolicySystem):
