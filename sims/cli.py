@@ -233,7 +233,12 @@ class Terminated(KeyboardInterrupt):
     """SIGTERM, raised where Ctrl-C would be: every ``finally`` and log-closing handler runs as for Ctrl-C."""
 
 
+TERMINATED = []  # the SIGTERMs received: a library between the handler and the command (Ray's wait) may
+# re-raise Terminated as a plain KeyboardInterrupt
+
+
 def _terminate(signum, frame):
+    TERMINATED.append(signum)
     raise Terminated(f"signal {signum}")
 
 
@@ -269,7 +274,7 @@ def command(main, name: str | None = None):
         except KeyboardInterrupt as stop:
             if debug:
                 raise
-            terminated = isinstance(stop, Terminated)
+            terminated = isinstance(stop, Terminated) or bool(TERMINATED)
             print(f"{prog}: {'terminated' if terminated else 'interrupted'}", file=sys.stderr)
             raise SystemExit(143 if terminated else 130) from None
 

@@ -82,3 +82,25 @@ def test_sigterm_closes_the_log_as_ctrl_c_does_and_exits_143(tmp_path):
     episode = open_log(log).episodes()[0]  # closed: no recovery needed, the episode record written
     assert open_log(log).recovered is None and episode.info["error"].startswith("Terminated")
     assert episode.end_ns > 0
+
+
+def test_sigterm_stops_a_collection_cleanly_and_it_resumes(tmp_path):
+    """vt-collect on SIGTERM: no Ray stack dump, exit 143, the manifest holds whole episodes, and the same
+    command completes the collection."""
+    import signal
+    import time
+
+    out = tmp_path / "col"
+    argv = [str(BIN / "vt-collect"), "--out", str(out), "--episodes", "6", "--max-steps", "20"]
+    process = subprocess.Popen(argv, cwd=tmp_path, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not ((out / "manifest.jsonl").exists() and (out / "manifest.jsonl").read_text()):
+        assert time.monotonic() < deadline and process.poll() is None
+        time.sleep(0.2)  # the first episode is in
+    process.send_signal(signal.SIGTERM)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 143, stderr
+    assert stderr.strip().splitlines()[-1] == "vt-collect: terminated" and "SIGTERM received" not in stderr
+    done = subprocess.run(argv, cwd=tmp_path, capture_output=True, text=True, timeout=180)
+    assert done.returncode == 0, done.stderr
+    assert len((out / "manifest.jsonl").read_text().splitlines()) == 6

@@ -20,6 +20,8 @@ one-CPU task runs one thread, as the env workers do.
 """
 
 import os
+import signal
+import threading
 
 RETRIES = 3  # of a task whose worker process died
 
@@ -30,6 +32,9 @@ def connect(address: str | None = None, workers: int | None = None) -> int:
 
     if not ray.is_initialized():
         options = {"include_dashboard": False, "log_to_driver": False, "configure_logging": False}
+        # Ray's core worker takes SIGTERM over with a handler that prints a C++ stack and exits: the
+        # command's own handler (a clean stop, logs closed, Ray shut down at exit) is put back after it.
+        on_term = signal.getsignal(signal.SIGTERM) if threading.current_thread() is threading.main_thread() else None
         if address:
             ray.init(address=address, **options)
         else:
@@ -39,6 +44,8 @@ def connect(address: str | None = None, workers: int | None = None) -> int:
             # Every core: ``workers`` bounds this call's tasks (below), not the process's later work (a first
             # call with one worker would leave a later two-actor vector env waiting for a CPU forever).
             ray.init(num_cpus=os.cpu_count() or 1, **options)
+        if callable(on_term):
+            signal.signal(signal.SIGTERM, on_term)
     cpus = int(ray.cluster_resources().get("CPU", 1))
     return min(cpus, workers) if workers else cpus
 
