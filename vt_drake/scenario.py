@@ -424,8 +424,10 @@ def validate(scenario: Scenario, source: str = "<scenario>") -> Scenario:
         f"{key} must be finite" for key in _non_finite(yaml.load(dump_scenario(scenario), Loader=_StrictLoader))
     ]
     c = scenario.control
-    if not (c.control_period > 0 and c.policy_period > 0):
-        problems.append("control.control_period and control.policy_period must be positive (s)")
+    if not (0 < c.control_period <= MAX_DURATION and 0 < c.policy_period <= MAX_DURATION):
+        problems.append(
+            f"control.control_period and control.policy_period must be positive (s), at most {MAX_DURATION:g}"
+        )
     elif abs(c.policy_period / c.control_period - round(c.policy_period / c.control_period)) > 1e-9:
         problems.append("control.policy_period must be a whole multiple of control.control_period")
     if not 0 < scenario.duration <= MAX_DURATION:
@@ -450,8 +452,8 @@ def validate(scenario: Scenario, source: str = "<scenario>") -> Scenario:
         problems.append("control.workspace_min/max: need 3 values each, min < max")
     if c.max_lead <= 0 or c.max_position_error <= 0:
         problems.append("control.max_lead and control.max_position_error must be positive")
-    if not 1 <= scenario.ft.window <= MAX_FT_WINDOW or scenario.ft.period <= 0:
-        problems.append(f"ft.window must be in [1, {MAX_FT_WINDOW}] and ft.period > 0")
+    if not 1 <= scenario.ft.window <= MAX_FT_WINDOW or not 0 < scenario.ft.period <= MAX_DURATION:
+        problems.append(f"ft.window must be in [1, {MAX_FT_WINDOW}] and ft.period in (0, {MAX_DURATION:g}] s")
     occlusion, push = scenario.perturbations.occlusion, scenario.perturbations.push
     if occlusion.kind not in ("blank", "patch"):
         problems.append(f"perturbations.occlusion.kind: {occlusion.kind!r} is not 'blank' or 'patch'")

@@ -11,6 +11,7 @@ import collections
 import dataclasses
 import json
 import warnings
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +27,9 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 from vt_drake.scenario import Scenario, load_scenario_string
 
 MAGIC = b"\x89MCAP0\r\n"
+# MCAP's record layout (opcode, 8-byte length, fields): the footer's and DataEnd's sizes and opcodes.
+FOOTER_OPCODE, FOOTER_RECORD = 0x02, 1 + 8 + 8 + 8 + 4
+DATA_END_OPCODE, DATA_END_RECORD = 0x0F, 1 + 8 + 4
 NS = 1_000_000_000
 
 
@@ -126,6 +130,25 @@ class McapLog:
             )
         self._summary.chunk_indexes[:] = good
         self.damaged = [(number, index.message_start_time, index.message_end_time) for number, index, _ in damaged]
+        if not damaged and not self._data_section_intact():
+            raise LogError(
+                f"{self.path}: damaged outside its chunks (every chunk's CRC holds, the data section's does not: "
+                "its metadata, schemas or channels changed); not read"
+            )
+
+    def _data_section_intact(self) -> bool:
+        """The data section's CRC (MCAP's DataEnd record: the magic and every record before it, metadata,
+        schemas and channels included) against the bytes; True where the file records none."""
+        data = self.path.read_bytes()
+        footer = len(data) - len(MAGIC) - FOOTER_RECORD
+        if footer < 0 or data[footer] != FOOTER_OPCODE:
+            return True
+        summary_start = int.from_bytes(data[footer + 9 : footer + 17], "little")
+        end = summary_start - DATA_END_RECORD if summary_start else footer - DATA_END_RECORD
+        if end < 0 or data[end] != DATA_END_OPCODE:
+            return True
+        recorded = int.from_bytes(data[end + 9 : end + 13], "little")
+        return recorded == 0 or zlib.crc32(data[:end]) == recorded
 
     def _recover(self, cause: Exception) -> None:
         size = self.path.stat().st_size

@@ -81,7 +81,10 @@ class McapSink:
         self._writing = path.with_name(f".{path.name}.{os.getpid()}.partial") if path.exists() else path
         self._failed = False
         self._file = open(self._writing, "wb")  # noqa: SIM115 (closed by close())
-        self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        # Chunk CRCs (the default) and the data section's, which also covers the metadata, schemas and channels.
+        self._writer = Writer(
+            self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD, enable_crcs=True, enable_data_crcs=True
+        )
         self._writer.start(profile="", library="vt_drake")
         self._channels = {}
         self.time_offset_ns = 0
