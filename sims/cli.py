@@ -204,13 +204,14 @@ def resolve_config(schema, base, args):
     then ``--set``'s settings, read back as ``schema`` by the typed loader
     (``vt_drake.run_config.load_config``): an unknown key, a wrong type or a value outside its limits is a
     usage error."""
-    import yaml
-
-    from vt_drake.run_config import DERIVED, load_config, plain
+    from vt_drake.run_config import DERIVED, load_config, plain, strict_yaml
 
     data = plain(base)
     if args.config:
-        given = yaml.safe_load(Path(args.config).read_text()) or {}
+        try:
+            given = strict_yaml(Path(args.config).read_text()) or {}
+        except ValueError as error:
+            raise ValueError(f"--config {args.config}: not an accepted YAML or JSON run config ({error})") from None
         if not isinstance(given, dict):
             raise ValueError(f"--config {args.config}: not a mapping of settings")
         data = _merged(data, {k: v for k, v in given.items() if k not in DERIVED})
@@ -222,7 +223,10 @@ def resolve_config(schema, base, args):
         key, equals, value = item.partition("=")
         if not equals or not key:
             raise ValueError(f"--set {item!r}: expected KEY=VALUE")
-        data = _merged(data, _nested(key, yaml.safe_load(value)))
+        try:
+            data = _merged(data, _nested(key, strict_yaml(value)))
+        except ValueError as error:
+            raise ValueError(f"--set {item!r}: {error}") from None
     try:
         return load_config(schema, data)
     except RuntimeError as error:  # Drake's typed loader: an unknown key, a wrong type

@@ -25,6 +25,8 @@ CASES = [  # (command line, what the one line must name, outputs that must not a
     (["vt-pool", "missing.json", "--out", "row/pooled.json"], "missing.json", ["row"]),
     (["vt-evaluate", "--policy", "notes.pt", "--out", "ev"], "notes.pt: not a vt_drake checkpoint", ["ev"]),
     (["vt-train-policy", "--representation", "missing.pt", "--out", "tp"], "missing.pt", ["tp"]),
+    (["vt-train-policy", "--config", "twice.yaml", "--out", "tp"], "duplicate key 'episodes'", ["tp"]),
+    (["vt-train-policy", "--config", "code.yaml", "--out", "tp"], "python/object/apply", ["tp"]),
     (["vt-heuristic-table", "--clearance", "-0.001", "--out", "ht/t.json"], "--clearance", ["ht"]),
     (["vt-collect", "--out", "col", "--states", "-5"], "--states", ["col"]),
     (["vt-dataset-viz", "missing_dir", "--out", "viz"], "missing_dir", ["viz"]),
@@ -43,6 +45,8 @@ def test_bad_input_is_one_line_and_exit_status_2(tmp_path, argv, named, outputs)
     (tmp_path / "misspelt.yaml").write_text("peg: {shap: square}\n")
     (tmp_path / "notes.mcap").write_text("not a log\n")
     (tmp_path / "notes.pt").write_text("not a checkpoint\n")
+    (tmp_path / "twice.yaml").write_text("episodes: 5\nepisodes: 6\n")
+    (tmp_path / "code.yaml").write_text("x: !!python/object/apply:os.system [touch pwned]\n")
     done = subprocess.run([str(BIN / argv[0]), *argv[1:]], cwd=tmp_path, capture_output=True, text=True, timeout=120)
     lines = done.stderr.strip().splitlines()
     assert done.returncode == 2, done.stderr

@@ -20,6 +20,8 @@ import math
 import re
 from pathlib import Path
 
+import yaml
+
 DERIVED = ("representation_sha256",)  # keys a run folder's config.json holds beside the settings
 
 
@@ -31,13 +33,45 @@ def plain(config) -> dict:
 def load_config(schema, data: dict | str):
     """An instance of the dataclass ``schema`` from ``data`` (a dict, or YAML/JSON text), nested configs
     included: unknown keys are errors naming the key, missing keys keep the dataclass's defaults."""
-    import yaml
     from pydrake.common.yaml import yaml_load_typed
 
     text = data if isinstance(data, str) else yaml.safe_dump(data)
     config = yaml_load_typed(schema=schema, data=text, retain_map_defaults=False)  # a dict given is the dict
     check_limits(config)
     return config
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """YAML as Drake's loader reads it (its own ``!Tag`` variants as plain nodes), with no duplicate key
+    and no tag that constructs an object (``!!python/...``): what ``strict_yaml`` reads (Drake's loader
+    and PyYAML's safe_load alike take the last of two duplicate keys)."""
+
+
+def _node(loader, node, deep=True):
+    if isinstance(node, yaml.MappingNode):
+        seen = set()
+        for key_node, _ in node.value:
+            key = loader.construct_object(key_node, deep=True)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(None, None, f"duplicate key {key!r}", key_node.start_mark)
+            seen.add(key)
+        return loader.construct_mapping(node, deep=deep)
+    if isinstance(node, yaml.SequenceNode):
+        return loader.construct_sequence(node, deep=deep)
+    return loader.construct_scalar(node)
+
+
+_StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _node)
+_StrictLoader.add_multi_constructor("!", lambda loader, suffix, node: _node(loader, node))
+
+
+def strict_yaml(text: str):
+    """YAML text as plain values (``_StrictLoader``), or a ValueError saying where it is not YAML, has a
+    duplicate key or a tag that would construct an object."""
+    try:
+        return yaml.load(text, Loader=_StrictLoader)  # noqa: S506 (a SafeLoader: no tag constructs an object)
+    except yaml.YAMLError as error:
+        raise ValueError(" ".join(str(error).split())) from None
 
 
 SEED_LIMIT = 2**31  # seeds are Drake RandomGenerator and NumPy seeds: 0 <= seed < 2^31

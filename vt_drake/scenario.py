@@ -12,7 +12,6 @@ import math
 from importlib import resources
 from pathlib import Path
 
-import yaml
 from pydrake.common.schema import Transform, UniformVector
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.math import RigidTransform, RollPitchYaw
@@ -21,6 +20,7 @@ from pydrake.systems.analysis import SimulatorConfig
 from pydrake.systems.sensors import CameraConfig
 
 from vt_drake.geometry import SHAPES
+from vt_drake.run_config import strict_yaml
 
 _field = dataclasses.field
 
@@ -328,39 +328,15 @@ MAX_FT_WINDOW = 10_000  # samples (10 s at 1 kHz); the shipped window is 32
 MAX_DURATION = 3_600.0  # s of simulated time in one episode (the shipped 25 s)
 
 
-class _StrictLoader(yaml.SafeLoader):
-    """YAML as Drake's loader reads it (its own ``!Tag`` variants as plain nodes), with no duplicate key
-    and no tag that constructs an object (``!!python/...``): what ``check_yaml`` refuses before Drake's
-    loader, which would take the last of two duplicate keys, sees the text."""
-
-
-def _node(loader, node, deep=True):
-    if isinstance(node, yaml.MappingNode):
-        seen = set()
-        for key_node, _ in node.value:
-            key = loader.construct_object(key_node, deep=True)
-            if key in seen:
-                raise yaml.constructor.ConstructorError(None, None, f"duplicate key {key!r}", key_node.start_mark)
-            seen.add(key)
-        return loader.construct_mapping(node, deep=deep)
-    if isinstance(node, yaml.SequenceNode):
-        return loader.construct_sequence(node, deep=deep)
-    return loader.construct_scalar(node)
-
-
-_StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _node)
-_StrictLoader.add_multi_constructor("!", lambda loader, suffix, node: _node(loader, node))
-
-
 def check_yaml(text: str, source: str) -> None:
     """Refuses, naming ``source`` and the place, a scenario text over ``MAX_SCENARIO_BYTES``, one that is not
     YAML, one with a duplicate key, or one whose tags would construct objects."""
     if len(text) > MAX_SCENARIO_BYTES:
         raise ValueError(f"scenario {source}: {len(text)} bytes, over the {MAX_SCENARIO_BYTES} a scenario may have")
     try:
-        yaml.load(text, Loader=_StrictLoader)  # noqa: S506 (a SafeLoader: no tag constructs an object)
-    except yaml.YAMLError as error:
-        raise ValueError(f"scenario {source}: not an accepted YAML scenario ({' '.join(str(error).split())})") from None
+        strict_yaml(text)
+    except ValueError as error:
+        raise ValueError(f"scenario {source}: not an accepted YAML scenario ({error})") from None
 
 
 def _non_finite(value, key: str = ""):
@@ -420,9 +396,7 @@ def validate(scenario: Scenario, source: str = "<scenario>") -> Scenario:
         problems.append(f"peg.shape: {scenario.peg.shape!r} is not one of {SHAPES}")
     if len(scenario.robot.q_nominal) != 7:
         problems.append("robot.q_nominal: needs 7 joint angles")
-    problems += [
-        f"{key} must be finite" for key in _non_finite(yaml.load(dump_scenario(scenario), Loader=_StrictLoader))
-    ]
+    problems += [f"{key} must be finite" for key in _non_finite(strict_yaml(dump_scenario(scenario)))]
     c = scenario.control
     if not (0 < c.control_period <= MAX_DURATION and 0 < c.policy_period <= MAX_DURATION):
         problems.append(
