@@ -16,7 +16,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from sims.cli import Parser, command, count_arg, natural_arg, non_negative_arg
+from sims.cli import Parser, command, count_arg, natural_arg, non_negative_arg, output_path
 from vt_drake.recording.reader import NS, LogError, open_log
 from vt_drake.recording.topics import STAGE_NAMES, TOPIC_BY_NAME
 from vt_drake.reporting import pyplot
@@ -201,6 +201,7 @@ def plot(log, args):
         axis.grid(alpha=0.3)
     figure.suptitle(f"{log.path.name}: episode {e.index} (seed {e.seed}, {e.info.get('outcome', '?')})")
     figure.tight_layout()
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(args.out, dpi=100)
     print(f"plot -> {args.out}")
 
@@ -250,6 +251,14 @@ def main(argv=None):
     )
     p.add_argument("--episode", type=natural_arg, default=0)
     args = parser.parse_args(argv)
+    outputs = {  # checked before the log is read; a folder's as a file in it
+        "plot": [("--out", args.__dict__.get("out"))],
+        "html": [("--out", args.__dict__.get("out"))]
+        + ([("--frames", Path(args.frames) / "end.png")] if args.__dict__.get("frames") else []),
+        "frames": [("--out", Path(args.out) / "frame.png")] if args.command == "frames" else [],
+    }
+    for flag, path in outputs.get(args.command, []):
+        output_path(path, flag)
     try:
         log = open_log(args.log)
         {"info": info, "cat": cat, "frames": frames, "plot": plot, "html": replay}[args.command](log, args)

@@ -15,6 +15,8 @@ CASES = [  # (command line, what the one line must name, outputs that must not a
     (["vt-sim", "--policy", "missing.pt", "--record", "run.mcap"], "missing.pt", ["run.mcap"]),
     (["vt-sim", "--seed", "-1"], "--seed", []),
     (["vt-sim", "--duration", "inf"], "--duration", []),
+    (["vt-sim", "--scenario", "nomodel.yaml"], "robot.model_url", []),
+    (["vt-sim", "--scenario", "unreachable.yaml"], "robot.initial_ee_position: no arm posture", []),
     (["vt-sim", "--duration", "1e9", "--full", "--record", "long.mcap"], "at most 3600", ["long.mcap"]),
     (["vt-collect", "--out", "col", "--states", "1" + "0" * 21], "at most", ["col"]),
     (["vt-sim", "--html", "notes.mcap/page.html"], "--html notes.mcap/page.html", []),  # checked before it runs
@@ -32,6 +34,7 @@ CASES = [  # (command line, what the one line must name, outputs that must not a
     (["vt-dataset-viz", "missing_dir", "--out", "viz"], "missing_dir", ["viz"]),
     (["vt-mcap", "plot", "notes.mcap", "--out", "x.png"], "not an MCAP file", ["x.png"]),
     (["vt-mcap", "info", "missing.mcap"], "missing.mcap", []),
+    (["vt-mcap", "plot", "missing.mcap", "--out", "notes.mcap/x.png"], "--out notes.mcap/x.png", []),
     (["vt-train-repr", "--collection", "missing", "--out", "tr"], "missing", ["tr"]),
     (["vt-probe", "--collection", "missing", "--representation", "missing.pt", "--out", "pr"], "missing", ["pr"]),
     (["vt-train-locator", "--representation", "missing.pt", "--out", "tl"], "missing.pt", ["tl"]),
@@ -46,6 +49,8 @@ def test_bad_input_is_one_line_and_exit_status_2(tmp_path, argv, named, outputs)
     (tmp_path / "notes.mcap").write_text("not a log\n")
     (tmp_path / "notes.pt").write_text("not a checkpoint\n")
     (tmp_path / "twice.yaml").write_text("episodes: 5\nepisodes: 6\n")
+    (tmp_path / "nomodel.yaml").write_text("robot: {model_url: package://vt_drake_models/iiwa14/nosuch.sdf}\n")
+    (tmp_path / "unreachable.yaml").write_text("robot: {initial_ee_position: {min: [5, 5, 5], max: [5, 5, 5]}}\n")
     (tmp_path / "code.yaml").write_text("x: !!python/object/apply:os.system [touch pwned]\n")
     done = subprocess.run([str(BIN / argv[0]), *argv[1:]], cwd=tmp_path, capture_output=True, text=True, timeout=120)
     lines = done.stderr.strip().splitlines()

@@ -118,10 +118,19 @@ class Arm:
     peg_body: object
 
 
+class UnreachableStartError(RuntimeError, ValueError):
+    """No arm posture reaches a start the scenario asks for: a RuntimeError where a sampled start is tried
+    again (renders, the env), and bad input (a ValueError: one line) where the scenario fixes it."""
+
+
 def add_arm(plant: MultibodyPlant, scenario: Scenario, geometry: PegHoleGeometry) -> Arm:
     """Adds the iiwa, the F/T sensor and the peg to ``plant`` (geometry only if it has a SceneGraph)."""
     parser = make_parser(plant)
-    (iiwa,) = parser.AddModels(url=scenario.robot.model_url)
+    try:
+        (iiwa,) = parser.AddModels(url=scenario.robot.model_url)
+    except RuntimeError as error:  # a missing or malformed model file: the scenario's key, in one line
+        first = (str(error).strip().splitlines() or [""])[0]
+        raise ValueError(f"robot.model_url: {scenario.robot.model_url}: {first}") from None
     (sensor,) = parser.AddModels(url=f"package://{MODELS_PACKAGE}/ft_sensor/ft_sensor.sdf")
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("iiwa_link_0", iiwa))
     flange = plant.GetFrameByName("iiwa_link_7", iiwa)
@@ -227,7 +236,7 @@ class Station:
             result = Solve(ik.prog())
             if result.is_success():
                 return result.GetSolution(q)
-        raise RuntimeError(
+        raise UnreachableStartError(
             f"robot.initial_ee_position: no arm posture puts the peg tip at {np.round(p_WE, 4).tolist()} m"
         )
 
