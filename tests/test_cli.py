@@ -82,7 +82,11 @@ def test_sigterm_closes_the_log_as_ctrl_c_does_and_exits_143(tmp_path):
         text=True,
     )
     deadline = time.monotonic() + 90
-    while not (log.exists() and log.stat().st_size > 200_000) and time.monotonic() < deadline:
+
+    def recorded() -> int:  # the log is written beside its path until it is closed
+        return sum(p.stat().st_size for p in tmp_path.glob(".term.mcap.*.partial"))
+
+    while recorded() < 200_000 and time.monotonic() < deadline:
         time.sleep(0.2)  # the episode is running and recording
     process.send_signal(signal.SIGTERM)
     _, stderr = process.communicate(timeout=60)

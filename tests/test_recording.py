@@ -189,7 +189,8 @@ def test_error_in_the_simulation_still_finalises_the_file(scenario, tmp_path):
     loop = build_closed_loop(scenario, make_constant_policy([np.nan, 0.0, 0.0]), record=True)
     with pytest.raises(ValueError, match="policy.action"), McapSink(path, scenario) as sink:
         run_episode(loop, seed=0, duration=1.0, sink=sink)
-    log = open_log(path)  # a finished file: no recovery needed
+    assert not path.exists()  # a failed run is never at the path asked for: it is kept beside it
+    log = open_log(tmp_path / "nan.failed.mcap")  # a finished file: no recovery needed
     assert log.recovered is None
     (episode,) = log.episodes()
     assert episode.info["outcome"] == "error" and "non-finite" in episode.info["error"]

@@ -74,11 +74,13 @@ class McapSink:
         if path.exists() and not overwrite:
             raise FileExistsError(f"{path}: exists; pass overwrite=True (--overwrite) to replace it")
         path.parent.mkdir(parents=True, exist_ok=True)
-        # Over an existing log, the new one is written beside it and replaces it only once it is complete
-        # (every episode ended without an error): a run that fails leaves the old log as it was and its own
-        # beside it as <stem>.failed.mcap, so nothing recorded is lost.
+        # The log is written beside ``path`` and moved there when it is closed, unless an episode ended in an
+        # error (a run that failed: bad input found at run time, a solver failure): then it goes beside as
+        # <stem>.failed.mcap, so that nothing recorded is lost and ``path`` never holds a failed run, nor
+        # loses the log it held (--overwrite replaces it only with a complete one). An interrupted run
+        # (Ctrl-C, SIGTERM) is complete up to the interruption: it goes to ``path``.
         self.path = path
-        self._writing = path.with_name(f".{path.name}.{os.getpid()}.partial") if path.exists() else path
+        self._writing = path.with_name(f".{path.name}.{os.getpid()}.partial")
         self._failed = False
         self._file = open(self._writing, "wb")  # noqa: SIM115 (closed by close())
         # Chunk CRCs (the default) and the data section's, which also covers the metadata, schemas and channels.
@@ -145,7 +147,8 @@ class McapSink:
         record = {"index": str(self._episodes), "seed": str(seed), "start_ns": str(start)}
         record["end_ns"] = str(self._last_time_ns)
         record.update({k: str(v) for k, v in outcome.items()})
-        self._failed = self._failed or outcome.get("outcome") in ("error", "interrupted")
+        interrupted = str(outcome.get("error", "")).startswith(("KeyboardInterrupt", "Terminated"))
+        self._failed = self._failed or (outcome.get("outcome") == "error" and not interrupted)
         self._writer.add_metadata(f"episode.{self._episodes}", record)
         self._episodes += 1
         self._episode_start = None
@@ -164,10 +167,9 @@ class McapSink:
             self.end_episode(outcome="interrupted")
         self._writer.finish()
         self._file.close()
-        if self._writing != self.path:
-            if self._failed:
-                self.path = self.path.with_suffix(".failed.mcap")
-            os.replace(self._writing, self.path)
+        if self._failed:
+            self.path = self.path.with_suffix(".failed.mcap")
+        os.replace(self._writing, self.path)
 
 
 def run_metadata(scenario: Scenario) -> dict[str, str]:
