@@ -16,8 +16,6 @@ import numpy as np
 
 from vt_drake.recording.reader import NS, LogError, McapLog
 
-FPS = 20.0  # frames per second of the animation: the policy rate
-
 
 def _episode(log: McapLog, index: int):
     episodes = {e.index: e for e in log.episodes()}

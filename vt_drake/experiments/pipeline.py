@@ -77,11 +77,6 @@ class Pipeline:
         return all((folder / evaluation.file()).exists() for evaluation in self.evaluations)
 
 
-def cell_of(pipeline: Pipeline) -> str:
-    """The cell folder of a pipeline: its policy folder's first part."""
-    return Path(pipeline.policy.out).parts[0]
-
-
 def ship_inputs(cells: dict[str, Pipeline]) -> tuple[dict[str, Pipeline], dict[str, str]]:
     """The cells with their inputs ready to travel. Tasks run in a temporary folder, maybe on another node,
     where the inputs must be at the same paths: an input given relative to the working directory (and not

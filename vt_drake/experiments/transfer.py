@@ -93,10 +93,6 @@ class TransferConfig:
 TRANSFER_PRESETS = load_presets(TransferConfig, "transfer")  # cpu, small (vt_drake/presets.yaml)
 
 
-def _shapes(config: TransferConfig) -> list[str]:
-    return [config.source, *(t for t in config.targets if t != config.source)]
-
-
 def _locator(config: TransferConfig, shape: str) -> str | None:
     """The checkpoint whose hole locator the shape's representation carries (None: none)."""
     if shape in config.locators:
