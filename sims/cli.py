@@ -248,13 +248,14 @@ def _terminate(signum, frame):
 
 def command(main, name: str | None = None):
     """The console script of ``main``: bad input is one line on stderr and exit status 2 (the traceback
-    too with ``--debug``); Ctrl-C exits 130 and SIGTERM 143 (128 + the signal), without a traceback,
-    after what was recording is closed."""
+    too with ``--debug``); Ctrl-C exits 130, SIGTERM 143 and SIGHUP 129 (128 + the signal), without a
+    traceback, after what was recording is closed."""
 
     @functools.wraps(main)
     def run(argv=None):
         if threading.current_thread() is threading.main_thread():
-            signal.signal(signal.SIGTERM, _terminate)
+            for signum in (signal.SIGTERM, signal.SIGHUP):  # a kill, a closed terminal: as Ctrl-C
+                signal.signal(signum, _terminate)
         argv = list(sys.argv[1:] if argv is None else argv)
         debug = "--debug" in argv
         if debug:
@@ -280,6 +281,6 @@ def command(main, name: str | None = None):
                 raise
             terminated = isinstance(stop, Terminated) or bool(TERMINATED)
             print(f"{prog}: {'terminated' if terminated else 'interrupted'}", file=sys.stderr)
-            raise SystemExit(143 if terminated else 130) from None
+            raise SystemExit(128 + (TERMINATED[-1] if TERMINATED else signal.SIGINT)) from None
 
     return run

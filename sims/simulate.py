@@ -9,6 +9,7 @@ models/pretrained/square-full/policy.pt) or the path of a ``policy.pt``
 import contextlib
 import dataclasses
 import shutil
+import signal
 import sys
 import tempfile
 import time
@@ -16,7 +17,7 @@ from pathlib import Path
 
 import cv2
 
-from sims.cli import Parser, Terminated, command, output_path, positive_arg, seed_arg
+from sims.cli import TERMINATED, Parser, Terminated, command, output_path, positive_arg, seed_arg
 from vt_drake.closed_loop import build_closed_loop, run_episode
 from vt_drake.policies import POLICIES, make_policy
 from vt_drake.recording.recorder import McapSink
@@ -91,12 +92,12 @@ def main(argv=None):
         try:
             result = run_episode(loop, scenario.random_seed, duration, stop_on_completion=not args.full, sink=sink)
         except KeyboardInterrupt as stop:  # Ctrl-C, or SIGTERM (cli.Terminated): the log is closed already
-            terminated = isinstance(stop, Terminated)
+            terminated = isinstance(stop, Terminated) or bool(TERMINATED)
             if sink:
                 sink.close()
             note = f"; {sink.path} is finalised up to the interruption" if args.record else ""
             print(f"vt-sim: {'terminated' if terminated else 'interrupted'}{note}", file=sys.stderr)
-            raise SystemExit(143 if terminated else 130) from None
+            raise SystemExit(128 + (TERMINATED[-1] if TERMINATED else signal.SIGINT)) from None
         wall = time.perf_counter() - start
         if args.html:  # from the closed log, before a temporary one is removed with its folder
             from vt_drake.recording.reader import open_log

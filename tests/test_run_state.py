@@ -149,3 +149,33 @@ def test_an_old_run_folder_is_converted_only_when_asked(run, tmp_path):
     original = torch.load(run[0] / "policy.pt", weights_only=True)["policy"]["state"]
     assert all(torch.equal(remade[k], original[k]) for k in original)
     assert not (copy / "vecnormalize.pkl").exists() and (copy / "vecnormalize.npz").exists()
+
+
+def test_a_pickle_planted_as_any_file_of_a_run_folder_never_runs(run, tmp_path):
+    """Every file of a finished run, replaced by a pickle that would write a marker (and the scenario by a
+    YAML code tag): resuming or exporting the run, loading its policy and its scenario run none of them."""
+    from vt_drake.policies.torch_policy import load_policy
+    from vt_drake.scenario import load_scenario
+
+    folder, config = run
+    names = sorted(p.name for p in folder.iterdir() if p.is_file())
+    assert {"trpo.zip", "vecnormalize.npz", "policy.pt", "config.json", "progress.json", "scenario.yaml"} <= set(names)
+    for name in names:
+        copy = tmp_path / name
+        shutil.copytree(folder, copy)
+        marker = tmp_path / f"pwned-{name}"
+        payload = pickle.dumps(Payload(marker))
+        if name.endswith(".yaml"):
+            payload = f"x: !!python/object/apply:builtins.open [{str(marker)!r}, w]\n".encode()
+        (copy / name).write_bytes(payload)
+        readers = [
+            lambda copy=copy: train_policy(TrpoConfig(**{**config.__dict__, "out": str(copy)}), progress=False),
+            lambda copy=copy: load_policy(copy / "policy.pt"),
+            lambda copy=copy: load_scenario(copy / "scenario.yaml"),
+        ]
+        for read in readers:
+            try:
+                read()
+            except Exception:  # refused: what matters is that nothing ran
+                pass
+        assert not marker.exists(), name

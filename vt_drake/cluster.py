@@ -32,9 +32,10 @@ def connect(address: str | None = None, workers: int | None = None) -> int:
 
     if not ray.is_initialized():
         options = {"include_dashboard": False, "log_to_driver": False, "configure_logging": False}
-        # Ray's core worker takes SIGTERM over with a handler that prints a C++ stack and exits: the
+        # Ray's core worker takes SIGTERM (and SIGHUP) over with a handler that prints a C++ stack and exits: the
         # command's own handler (a clean stop, logs closed, Ray shut down at exit) is put back after it.
-        on_term = signal.getsignal(signal.SIGTERM) if threading.current_thread() is threading.main_thread() else None
+        main = threading.current_thread() is threading.main_thread()
+        handlers = {n: signal.getsignal(n) for n in (signal.SIGTERM, signal.SIGHUP)} if main else {}
         if address:
             ray.init(address=address, **options)
         else:
@@ -44,8 +45,9 @@ def connect(address: str | None = None, workers: int | None = None) -> int:
             # Every core: ``workers`` bounds this call's tasks (below), not the process's later work (a first
             # call with one worker would leave a later two-actor vector env waiting for a CPU forever).
             ray.init(num_cpus=os.cpu_count() or 1, **options)
-        if callable(on_term):
-            signal.signal(signal.SIGTERM, on_term)
+        for signum, handler in handlers.items():
+            if callable(handler):
+                signal.signal(signum, handler)
     cpus = int(ray.cluster_resources().get("CPU", 1))
     return min(cpus, workers) if workers else cpus
 
