@@ -44,6 +44,7 @@ for entry in "${ROWS[@]}"; do
         policy=$copy/policy.pt
     fi
     stem=$(basename "$policy" .pt)
+    [ "$policy" = learned ] && stem=policy  # vt-evaluate names the shipped policy by its file, policy.pt
     for clearance in "" 0.001; do
         suffix=${clearance:+-1mm}
         out=results/protocol/$row
