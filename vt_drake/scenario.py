@@ -164,7 +164,7 @@ class RewardConfig:
 
 
 # External joint torques (N·m, joints 1-7) at which the iiwa driver of Drake's hardware stack stops
-# the arm (its default external-torque limits, as issue 27 quotes them).
+# the arm (its default external-torque limits; drake-iiwa-driver's "unsafe state" check).
 IIWA_EXTERNAL_TORQUE_LIMITS = [60.0, 60.0, 60.0, 30.0, 12.0, 12.0, 6.0]
 
 

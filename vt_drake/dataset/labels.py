@@ -12,8 +12,8 @@ threshold on the F/T force magnitude over the samples of the next policy
 step (``CONTACT_FORCE``); ``contact_accuracy`` measures it against the
 plant's ground truth recorded in ``/task/contact``.
 
-Contact within the next H policy steps (``contact_within``, the predictive
-objective of the hole issue): contact on any of the steps t .. t+H-1, under
+Contact within the next H policy steps (``contact_within``, a predictive
+contact objective, a departure from the paper): contact on any of the steps t .. t+H-1, under
 the H actions to be taken; H = 1 is the paper's next-step label. Steps whose
 horizon runs past the episode's end have no label (``defined`` False).
 """

@@ -2,7 +2,8 @@
 labelled by the robot's own experience; checking it on another scenario's renders; attaching it to a
 representation checkpoint (``vt-train-locator``).
 
-Labelled by experience (``collection`` set; the hole issue): no render and no plant truth in training.
+Labelled by experience (``collection`` set: the robot's own completed insertions): no render and no plant
+truth in training.
 The box does not move within an episode, so every frame of an episode that completed an insertion is
 labelled with where the robot measured its tip when it completed (p_WE of the episode's last logged
 step, one step before completion, from the arm's kinematics): xy the hole's centre to within the

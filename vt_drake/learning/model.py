@@ -16,7 +16,7 @@ the action encoder (2-layer MLP on the next action) conditions the flow
 decoder (6 upsampling layers with 4 skips from the image encoder -> flow
 (B,2,128,128) in pixels) and the contact head (2-layer MLP on [z, action]);
 the alignment head is a 2-layer MLP on z alone; with ``hole_head``, so is the hole head (xy, m,
-W: the hole issue's fourth objective, a departure from the paper).
+W: a fourth objective, the hole where the robot's own insertions ended; a departure from the paper).
 
 ``encode()`` is deterministic (no sampling, eval-mode layers) and batch-size
 independent: it is what the policy reads. Modality masking for the ablations
@@ -51,7 +51,7 @@ class ModelConfig:
     # (labels.contact_within; the action encoder reads all H). 1: the paper's next-step contact.
     contact_horizon: int = 1
     # A fourth head, on z alone: the hole's xy (m, W), trained on labels the robot measured itself
-    # (``TrainConfig.hole_locator``; the hole issue). Off: the paper's three objectives.
+    # (``TrainConfig.hole_locator``; a departure from the paper). Off: the paper's three objectives.
     hole_head: bool = False
 
 

@@ -54,7 +54,7 @@ class TrainConfig:
     # (they change float rounding, not the loss).
     channels_last: bool = False  # images and convolutions in channels-last memory layout
     decode_aligned_only: bool = False  # the flow decoded for the aligned samples alone (the loss reads no other)
-    # The hole objective (the hole issue; a departure from the paper): a checkpoint holding an experience-trained
+    # The hole objective (a departure from the paper): a checkpoint holding an experience-trained
     # hole locator (vt-train-locator --collection), whose episode medians label the episodes that did not complete
     # (dataset.training.experience_hole_labels); the model then has its hole head. "": the paper's three objectives.
     hole_locator: str = ""
