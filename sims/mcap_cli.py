@@ -251,13 +251,14 @@ def main(argv=None):
     )
     p.add_argument("--episode", type=natural_arg, default=0)
     args = parser.parse_args(argv)
-    outputs = {  # checked before the log is read; a folder's as a file in it
-        "plot": [("--out", args.__dict__.get("out"))],
-        "html": [("--out", args.__dict__.get("out"))]
-        + ([("--frames", Path(args.frames) / "end.png")] if args.__dict__.get("frames") else []),
-        "frames": [("--out", Path(args.out) / "frame.png")] if args.command == "frames" else [],
-    }
-    for flag, path in outputs.get(args.command, []):
+    outputs = []  # checked before the log is read; a folder's as a file in it
+    if args.command in ("plot", "html"):
+        outputs.append(("--out", args.out))
+    if args.command == "frames":
+        outputs.append(("--out", Path(args.out) / "frame.png"))
+    if args.command == "html" and args.frames:
+        outputs.append(("--frames", Path(args.frames) / "end.png"))
+    for flag, path in outputs:
         output_path(path, flag)
     try:
         log = open_log(args.log)

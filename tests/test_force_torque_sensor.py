@@ -11,7 +11,7 @@ from pydrake.systems.analysis import Simulator
 
 from vt_drake.closed_loop import build_closed_loop, run_episode
 from vt_drake.policies import make_constant_policy
-from vt_drake.probes import box_top, fixed_scenario
+from vt_drake.probes import fixed_scenario
 from vt_drake.scenario import SafetyConfig
 from vt_drake.systems.episode_statistics import peg_contact_force
 from vt_drake.systems.force_torque_sensor import ForceTorqueSensor
@@ -43,7 +43,7 @@ def test_window_is_oldest_first_and_updates_at_1khz(station):
 
 def hold_scenario(scenario, offset_x):
     """Box fixed at (0.6, 0); the tip starts 5 mm above the rim, ``offset_x`` from the hole's centre."""
-    return fixed_scenario(scenario, [0.6 + offset_x, 0.0, box_top(scenario) + 0.005])
+    return fixed_scenario(scenario, [0.6 + offset_x, 0.0, scenario.box.top + 0.005])
 
 
 def test_free_space_reads_zero(scenario):

@@ -10,7 +10,7 @@ from pydrake.systems.primitives import LogVectorOutput
 from sims.mcap_cli import main as mcap
 from vt_drake.closed_loop import build_closed_loop, run_episode
 from vt_drake.policies import make_constant_policy
-from vt_drake.probes import box_top, fixed_scenario
+from vt_drake.probes import fixed_scenario
 from vt_drake.recording.reader import open_log
 from vt_drake.recording.recorder import McapSink
 from vt_drake.scenario import SafetyConfig, load_scenario_string, validate
@@ -21,7 +21,7 @@ BESIDE_THE_HOLE = 0.03  # m in x from the hole's centre: the peg lands on the bo
 def descent(scenario, speed_per_step: float, height: float = 0.06, **safety):
     """The box at (0.6, 0); the tip starting ``height`` above the box top beside the hole, driven straight
     down by a constant action of ``speed_per_step`` m per policy step."""
-    start = [0.6 + BESIDE_THE_HOLE, 0.0, box_top(scenario) + height]
+    start = [0.6 + BESIDE_THE_HOLE, 0.0, scenario.box.top + height]
     landing = dataclasses.replace(fixed_scenario(scenario, start), safety=SafetyConfig(**safety))
     return build_closed_loop(validate(landing), make_constant_policy([0.0, 0.0, -speed_per_step]))
 

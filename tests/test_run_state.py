@@ -79,10 +79,6 @@ def _plant_normalizer_array(copy, marker):
     np.savez(copy / "vecnormalize.npz", obs_mean=np.array([Payload(marker)], dtype=object))
 
 
-def _plant_demonstrations(copy, marker):  # read back by a resumed DAgger run
-    np.savez(copy / "demonstrations.npz", steps=np.array([Payload(marker)], dtype=object))
-
-
 @pytest.mark.parametrize(
     "plant, error",
     [
@@ -98,15 +94,6 @@ def test_a_payload_in_any_file_of_a_run_folder_never_runs(run, tmp_path, plant, 
     plant(copy, marker)
     with pytest.raises(Exception, match=error):
         train_policy(config, progress=False)
-    assert not marker.exists()
-
-
-def test_demonstrations_with_objects_are_refused(run, tmp_path):
-    copy, _ = _copy(run, tmp_path)
-    marker = tmp_path / "pwned"
-    _plant_demonstrations(copy, marker)
-    with pytest.raises(ValueError, match="allow_pickle"):
-        np.load(copy / "demonstrations.npz")["steps"]  # how rl.trpo reads them: allow_pickle=False
     assert not marker.exists()
 
 

@@ -15,7 +15,7 @@ from pydrake.common import RandomGenerator
 from vt_drake.closed_loop import build_closed_loop, run_episode
 from vt_drake.policies.base import ActionSequencePolicy
 from vt_drake.policies.heuristic import HeuristicPolicy
-from vt_drake.probes import box_top, fixed_scenario, run_logged
+from vt_drake.probes import fixed_scenario, run_logged
 from vt_drake.scenario import SafetyConfig, with_clearance
 from vt_drake.systems.episode_statistics import peg_contact_force
 
@@ -76,7 +76,7 @@ def test_no_start_up_transient(scenario):
 def press(scenario, offset_x, duration, **peg):
     """The tip starts 3 mm above the box top, ``offset_x`` from the hole's centre, and pushes down 3 mm a step:
     the station's press physics, on the paper's task (a 6 cm/s landing trips the protective stop)."""
-    start = [0.6 + offset_x, 0.0, box_top(scenario) + 0.003]
+    start = [0.6 + offset_x, 0.0, scenario.box.top + 0.003]
     policy = ActionSequencePolicy(scenario.control.policy_period, [[0.0, 0.0, -0.003]] * 400)
     unstopped = dataclasses.replace(scenario, safety=SafetyConfig(enabled=False))
     loop, context, log = run_logged(fixed_scenario(unstopped, start, **peg), policy, duration, ["robot.ee_pose"])
@@ -86,7 +86,7 @@ def press(scenario, offset_x, duration, **peg):
 def test_a_push_down_on_the_box_top_does_not_slide_at_the_default_friction(scenario):
     assert scenario.peg.friction == scenario.box.friction == 0.3  # the defaults, not a raised friction
     _, _, p = press(scenario, 0.03, 1.3)
-    touched = np.argmax(p[:, 2] < box_top(scenario))  # first 200 Hz sample with the tip at the top face
+    touched = np.argmax(p[:, 2] < scenario.box.top)  # first 200 Hz sample with the tip at the top face
     assert 0 < touched < 60
     drift = np.linalg.norm(p[touched:, :2] - p[touched, :2], axis=1)
     assert drift[:200].max() <= 0.001  # ≤ 1 mm in the second after contact
@@ -102,14 +102,14 @@ def test_the_peg_is_stiff_under_a_50_newton_press(scenario):
     force = peg_contact_force(results, frozenset(peg), int(station.arm.peg_body.index()))
     assert force[2] >= 50.0  # the box pushes the peg up with at least 50 N (ground truth)
     assert np.linalg.norm(force[:2]) <= 0.3 * force[2]  # within the friction cone: held, not sliding
-    assert box_top(strong) - p[-40:, 2].mean() <= 0.0003
+    assert strong.box.top - p[-40:, 2].mean() <= 0.0003
 
 
 def test_an_off_centre_press_on_the_rim_is_not_pushed_into_the_hole(scenario):
     """2 mm off-centre at 2 mm clearance the peg's face overlaps the rim by 1 mm: a rigid face on an
     edge feels no sideways force, so the pressed peg stays on the rim (a soft peg slid in)."""
     _, _, p = press(scenario, 0.002, 1.3)
-    assert p[-1, 2] > box_top(scenario) - 0.0005
+    assert p[-1, 2] > scenario.box.top - 0.0005
     assert abs(p[-1, 0] - p[0, 0]) <= 0.0003
 
 

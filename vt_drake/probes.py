@@ -24,10 +24,6 @@ def fixed_scenario(scenario, tip_start, box=BOX, **peg):
     )
 
 
-def box_top(scenario) -> float:
-    return scenario.box.top
-
-
 def run_logged(scenario, policy, duration, ports, period=0.005):
     """(loop, the loop's Context, {port: samples × size}) after ``duration`` s from seed 0, ports logged every
     ``period``."""

@@ -333,9 +333,9 @@ def evaluate_policy(
     if str(policy).endswith(".pt"):  # a missing or malformed checkpoint is named before Ray starts
         if not Path(policy).is_file():
             raise FileNotFoundError(f"policy {policy}: no such file")
-        from vt_drake.policies import make_policy
+        from vt_drake.policies.torch_policy import load_policy
 
-        make_policy(str(policy), scenario, stochastic, locator_memory)
+        load_policy(policy, locator_memory)  # what each worker's TorchPolicy reads
     cpus = connect(address)
     text = dump_scenario(scenario)
     shipped = _shipped(policy)

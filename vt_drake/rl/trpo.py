@@ -348,7 +348,7 @@ def _clone_demonstrations(
         (out / "demonstrations.json").write_text(json.dumps({**summary, **losses, "rounds": rounds}, indent=1))
 
     if path.exists():  # collected before: the clone is fit again round by round, as it was (the same weights)
-        with np.load(path) as saved:
+        with np.load(path, allow_pickle=False) as saved:  # arrays only: an object array is refused
             demonstrations = dict(saved)
         rounds = json.loads((out / "demonstrations.json").read_text())["rounds"]
         for so_far in _round_prefixes(demonstrations, rounds):
