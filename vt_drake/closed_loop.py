@@ -1,5 +1,6 @@
 """One function wires the full closed loop; one runs an episode."""
 
+import contextlib
 import dataclasses
 import functools
 
@@ -206,44 +207,30 @@ def run_episode(
         simulator.set_monitor(monitor)
     else:
         simulator.clear_monitor()
-    if sink is not None:
-        if loop.recorder is None:
-            raise ValueError("run_episode: a sink needs a loop built with record=True")
-        loop.recorder.sink = sink
-        sink.describe_bodies(loop.recorder.body_names)
-        sink.begin_episode(seed)
-        if loop.recorder.scene is not None:
-            sink.write_scene(loop.recorder.scene)
-    try:
+    if sink is not None and loop.recorder is None:
+        raise ValueError("run_episode: a sink needs a loop built with record=True")
+    recording = loop.recorder.episode(sink, seed, context) if loop.recorder is not None else contextlib.nullcontext({})
+    with recording as summary:
         simulator.Initialize()
         status = simulator.AdvanceTo(duration)
         if completed_at and settle > 0 and status.reason() != SimulatorStatus.ReturnReason.kReachedTerminationCondition:
             simulator.AdvanceTo(completed_at[0] + settle)  # the hold of a completion near the horizon
-    except BaseException as error:
-        if sink is not None:
-            loop.recorder.flush(context)
-            loop.recorder.sink = None
-            sink.end_episode(outcome="error", error=f"{type(error).__name__}: {error}", end_time=context.get_time())
-        raise
-    log = loop.reward_log.FindLog(context)
-    times, rewards = log.sample_times(), log.data()[0]
-    rewards = rewards[times > 0]
-    if due_but_not_dispatched(context.get_time(), scenario.control.policy_period):
-        rewards = np.append(rewards, loop.diagram.GetOutputPort("task.reward").Eval(context)[0])
-    steps = len(rewards)
-    reward_sum = float(rewards.sum())
-    horizon = round(duration / scenario.control.policy_period)
-    best = scenario.reward.completion
-    stage = Stage(int(stage_port.Eval(context)[0]))
-    peak_force = float(loop.diagram.GetOutputPort("task.peak_contact_force").Eval(context)[0])
-    saturation = float(loop.diagram.GetOutputPort("control.saturation_share").Eval(context)[0])
-    peak_torque = np.array(loop.diagram.GetOutputPort("task.peak_external_torque").Eval(context))
-    stop_value = loop.diagram.GetOutputPort("task.protective_stop").Eval(context)
-    stop = stop_reason(stop_value)
-    if sink is not None:
-        loop.recorder.flush(context)
-        loop.recorder.sink = None
-        sink.end_episode(
+        log = loop.reward_log.FindLog(context)
+        times, rewards = log.sample_times(), log.data()[0]
+        rewards = rewards[times > 0]
+        if due_but_not_dispatched(context.get_time(), scenario.control.policy_period):
+            rewards = np.append(rewards, loop.diagram.GetOutputPort("task.reward").Eval(context)[0])
+        steps = len(rewards)
+        reward_sum = float(rewards.sum())
+        horizon = round(duration / scenario.control.policy_period)
+        best = scenario.reward.completion
+        stage = Stage(int(stage_port.Eval(context)[0]))
+        peak_force = float(loop.diagram.GetOutputPort("task.peak_contact_force").Eval(context)[0])
+        saturation = float(loop.diagram.GetOutputPort("control.saturation_share").Eval(context)[0])
+        peak_torque = np.array(loop.diagram.GetOutputPort("task.peak_external_torque").Eval(context))
+        stop_value = loop.diagram.GetOutputPort("task.protective_stop").Eval(context)
+        stop = stop_reason(stop_value)
+        summary |= dict(
             outcome="stopped" if stop else stage.name.lower(),
             stage=stage.name.lower(),
             **({"stop": stop, "stop_time": round(float(stop_value[1]), 4)} if stop else {}),
@@ -252,7 +239,6 @@ def run_episode(
             peak_contact_force=round(peak_force, 3),
             peak_external_torque=[round(float(t), 3) for t in peak_torque],
             saturation_share=round(saturation, 5),
-            end_time=context.get_time(),
         )
     return EpisodeResult(
         seed=seed,

@@ -491,9 +491,12 @@ def add_ft_sensor(builder: DiagramBuilder, world: World, scenario: Scenario) -> 
     return ft
 
 
-def add_episode_statistics(builder: DiagramBuilder, world: World, scenario: Scenario, saturation) -> EpisodeStatistics:
+def add_episode_statistics(
+    builder: DiagramBuilder, world: World, scenario: Scenario, saturation, external_torque=None
+) -> EpisodeStatistics:
     """``EpisodeStatistics`` (``episode_statistics``: peak forces and the protective stop, every plant step),
-    wired to the plant and to ``saturation`` (an output port: the OSC's)."""
+    wired to the plant and to ``saturation`` (an output port: the OSC's); the stop reads ``external_torque``
+    (an output port; default: the plant's generalized contact forces on the arm)."""
     plant, arm, control = world.plant, world.arm, scenario.control
     statistics = builder.AddNamedSystem(
         "episode_statistics",
@@ -508,33 +511,30 @@ def add_episode_statistics(builder: DiagramBuilder, world: World, scenario: Scen
         ),
     )
     builder.Connect(plant.get_contact_results_output_port(), statistics.GetInputPort("contact_results"))
-    builder.Connect(
-        plant.get_generalized_contact_forces_output_port(arm.instance), statistics.GetInputPort("external_torque")
-    )
+    if external_torque is None:
+        external_torque = plant.get_generalized_contact_forces_output_port(arm.instance)
+    builder.Connect(external_torque, statistics.GetInputPort("external_torque"))
     builder.Connect(saturation, statistics.GetInputPort("saturation"))
     return statistics
 
 
-def build_station(scenario: Scenario, meshcat=None):
-    """Builds the station Diagram for ``scenario`` (see the module docstring).
+def controller_model(scenario: Scenario, geometry: PegHoleGeometry) -> tuple[MultibodyPlant, Arm]:
+    """The controllers' own model of the arm (arm, F/T sensor and peg welded; no environment), finalised."""
+    plant = MultibodyPlant(0.0)
+    arm = add_arm(plant, scenario, geometry)
+    plant.Finalize()
+    return plant, arm
 
-    With a ``Meshcat``, the scene is also drawn there (illustration geometry).
-    """
-    builder = DiagramBuilder()
-    world = add_world(builder, scenario)
-    plant, scene_graph, arm, box, geometry = world.plant, world.scene_graph, world.arm, world.box, world.geometry
 
-    controller_plant = MultibodyPlant(0.0)
-    controller_arm = add_arm(controller_plant, scenario, geometry)
-    controller_plant.Finalize()
-
+def add_controllers(
+    builder: DiagramBuilder, scenario: Scenario, controller_plant, controller_arm, proprio, joint_state
+):
+    """The trajectory interpolator, the Cartesian impedance and the OSC, wired to ``proprio`` (a system with
+    ``ee_pose`` and ``ee_velocity`` outputs) and the ``joint_state`` output port; returns the three. The
+    interpolator's ``action`` input and the OSC's ``torque`` output are left to the caller (the station's plant,
+    or the hardware station's command)."""
     control = scenario.control
     add = builder.AddNamedSystem
-
-    proprio = add("proprioception", Proprioception(plant, arm.frame_E, R_WE_desired(scenario)))
-    builder.Connect(plant.get_body_poses_output_port(), proprio.GetInputPort("body_poses"))
-    builder.Connect(plant.get_body_spatial_velocities_output_port(), proprio.GetInputPort("body_spatial_velocities"))
-
     interpolator = add(
         "trajectory_interpolator",
         TrajectoryInterpolator(
@@ -575,8 +575,29 @@ def build_station(scenario: Scenario, meshcat=None):
     builder.Connect(proprio.GetOutputPort("ee_velocity"), impedance.GetInputPort("ee_velocity"))
     builder.Connect(impedance.GetOutputPort("acceleration"), osc.GetInputPort("acceleration"))
     builder.Connect(impedance.GetOutputPort("blocked"), osc.GetInputPort("blocked"))
-    builder.Connect(plant.get_state_output_port(arm.instance), osc.GetInputPort("joint_state"))
+    builder.Connect(joint_state, osc.GetInputPort("joint_state"))
+    return interpolator, impedance, osc
+
+
+def build_station(scenario: Scenario, meshcat=None):
+    """Builds the station Diagram for ``scenario`` (see the module docstring).
+
+    With a ``Meshcat``, the scene is also drawn there (illustration geometry).
+    """
+    builder = DiagramBuilder()
+    world = add_world(builder, scenario)
+    plant, scene_graph, arm, box, geometry = world.plant, world.scene_graph, world.arm, world.box, world.geometry
+
+    controller_plant, controller_arm = controller_model(scenario, geometry)
+    proprio = builder.AddNamedSystem("proprioception", Proprioception(plant, arm.frame_E, R_WE_desired(scenario)))
+    builder.Connect(plant.get_body_poses_output_port(), proprio.GetInputPort("body_poses"))
+    builder.Connect(plant.get_body_spatial_velocities_output_port(), proprio.GetInputPort("body_spatial_velocities"))
+    interpolator, impedance, osc = add_controllers(
+        builder, scenario, controller_plant, controller_arm, proprio, plant.get_state_output_port(arm.instance)
+    )
     builder.Connect(osc.GetOutputPort("torque"), plant.get_actuation_input_port(arm.instance))
+    add = builder.AddNamedSystem
+    control = scenario.control
 
     ft = add_ft_sensor(builder, world, scenario)
     sensed = add_sensor_noise(builder, scenario, ft, proprio)

@@ -235,7 +235,7 @@ class McapRecorder(LeafSystem):
         for topic in TOPICS:
             if topic.name not in self._rates:
                 continue
-            if topic.optional and not all(p in ports for p in topic.ports):
+            if (topic.optional or topic.truth) and not all(p in ports for p in topic.ports):
                 del self._rates[topic.name]
                 continue
             for port_name in topic.ports:
@@ -320,6 +320,34 @@ class McapRecorder(LeafSystem):
                 encode_json({"force": row[:3].tolist(), "torque": row[3:].tolist()}, "/ft/wrench")
         for step, row in zip(steps, rows.tolist(), strict=True):
             self.sink.write("/ft/wrench", round(step * period * NS), (WRENCH_JSON % tuple(row)).encode())
+
+    @contextlib.contextmanager
+    def episode(self, sink, seed: int, root_context):
+        """Records one episode into ``sink`` (an ``McapSink``) while the block runs; the block fills the dict
+        it is given with the episode's summary (``end_episode``'s fields). Whatever the block raises (a solver
+        failure, a bad message, Ctrl-C), the episode is closed in the file first, as ``error``, so nothing
+        recorded is lost. ``sink`` None records nothing."""
+        summary = {}
+        if sink is None:
+            yield summary
+            return
+        self.sink = sink
+        sink.describe_bodies(self.body_names)
+        sink.begin_episode(seed)
+        if self.scene is not None:
+            sink.write_scene(self.scene)
+        try:
+            yield summary
+        except BaseException as error:
+            self.flush(root_context)
+            self.sink = None
+            sink.end_episode(
+                outcome="error", error=f"{type(error).__name__}: {error}", end_time=root_context.get_time()
+            )
+            raise
+        self.flush(root_context)
+        self.sink = None
+        sink.end_episode(**summary, end_time=root_context.get_time())
 
     def flush(self, root_context) -> None:
         """Writes what the periodic events have not yet written; call once when an episode stops.

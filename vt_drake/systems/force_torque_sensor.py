@@ -6,6 +6,13 @@ from pydrake.systems.framework import EventStatus, LeafSystem
 _RAW = 9  # per sample: Drake's reaction [τ; f] (6) and the peg's weight in S, R_SW m g_W (3)
 
 
+def oldest_first(ring: np.ndarray, count: int) -> np.ndarray:
+    """The rows of a ring buffer (row ``count`` mod W takes the next sample), oldest first; before it is
+    full, the rows not yet written come first (all 0)."""
+    size = len(ring)
+    return np.roll(ring, size - 1 - (count - 1) % size, axis=0)
+
+
 class ForceTorqueSensor(LeafSystem):
     """Samples the weld joint's reaction wrench at 1 kHz and keeps a window.
 
@@ -82,8 +89,8 @@ class ForceTorqueSensor(LeafSystem):
 
     def readings(self, context) -> np.ndarray:
         """The window's readings (W×6), oldest first."""
-        oldest_first = np.roll(self._raw(context), self._size - 1 - self._newest(context), axis=0)
-        return oldest_first @ self._reading_map.T
+        count = int(context.get_discrete_state_vector().GetAtIndex(_RAW * self._size))
+        return oldest_first(self._raw(context), count) @ self._reading_map.T
 
     def _sample(self, context, discrete_state):
         F_PS_S = self._reaction.Eval(context)[self._weld]

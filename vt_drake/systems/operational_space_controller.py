@@ -1,9 +1,10 @@
 """OperationalSpaceController: task-space accelerations -> joint torques (ours; Drake has none)."""
 
 import numpy as np
-from pydrake.common.value import AbstractValue
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.systems.framework import EventStatus, LeafSystem, ValueProducer
+from pydrake.systems.framework import EventStatus, LeafSystem
+
+from vt_drake.systems.plant_cache import declare_plant_context
 
 
 class OperationalSpaceController(LeafSystem):
@@ -72,16 +73,7 @@ class OperationalSpaceController(LeafSystem):
         self._state = self.DeclareVectorInputPort("joint_state", 2 * n)
         self._acceleration = self.DeclareVectorInputPort("acceleration", 6)
         self._blocked = self.DeclareVectorInputPort("blocked", 6)
-        self._plant_context = self.DeclareCacheEntry(
-            "controller plant context",
-            ValueProducer(
-                allocate=lambda: AbstractValue.Make(plant.CreateDefaultContext()),
-                calc=lambda context, value: plant.SetPositionsAndVelocities(
-                    value.get_mutable_value(), self._state.Eval(context)
-                ),
-            ),
-            {self._state.ticket()},
-        )
+        self._plant_context = declare_plant_context(self, plant, self._state, "controller plant context")
         self._torque = self.DeclareDiscreteState(n)
         self._saturation = self.DeclareDiscreteState(1)
         self.DeclareStateOutputPort("torque", self._torque)
