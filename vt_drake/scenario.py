@@ -185,6 +185,35 @@ class SafetyConfig:
 
 
 @dataclasses.dataclass
+class HardwareConfig:
+    """The arm behind Drake's iiwa driver over LCM (vt_drake/hardware.py; docs/hardware.md): channels, rates,
+    timeouts, and what a cell calibrates. Used only by the hardware station and the simulated driver.
+
+    The driver runs torque-only (drake-iiwa-driver's DrakeFRITorqueOnlyDriver: joint impedance gains zero,
+    the cabinet compensating gravity): the arm then feels our operational-space controller's torque, the law
+    tested in simulation; position-and-torque would add the cabinet's joint stiffness around a position 1 ms
+    old, a second controller nobody has tested with ours. ``control_mode`` accepts only ``torque_only``."""
+
+    lcm_url: str = "memq://"  # in-process (tests); a cell's: e.g. udpm://239.255.76.67:7667?ttl=0
+    control_mode: str = "torque_only"
+    status_channel: str = "IIWA_STATUS"
+    command_channel: str = "IIWA_COMMAND"
+    ft_channel: str = "WRIST_FT"  # lcmt_force_torque: tared, about the tool face S, in S
+    camera_channel: str = "CAMERA_IMAGES"  # lcmt_image_array: the scenario's camera (8-bit RGB or RGBA)
+    status_period: float = 0.001  # s: the torque-only FRI session's 1 kHz (status and command)
+    command_timeout: float = 0.05  # s: a command older than this expires (the driver applies no torque)
+    status_timeout: float = 0.01  # s without a status: the arm side stops (the driver stopped or was lost)
+    ft_timeout: float = 0.005  # s: an older F/T reading is late, and the policy holds
+    camera_timeout: float = 0.15  # s: an older image is late (three frames at 20 Hz), and the policy holds
+    # s: the simulated driver's low-pass filter on the external torque it publishes and checks (Drake's
+    # SimIiwaDriver; > 0). One plant step: Drake's 10 ms would pass the 1-5 ms spikes the station's stop counts.
+    ext_joint_filter_tau: float = 0.001
+    # m: the hole frame H's origin in W (the centre of the rim) as a cell calibrates it, for a policy told the
+    # hole (the heuristic: ``task.peg_in_hole``); empty: not calibrated, and such a policy is refused.
+    hole_position: list[float] = _field(default_factory=list)
+
+
+@dataclasses.dataclass
 class OcclusionConfig:
     """Camera occlusion, applied to ``camera.rgb`` as the policy and the recorder see it.
 
@@ -319,6 +348,7 @@ class Scenario:
     safety: SafetyConfig = _field(default_factory=SafetyConfig)
     recording: RecordingConfig = _field(default_factory=RecordingConfig)
     perturbations: PerturbationConfig = _field(default_factory=PerturbationConfig)
+    hardware: HardwareConfig = _field(default_factory=HardwareConfig)
 
 
 SCENARIO_DIR = resources.files("vt_drake") / "scenarios"
@@ -463,9 +493,26 @@ def validate(scenario: Scenario, source: str = "<scenario>") -> Scenario:
         problems.append("peg.length must exceed box.hole_depth")
     if scenario.peg.clearance <= 0:
         problems.append("peg.clearance must be positive (m, hole size minus peg size)")
+    problems += _hardware_problems(scenario.hardware)
     if problems:
         raise ValueError(f"scenario {source}: " + "; ".join(problems))
     return scenario
+
+
+def _hardware_problems(hardware: HardwareConfig) -> list[str]:
+    problems = []
+    if hardware.control_mode != "torque_only":
+        problems.append(f"hardware.control_mode: {hardware.control_mode!r}: only 'torque_only' (docs/hardware.md)")
+    timing = ("status_period", "command_timeout", "status_timeout", "ft_timeout", "camera_timeout")
+    for name in (*timing, "ext_joint_filter_tau"):
+        if not 0 < getattr(hardware, name) <= MAX_DURATION:
+            problems.append(f"hardware.{name}: {getattr(hardware, name)} s must be positive, at most {MAX_DURATION:g}")
+    channels = [hardware.status_channel, hardware.command_channel, hardware.ft_channel, hardware.camera_channel]
+    if not all(channels) or len(set(channels)) != 4:
+        problems.append(f"hardware: the four channels must be named and distinct ({channels})")
+    if len(hardware.hole_position) not in (0, 3):
+        problems.append("hardware.hole_position: 3 values (m, W), or none when the hole is not calibrated")
+    return problems
 
 
 def with_clearance(scenario: Scenario, clearance: float) -> Scenario:

@@ -49,6 +49,7 @@ class Topic:
     json_schema: dict | None = None  # None: a protobuf (Foxglove) schema
     optional: bool = False  # recorded only when the loop has its ports (a policy that outputs them)
     default: bool = True  # recorded unless the scenario's recording.topics turns it off (False: only when on)
+    truth: bool = False  # the simulator's truth: a hardware loop (vt_drake/hardware.py) has no port for it
 
 
 TOPICS = (
@@ -133,7 +134,12 @@ TOPICS = (
         optional=True,
     ),
     Topic(
-        "/task/reward", ("task.reward",), 20.0, "vt_drake.Reward", _object("Staged reward", reward={"type": "number"})
+        "/task/reward",
+        ("task.reward",),
+        20.0,
+        "vt_drake.Reward",
+        _object("Staged reward", reward={"type": "number"}),
+        truth=True,
     ),
     Topic(
         "/task/stage",
@@ -145,6 +151,7 @@ TOPICS = (
             stage={"type": "integer"},
             name={"type": "string"},
         ),
+        truth=True,
     ),
     Topic(
         "/task/peg_in_hole",
@@ -156,6 +163,7 @@ TOPICS = (
             position=_vector(3, "m, p_HE"),
             orientation=_vector(4, "quaternion w x y z, R_HE"),
         ),
+        truth=True,  # on hardware: from the calibrated hole, where the scenario has one
     ),
     Topic(
         "/task/contact",
@@ -163,8 +171,9 @@ TOPICS = (
         200.0,
         "vt_drake.Contact",
         _object("Ground truth: the peg touches anything (plant contact results)", contact={"type": "boolean"}),
+        truth=True,
     ),
-    Topic("/tf", ("plant.body_poses",), 20.0, "foxglove.FrameTransforms"),
+    Topic("/tf", ("plant.body_poses",), 20.0, "foxglove.FrameTransforms", truth=True),
     # Recorded only while the scenario enables the perturbation (recorder.topic_rates).
     Topic(
         "/perturbation/occlusion",

@@ -24,8 +24,10 @@ def peg_contact_force(results, peg_geometries, peg_body: int) -> np.ndarray:
     return force
 
 
-# Names of the limits a protective stop reports (``protective_stop``'s index): the joints, then the force.
-STOP_LIMITS = tuple(f"joint {j}" for j in range(1, 8)) + ("contact force",)
+# Names of the limits a protective stop reports (``protective_stop``'s index): the joints, then the force,
+# then (hardware: systems/driver_monitor.py) the driver's status stream lost, its value the status's age (s).
+STOP_LIMITS = tuple(f"joint {j}" for j in range(1, 8)) + ("contact force", "driver status lost")
+STATUS_LOST = STOP_LIMITS.index("driver status lost")
 # EpisodeStatistics' discrete state, by slot.
 _PEAK, _COUNTS, _TORQUE, _STEP, _STOP, _SIZE = slice(0, 1), slice(1, 3), slice(3, 10), slice(10, 12), slice(12, 15), 15
 _STEP_PEAK = slice(_STEP.stop - 1, _STEP.stop)  # the policy period's peak force, after its index
@@ -37,6 +39,8 @@ def stop_reason(stop) -> str | None:
     if index < 0:
         return None
     limit = STOP_LIMITS[int(index)]
+    if index == STATUS_LOST:
+        return f"{limit}: none for {1000 * value:.0f} ms at {time:.3f} s"
     unit = "N" if limit == "contact force" else "N·m"
     return f"{limit}: {value:.1f} {unit} at {time:.3f} s"
 
