@@ -40,6 +40,13 @@ CASES = [  # (command line, what the one line must name, outputs that must not a
     (["vt-train-locator", "--representation", "missing.pt", "--out", "tl"], "missing.pt", ["tl"]),
     (["vt-ablation", "--collection", "missing", "--out", "ab"], "missing", ["ab"]),
     (["vt-transfer", "--out", "tf", "--clearances", "-1"], "--clearances", ["tf"]),
+    (
+        ["vt-robot", "--lcm-url", "memq://", "--wait", "0.2", "--record", "hw.mcap"],
+        "no CAMERA_IMAGES, IIWA",
+        ["hw.mcap"],
+    ),
+    (["vt-robot", "--lcm-url", "memq://", "--policy", "heuristic"], "'task.peg_in_hole'", []),
+    (["vt-sim-driver", "--box", "0.6"], "--box", []),
 ]
 
 
