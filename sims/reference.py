@@ -16,13 +16,21 @@ from pydrake.systems.framework import PortDataType
 OUT = Path(__file__).resolve().parents[1] / "docs" / "reference-generated.md"
 
 
-def _ports() -> list[str]:
+def _ports(hardware: bool = False) -> list[str]:
+    """The station's ports, or (``hardware``) the hardware station's (vt_drake/hardware.py)."""
     from vt_drake.scenario import load_scenario
     from vt_drake.station import STATION_PORTS, build_station
 
-    diagram = build_station(load_scenario("square")).diagram
+    if hardware:
+        from pydrake.lcm import DrakeLcm
+
+        from vt_drake.hardware import HARDWARE_PORTS, build_hardware_station
+
+        table, diagram = HARDWARE_PORTS, build_hardware_station(load_scenario("square"), DrakeLcm("memq://")).diagram
+    else:
+        table, diagram = STATION_PORTS, build_station(load_scenario("square")).diagram
     rows = ["| port | direction | kind |", "|---|---|---|"]
-    for direction, names in STATION_PORTS.items():
+    for direction, names in table.items():
         for name in names:
             port = diagram.GetInputPort(name) if direction == "inputs" else diagram.GetOutputPort(name)
             vector = port.get_data_type() == PortDataType.kVectorValued
@@ -39,6 +47,7 @@ def _topics() -> list[str]:
         fields = ", ".join(topic.json_schema["properties"]) if topic.json_schema else "(protobuf)"
         optional = " (when the loop has it)" if topic.optional else ""
         optional += "" if topic.default else " (off unless the scenario names it)"
+        optional += " (the simulator's truth: not on hardware)" if topic.truth else ""
         ports = ", ".join(f"`{p}`" for p in topic.ports)
         rows.append(f"| `{topic.name}`{optional} | `{topic.schema_name}` | {topic.rate:g} | {ports} | {fields} |")
     rows.append(
@@ -108,6 +117,10 @@ def page() -> str:
         "## Station ports (`station.STATION_PORTS`)",
         "",
         *_ports(),
+        "",
+        "## Hardware station ports (`hardware.HARDWARE_PORTS`; `task.peg_in_hole` too with a calibrated hole)",
+        "",
+        *_ports(hardware=True),
         "",
         "## MCAP topics (`recording/topics.py`)",
         "",
