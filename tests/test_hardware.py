@@ -10,10 +10,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 from drake import lcmt_iiwa_command, lcmt_iiwa_status
+from pydrake.common.value import AbstractValue
+from pydrake.systems.sensors import ImageRgb8U
 
 from vt_drake.closed_loop import build_closed_loop, run_episode
 from vt_drake.hardware import Bridge, build_arm_side
 from vt_drake.policies import make_constant_policy
+from vt_drake.policies.base import PolicySystem
 from vt_drake.scenario import load_scenario, validate
 from vt_drake.systems.lcm_message import MessageError
 
@@ -42,7 +45,8 @@ def test_heuristic_completes_through_lcm_as_in_the_direct_loop(scenario, heurist
     bridged = heuristic_bridge.run_episode(SEED, scenario.duration, settle=2.0, calibrate=True)
     assert direct.outcome == "completed" and bridged.outcome == "completed"
     assert bridged.arm_stop is None and bridged.driver_stop is None and bridged.stale_steps == 0
-    # One status period of latency each way: the same insertion, within 20 ms and 5 N (measured: 5 ms, 2.2 N).
+    # A command reaches the driver one status period after its status: the same insertion, within 20 ms and 5 N
+    # (measured: 5 ms, 2.2 N).
     assert abs(bridged.completion_time - direct.completion_time) < 0.02
     assert abs(bridged.peak_contact_force - direct.peak_contact_force) < 5.0
 
@@ -139,6 +143,33 @@ def test_a_late_ft_sensor_holds_the_policy_and_is_recorded(heuristic_bridge, sce
     # F/T late (over 5 ms old) from 0.405 s to 0.7 s: the policy steps at 0.45 ... 0.70 s are held.
     assert result.stale_steps == 6
     assert result.arm_stop is None and result.driver_stop is None
+
+
+class CameraReader(PolicySystem):
+    """Holds still, reading the camera: a policy with vision, so that a late image holds it."""
+
+    def __init__(self, scenario):
+        super().__init__(scenario.control.policy_period)
+        camera = scenario.camera
+        self.DeclareAbstractInputPort("camera.rgb", AbstractValue.Make(ImageRgb8U(camera.width, camera.height)))
+
+    def act(self, context, state):
+        return np.zeros(3)
+
+
+def test_a_late_camera_holds_a_policy_with_vision_and_is_recorded(scenario):
+    camera_channel = scenario.hardware.camera_channel
+
+    def drop_images(channel, data, time):
+        return None if channel == camera_channel and 0.3 < time < 0.6 else data
+
+    bridge = Bridge(scenario, CameraReader(scenario))
+    bridge.to_arm.fault = drop_images
+    result = bridge.run_episode(SEED, 1.0)
+    # The last image before the gap is stamped 0.3 s and the next 0.65 s (20 Hz); over 150 ms old from 0.45 s:
+    # the policy steps at 0.5, 0.55, 0.6 and 0.65 s (the image of 0.65 s arrives after that step) are held.
+    assert result.stale_steps == 4
+    assert Bridge(scenario, CameraReader(scenario)).run_episode(SEED, 1.0).stale_steps == 0
 
 
 def test_the_drivers_unsafe_state_ends_the_episode_stopped(scenario):
@@ -265,3 +296,18 @@ def test_vt_sim_driver_and_vt_robot_dry_run_talk_across_processes(tmp_path):
     # the 2 cores, beside a running evaluation: 754, 745 and 18 messages a second).
     assert counts["IIWA_STATUS"] > 100 and counts["WRIST_FT"] > 100 and counts["CAMERA_IMAGES"] > 2
     assert counts["IIWA_COMMAND"] == 0
+
+
+def test_a_command_reaches_the_driver_one_status_period_after_the_status_it_answers(heuristic_bridge, scenario):
+    """The message latency of the lockstep bridge, measured on every command of half a second."""
+    from drake import lcmt_iiwa_command
+
+    driver_time = heuristic_bridge.driver_simulator.get_context().get_time
+    latency = []
+    heuristic_bridge.driver_lcm.Subscribe(
+        scenario.hardware.command_channel,
+        lambda data: latency.append(driver_time() - lcmt_iiwa_command.decode(data).utime * 1e-6),
+    )
+    heuristic_bridge.run_episode(SEED, 0.5, calibrate=True)
+    assert len(latency) >= 500
+    np.testing.assert_allclose(latency, scenario.hardware.status_period, atol=2e-6)
