@@ -10,9 +10,9 @@ contact, the peg's pose in the hole, peak contact forces) has no port, and a pol
 by name. ``build_sim_driver(scenario, lcm)`` is the other side: the simulated plant behind Drake's
 ``SimIiwaDriver`` (torque-only: gravity compensation added, the effort limits applied), publishing status,
 F/T and images at their rates, expiring stale commands, and stopping at the driver's external-torque limits
-as drake-iiwa-driver's "unsafe state" does (it publishes nothing after). ``Bridge`` runs the two in lockstep,
-connected by nothing but LCM messages (two ``memq://`` buses and a wire that forwards the channels, where a
-test drops, delays or corrupts a message).
+as drake-iiwa-driver's "unsafe state" does (nothing is published after the status that trips it). ``Bridge``
+runs the two in lockstep, connected by nothing but LCM messages (two ``memq://`` buses and a wire that
+forwards the channels, where a test drops, delays or corrupts a message).
 """
 
 import contextlib
@@ -228,6 +228,7 @@ def build_sim_driver(scenario: Scenario, lcm) -> Station:
     builder.Connect(decoder.GetOutputPort("torque"), driver.GetInputPort("torque"))
 
     def publish(name: str, channel: str, lcm_type, port, period: float):
+        # Drake's senders (status, images) make C++ messages; our F/T encoder a Python one.
         publisher = LcmPublisherSystem.Make(
             channel=channel,
             lcm_type=lcm_type,
