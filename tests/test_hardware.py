@@ -303,11 +303,16 @@ def test_a_command_reaches_the_driver_one_status_period_after_the_status_it_answ
     from drake import lcmt_iiwa_command
 
     driver_time = heuristic_bridge.driver_simulator.get_context().get_time
-    latency = []
-    heuristic_bridge.driver_lcm.Subscribe(
-        scenario.hardware.command_channel,
-        lambda data: latency.append(driver_time() - lcmt_iiwa_command.decode(data).utime * 1e-6),
-    )
+    latency, positions = [], []
+
+    def received(data):
+        command = lcmt_iiwa_command.decode(data)
+        latency.append(driver_time() - command.utime * 1e-6)
+        positions.append(command.joint_position)
+
+    heuristic_bridge.driver_lcm.Subscribe(scenario.hardware.command_channel, received)
     heuristic_bridge.run_episode(SEED, 0.5, calibrate=True)
     assert len(latency) >= 500
     np.testing.assert_allclose(latency, scenario.hardware.status_period, atol=2e-6)
+    # Each command carries the measured positions beside the torques (drake-iiwa-driver reads them).
+    assert all(len(q) == 7 for q in positions) and np.isfinite(positions).all()

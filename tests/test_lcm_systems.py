@@ -83,7 +83,13 @@ def test_command_decoder_applies_a_command_until_it_expires():
         np.testing.assert_array_equal(decoder.GetOutputPort("torque").Eval(context), torque if applied else 0.0)
         assert decoder.GetOutputPort("expired").Eval(context)[0] == (not applied)
     assert not decoder.GetOutputPort("torque").Eval(fixed(decoder, "lcmt_iiwa_command", Received())).any()
-    for bad, named in ((command(torque[:6], 0), "num_torques 6"), (command([np.nan] * 7, 0), "joint_torque")):
+    nan_position = command(torque, 0, joints=7)
+    nan_position.joint_position = [0.0] * 6 + [np.nan]
+    for bad, named in (
+        (command(torque[:6], 0), "num_torques 6"),
+        (command([np.nan] * 7, 0), "joint_torque"),
+        (nan_position, "joint_position is not finite"),
+    ):
         with pytest.raises(MessageError, match=named):
             decoder.GetOutputPort("torque").Eval(fixed(decoder, "lcmt_iiwa_command", Received(bad)))
 

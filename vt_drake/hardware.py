@@ -28,7 +28,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.lcm import LcmPublisherSystem, LcmSubscriberSystem
-from pydrake.systems.primitives import Adder, ConstantVectorSource, Gain, LogVectorOutput
+from pydrake.systems.primitives import Adder, ConstantVectorSource, Demultiplexer, Gain, LogVectorOutput
 from pydrake.systems.sensors import ImageToLcmImageArrayT, PixelType
 
 from vt_drake.geometry import make_peg_hole
@@ -134,7 +134,13 @@ def build_hardware_station(scenario: Scenario, lcm, camera: bool = True) -> Hard
     command_torque = add("command_torque", Adder(2, 7))
     builder.Connect(osc.GetOutputPort("torque"), command_torque.get_input_port(0))
     builder.Connect(minus.get_output_port(), command_torque.get_input_port(1))
-    sender = add("command_sender", IiwaCommandSender(7, IiwaControlMode.kTorqueOnly))
+    # The message carries the measured positions beside the torques: drake-iiwa-driver reads a position from
+    # every command, in torque mode too (where the zero joint gains make it inert), and a torque-only message
+    # has none (Drake's sender sends num_joints 0, which that driver reads past the end of).
+    sender = add("command_sender", IiwaCommandSender(7, IiwaControlMode.kPositionAndTorque))
+    measured = add("measured_position", Demultiplexer([7, 7]))
+    builder.Connect(joint_state, measured.get_input_port())
+    builder.Connect(measured.get_output_port(0), sender.GetInputPort("position"))
     builder.Connect(command_torque.get_output_port(), sender.GetInputPort("torque"))
     builder.Connect(decoder.GetOutputPort("status_time"), sender.GetInputPort("time"))  # answers that status
     publisher = LcmPublisherSystem.Make(

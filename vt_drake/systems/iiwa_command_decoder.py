@@ -15,8 +15,9 @@ class IiwaCommandDecoder(LeafSystem):
     A command answers a status: its ``utime`` is that status's (the driver's clock). It expires ``timeout``
     seconds after that time (the driver's 50 ms): from then the driver commands zero torque (gravity
     compensation alone) until a fresh command arrives, and ``expired`` reads 1. A command with a joint count
-    other than 7 (or 0: torque-only, no positions), without 7 torques, or with a value that is not finite
-    raises a ``MessageError`` naming the channel and the field (the driver applies nothing from it).
+    other than 7 (or 0: Drake's torque-only sender, no positions), without 7 torques, or with a value (a
+    torque, or a position the driver would pass on to the cabinet) that is not finite raises a
+    ``MessageError`` naming the channel and the field (the driver applies nothing from it).
 
     | port              | dir | size     | units                       | frame  |
     |-------------------|-----|----------|-----------------------------|--------|
@@ -38,10 +39,12 @@ class IiwaCommandDecoder(LeafSystem):
         command = self._message.Eval(context).message
         if command is None:
             return None, False
-        if command.num_joints not in (0, NUM_JOINTS):  # torque-only commands carry no positions (Drake's sender)
+        if command.num_joints not in (0, NUM_JOINTS):
             raise MessageError(f"{self._channel}: num_joints {command.num_joints}, the iiwa has {NUM_JOINTS}")
         if command.num_torques != NUM_JOINTS:
             raise MessageError(f"{self._channel}: num_torques {command.num_torques}: a torque-only driver needs 7")
+        if command.num_joints:
+            checked(self._channel, "joint_position", command.joint_position)
         torque = checked(self._channel, "joint_torque", command.joint_torque)
         expired = context.get_time() - command.utime * 1e-6 > self._timeout + 1e-9
         return torque, expired
