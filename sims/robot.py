@@ -7,6 +7,7 @@ one, ``vt-sim-driver`` (docs/hardware.md). ``--dry-run SECONDS`` only listens an
 commanding nothing: run it first.
 """
 
+import dataclasses
 import time
 
 from sims.cli import Parser, command, non_negative_arg, output_path, positive_arg
@@ -18,8 +19,6 @@ from vt_drake.scenario import load_scenario, validate
 
 def hardware_scenario(args):
     """The scenario with the command line's LCM URL and calibrated hole, validated."""
-    import dataclasses
-
     scenario = load_scenario(args.scenario)
     hardware = scenario.hardware
     if args.lcm_url:

@@ -5,7 +5,8 @@
 # action (the headline), ROW+stochastic the policy sampling its actions (beside it). A row is a
 # policy name, a committed checkpoint, or a committed training run folder, whose policy.pt (git-ignored:
 # it bundles the representation) is remade from its trpo.zip into logs/protocol/<row>/ first.
-# Resumable: a (row, clearance) whose pooled file exists is skipped.
+# Resumable: a (row, clearance) whose pooled file exists is skipped. After each, the table is regenerated
+# (python -m vt_drake.experiments.protocol), so results/ can be committed as it stands at any time.
 # Usage: bash results/protocol/evaluate.sh [ROW ...]   (default: every row, in the order below)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -52,5 +53,6 @@ for entry in "${ROWS[@]}"; do
         flags=(--protocol report ${clearance:+--clearance $clearance})
         [ $mode = stochastic ] && flags+=(--stochastic)
         .venv/bin/vt-evaluate --policy "$policy" "${flags[@]}" --out "$out"
+        .venv/bin/python -m vt_drake.experiments.protocol > /dev/null  # the table always matches the results
     done
 done
