@@ -149,3 +149,28 @@ def test_demonstrations_collected_by_several_workers_are_the_same_episodes():
     assert sorted(serial) == sorted(parallel)
     assert all(np.array_equal(serial[key], parallel[key]) for key in serial)
     assert list(np.unique(parallel["episode"])) == [2, 3, 4]
+
+
+def test_demonstrations_on_the_heads_belief_reach_for_the_heads_hole(tmp_path):
+    """``expert_belief="head"`` reaches the teacher: its first action is the reach towards the hole it believes,
+    gain · (believed centre − tip) clipped to a step (H's xy; the box's yaw is 0, so W's), where the
+    plant-hole teacher's is towards the plant's hole."""
+    import torch
+
+    from vt_drake.learning.checkpoint import save_checkpoint
+    from vt_drake.learning.model import ModelConfig, MultimodalModel
+    from vt_drake.rl.demonstrations import DEMONSTRATION_WORKER, collect_demonstrations
+    from vt_drake.rl.env import PegInsertionEnv, episode_seed
+
+    torch.manual_seed(0)
+    path = tmp_path / "head.pt"
+    save_checkpoint(path, MultimodalModel(ModelConfig(hole_head=True)), None, 0)
+    env_args = {"scenario": "square", "checkpoint": str(path), "max_steps": 2, "observation": "representation_head"}
+    env = PegInsertionEnv(**env_args, expert="drives", expert_belief="head")
+    env.reset(seed=int(episode_seed(5, DEMONSTRATION_WORKER, 0)))
+    s_xy = env.station_output("task.peg_in_hole")[:2]
+    gain, step = env.scenario.heuristic.gain, env.scenario.control.max_action
+    for belief, centre in ((None, np.zeros(2)), ("head", env.head_belief_error())):
+        rows = collect_demonstrations(env_args, 1, 5, "linear", expert_belief=belief)
+        reach = rows["action"][0][:2] * step  # the linear map: Δx = max_action · a
+        np.testing.assert_allclose(reach, np.clip(gain * (centre - s_xy), -step, step), atol=1e-9)

@@ -471,3 +471,33 @@ def test_expert_error_draws_the_experts_belief_per_episode_from_the_seed(scenari
     exact.reset(seed=4)
     parameter = exact._loop.policy.GetMyContextFromRoot(exact._context).get_numeric_parameter(0).get_value()
     np.testing.assert_array_equal(parameter, [0.0, 0.0])
+
+
+def test_a_teacher_on_the_heads_belief_acts_on_what_the_student_observes(scenario, tmp_path):
+    """``expert_belief="head"``: the heuristic's believed hole is where the representation's hole head places
+    it from the episode's first observation, the same estimate the student's observation carries."""
+    from vt_drake.learning.model import ModelConfig
+    from vt_drake.policies.heuristic import HeuristicPolicy
+
+    path = tmp_path / "head.pt"
+    torch.manual_seed(0)
+    save_checkpoint(path, MultimodalModel(ModelConfig(hole_head=True)), None, 0)
+    env = PegInsertionEnv(
+        scenario, checkpoint=path, observation="representation_head", expert="drives", expert_belief="head"
+    )
+    observation, _ = env.reset(seed=3)
+    z_size = env.encoder.config.z_dim
+    p_WE = env.station_output("robot.ee_pose")[:3]
+    p_WH_head = p_WE - observation[z_size : z_size + 3]  # the observation's p_WE − p_WH, the head's hole
+    station = env._loop.station
+    X_WH = station.box.frame_H.CalcPoseInWorld(station.plant.GetMyContextFromRoot(env._context))
+    expected = (X_WH.rotation().inverse() @ (p_WH_head - X_WH.translation()))[:2]
+    expert = env._expert[0]
+    assert isinstance(expert, HeuristicPolicy)
+    belief = expert.GetMyContextFromRoot(env._context).get_numeric_parameter(expert._belief).value()
+    np.testing.assert_allclose(belief, expected, atol=1e-6)
+    assert np.linalg.norm(belief) > 1e-4  # an untrained head is off: the belief is not the plant's hole
+    with pytest.raises(ValueError, match="expert_belief needs an expert"):
+        PegInsertionEnv(scenario, checkpoint=path, observation="representation_head", expert_belief="head")
+    with pytest.raises(ValueError, match="needs a representation with a hole head"):
+        PegInsertionEnv(scenario, observation="state", expert="drives", expert_belief="head")

@@ -103,6 +103,18 @@ def hole_memory(kind: str, encoder=None) -> np.ndarray | None:
     return np.full((encoder.locator.config.memory, 2), np.nan, dtype=np.float32)
 
 
+def head_hole(encoder, z: np.ndarray) -> np.ndarray:
+    """Where z's hole head (``ModelConfig.hole_head``) places the hole: p_WH (m; the head gives x and y, z 0)."""
+    with torch.no_grad():
+        return np.array([*encoder.locate_hole(torch.from_numpy(z)[None])[0].numpy(), 0.0], dtype=np.float32)
+
+
+def encode(values: dict, encoder) -> np.ndarray:
+    """z of the station output values by port name (the camera black for an encoder without vision)."""
+    rgb = values["camera.rgb"] if encoder.use_vision else BLACK
+    return encoder.encode_observation(rgb, values["ft.window"], values["robot.ee_pose"], values["robot.ee_velocity"])
+
+
 def observe(kind: str, values: dict, encoder=None, memory: np.ndarray | None = None) -> np.ndarray:
     """The observation of ``kind`` from station output values by port name (``observation_ports``);
     ``memory`` (``hole_memory``, one per episode) is updated in place with this step's estimate."""
@@ -110,16 +122,13 @@ def observe(kind: str, values: dict, encoder=None, memory: np.ndarray | None = N
         return state_vector(*(values[name] for name in observation_ports("state")))
     observation_ports(kind, encoder)
     rgb = values["camera.rgb"] if encoder.use_vision else BLACK
-    z = np.zeros(0, dtype=np.float32)
-    if kind != "located":
-        z = encoder.encode_observation(rgb, values["ft.window"], values["robot.ee_pose"], values["robot.ee_velocity"])
+    z = np.zeros(0, dtype=np.float32) if kind == "located" else encode(values, encoder)
     if kind == "representation":
         return z
     newest = np.asarray(values["ft.window"], dtype=np.float32).reshape(-1, 6)[-1] * float(encoder.use_haptics)
     if kind in (*LOCATED, *HEADED):
         if kind in HEADED:
-            with torch.no_grad():
-                p_WH = np.array([*encoder.locate_hole(torch.from_numpy(z)[None])[0].numpy(), 0.0], dtype=np.float32)
+            p_WH = head_hole(encoder, z)
         else:
             p_WH = encoder.locator.locate(rgb[None])[0] if encoder.use_vision else encoder.locator.prior
         if memory is not None:

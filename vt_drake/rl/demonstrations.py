@@ -48,10 +48,12 @@ def collect_demonstrations(
     first: int = 0,
     stochastic: bool = False,
     workers: int = 1,
+    expert_belief: str | None = None,
 ):
     """``episodes`` episodes in ``PegInsertionEnv(**env_args)`` labelled by the heuristic: driven by it, or by
     ``student`` (a ``PolicyNetwork``: DAgger's step; its mean action, or with ``stochastic`` a sample of
-    its Gaussian, the noise drawn from the episode's seed: the states TRPO's exploration visits). A dict
+    its Gaussian, the noise drawn from the episode's seed: the states TRPO's exploration visits); the
+    heuristic's belief of the hole the plant's with ``expert_error``, or ``expert_belief``'s (``rl.env``). A dict
     of arrays, one row per step (``observation``, the expert's normalised ``action``, ``reward``,
     ``episode``, ``done``) and one per episode (``outcome``, ``steps``, ``peak_contact_force``). Episode i
     resets with ``episode_seed(seed, DEMONSTRATION_WORKER, first + i)``: none is a training or held-out
@@ -63,10 +65,13 @@ def collect_demonstrations(
         connect()
         bounds = np.linspace(first, first + episodes, min(workers, episodes) + 1).astype(int)
         blocks = [(lo, hi - lo) for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)]
-        items = [(env_args, n, seed, action_map, expert_error, student, lo, stochastic) for lo, n in blocks]
+        items = [
+            (env_args, n, seed, action_map, expert_error, student, lo, stochastic, 1, expert_belief) for lo, n in blocks
+        ]
         done = sorted((item[6], result) for item, result in run(_block, items, len(items)))
         return {key: np.concatenate([result[key] for _, result in done]) for key in done[0][1]}
-    env = PegInsertionEnv(**env_args, expert="drives" if student is None else "labels", expert_error=expert_error)
+    expert = "drives" if student is None else "labels"
+    env = PegInsertionEnv(**env_args, expert=expert, expert_error=expert_error, expert_belief=expert_belief)
     max_action = env.scenario.control.max_action
     rows = {"observation": [], "action": [], "reward": [], "episode": [], "done": []}
     outcomes, steps, peaks = [], [], []

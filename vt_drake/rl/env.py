@@ -36,7 +36,10 @@ same observation, reward and outcome a learned policy gets (``rl.demonstrations`
 actions drive and the heuristic only reads the station (its target the generator's, ``follow_target``):
 what the expert would do where the learner goes (DAgger). ``expert_error`` (m) is the std (x and y,
 H) of a per-episode error of the expert's belief of the hole (``HeuristicPolicy.set_belief_error``),
-drawn at reset: demonstrations of its compliant search.
+drawn at reset: demonstrations of its compliant search. With ``expert_belief="head"`` the expert instead
+believes the hole where the representation's hole head places it from the episode's first observation
+(``head_belief_error``): every one of its actions is then a function of what a student on that head
+observes (the head's estimate, the F/T, the arm's kinematics), and it searches by touch from there.
 """
 
 import collections
@@ -52,7 +55,14 @@ from vt_drake.closed_loop import build_closed_loop
 from vt_drake.learning.checkpoint import load_checkpoint
 from vt_drake.policies import make_constant_policy
 from vt_drake.policies.heuristic import HeuristicPolicy
-from vt_drake.policies.observation import hole_memory, observation_ports, observation_size, observe
+from vt_drake.policies.observation import (
+    encode,
+    head_hole,
+    hole_memory,
+    observation_ports,
+    observation_size,
+    observe,
+)
 from vt_drake.scenario import Scenario, load_scenario
 from vt_drake.systems.episode_statistics import stop_reason
 from vt_drake.systems.task_reward import Stage, normalized_return
@@ -60,6 +70,7 @@ from vt_drake.systems.task_reward import Stage, normalized_return
 LOG = logging.getLogger(__name__)
 RESET_ATTEMPTS = 10
 EXPERT_MODES = (None, "drives", "labels")  # where the heuristic expert is (docstring)
+EXPERT_BELIEFS = (None, "head")  # where the expert believes the hole: the plant's (+ expert_error), z's head's
 
 
 class PegInsertionEnv(gym.Env):
@@ -78,6 +89,7 @@ class PegInsertionEnv(gym.Env):
         expert: str | None = None,
         expert_error: float = 0.0,
         locator_memory: int | None = None,
+        expert_belief: str | None = None,
     ):
         self.scenario = load_scenario(scenario) if isinstance(scenario, str) else scenario
         self.max_steps, self.render_mode = max_steps, render_mode
@@ -91,12 +103,18 @@ class PegInsertionEnv(gym.Env):
             raise ValueError(f"expert {expert!r}: expected one of {EXPERT_MODES}")
         if expert_error and expert is None:
             raise ValueError("expert_error needs an expert")
-        self.expert_error = expert_error
+        if expert_belief not in EXPERT_BELIEFS:
+            raise ValueError(f"expert_belief {expert_belief!r}: expected one of {EXPERT_BELIEFS}")
+        if expert_belief and (expert is None or expert_error):
+            raise ValueError("expert_belief needs an expert, and takes the place of expert_error")
+        self.expert_error, self.expert_belief = expert_error, expert_belief
         bound = self.scenario.control.max_action
         self.action_space = spaces.Box(-bound, bound, shape=(3,), dtype=np.float32)
         self.encoder = None  # locator_memory: load_checkpoint's (the median of the episode's last K hole estimates)
         if checkpoint is not None:
             self.encoder = load_checkpoint(checkpoint, locator_memory=locator_memory)[0]
+        if expert_belief == "head" and (self.encoder is None or not self.encoder.config.hole_head):
+            raise ValueError("expert_belief 'head' needs a representation with a hole head (ModelConfig.hole_head)")
         self.observation_kind = observation or ("representation" if checkpoint is not None else "raw")
         if self.observation_kind == "raw":
             self._ports = ("camera.rgb", "ft.window", "robot.ee_pose", "robot.ee_velocity")
@@ -149,6 +167,16 @@ class PegInsertionEnv(gym.Env):
         self.timings["encoder"] += time.perf_counter() - start
         return features
 
+    def head_belief_error(self) -> np.ndarray:
+        """Where the representation's hole head places the hole from the observation now, less where the
+        plant has it: m, in H's x and y (``HeuristicPolicy.set_belief_error``'s offset)."""
+        values = {name: self._port(name) for name in ("ft.window", "robot.ee_pose", "robot.ee_velocity")}
+        values["camera.rgb"] = np.array(self._port("camera.rgb").data)
+        p_WH_head = head_hole(self.encoder, encode(values, self.encoder))
+        station = self._loop.station
+        X_WH = station.box.frame_H.CalcPoseInWorld(station.plant.GetMyContextFromRoot(self._context))
+        return (X_WH.rotation().inverse() @ (p_WH_head - X_WH.translation()))[:2]
+
     def _stage(self) -> Stage:
         return Stage(int(self._port("task.stage")[0]))
 
@@ -163,6 +191,8 @@ class PegInsertionEnv(gym.Env):
                     belief = self.np_random.normal(0.0, self.expert_error, 2)
                     self._expert[0].set_belief_error(self._context, belief)
                 self._simulator.Initialize()
+                if self.expert_belief == "head":
+                    self._expert[0].set_belief_error(self._context, self.head_belief_error())
                 break
             except RuntimeError as error:  # the start posture's IK, or the first step's solver
                 LOG.warning("reset: episode seed %d failed (%s); drawing another", episode_seed, error)

@@ -89,11 +89,13 @@ class TrpoConfig:
     # (m) the std of the expert's per-episode belief error of the hole, and ``clone_epochs`` passes over them.
     # ``dagger`` further rounds of as many episodes, driven by the clone and labelled by the heuristic.
     # ``dagger_stochastic``: the clone drives with its exploration noise (the states TRPO will visit), not its
-    # mean action.
+    # mean action. ``expert_belief`` "head": the heuristic believes the hole where the representation's hole
+    # head places it from each episode's first observation (rl.env), instead of the plant's hole.
     demonstrations: int = 0
     dagger: int = 0
     dagger_stochastic: bool = False
     expert_error: float = 0.0
+    expert_belief: str | None = None
     clone_epochs: int = 200
     # Demonstration episodes run as this many Ray tasks at once (the same episodes, collected in parallel).
     demonstration_workers: int = 1
@@ -106,6 +108,7 @@ class TrpoConfig:
         **dict.fromkeys(("hole_error", "expert_error"), NON_NEGATIVE),
         "seed": SEED,
         "observation": OBSERVATIONS,
+        "expert_belief": ("head",),
         "action_map": tuple(sorted(ACTION_MAPS)),
         "vec_env": ("subprocess", "ray"),
     }
@@ -371,6 +374,7 @@ def _clone_demonstrations(
             first=index * config.demonstrations,
             stochastic=config.dagger_stochastic,
             workers=config.demonstration_workers,
+            expert_belief=config.expert_belief,
         )
         rounds.append(_round_summary(index, new))
         demonstrations = {k: np.concatenate([demonstrations.get(k, v[:0]), v]) for k, v in new.items()}
