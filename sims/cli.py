@@ -124,8 +124,8 @@ def _setting_flags(group, schema, skip: set, prefix: str) -> None:
             options.update(nargs="?", const=True, type=_value_type(bool, None, kinds[field.name]))
         else:
             options.update(type=_value_type(kind, limit, kinds[field.name]))
-        if isinstance(limit, tuple) and origin is not dict:
-            options["choices"] = limit
+        if isinstance(limit, tuple) and origin is not dict:  # a setting that may be None takes "none" too
+            options["choices"] = (*limit, None) if type(None) in typing.get_args(kinds[field.name]) else limit
         else:
             options.setdefault("metavar", "BOOL" if kind is bool else field.name.upper())
         group.add_argument("--" + key.replace("_", "-"), **options)
