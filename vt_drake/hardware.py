@@ -43,6 +43,7 @@ from vt_drake.station import (
     add_controllers,
     add_episode_statistics,
     add_ft_sensor,
+    add_task_reward,
     add_world,
     controller_model,
 )
@@ -58,7 +59,7 @@ from vt_drake.systems.image_decoder import ImageDecoder
 from vt_drake.systems.lcm_message import received_type
 from vt_drake.systems.proprioception import Proprioception
 from vt_drake.systems.stale_gate import StaleGate
-from vt_drake.systems.task_reward import Stage, TaskReward
+from vt_drake.systems.task_reward import Stage
 
 # What the hardware station exports (the station's names where the signal is the same; ``hardware.*`` its own).
 HARDWARE_PORTS = {
@@ -279,24 +280,7 @@ def build_sim_driver(scenario: Scenario, lcm) -> Station:
         no_saturation,
         driver.GetOutputPort("torque_external"),
     )
-    reward = add(
-        "task_reward",
-        TaskReward(
-            plant,
-            arm.frame_E,
-            world.box.frame_H,
-            plant.GetCollisionGeometriesForBody(arm.peg_body),
-            world.box.geometries,
-            scenario.box.hole_depth,
-            scenario.reward,
-            scenario.control.control_period,
-            R_HE_INSERTED,
-            scenario.peg.clearance / 2,
-        ),
-    )
-    builder.Connect(plant.get_body_poses_output_port(), reward.GetInputPort("body_poses"))
-    builder.Connect(plant.get_contact_results_output_port(), reward.GetInputPort("contact_results"))
-    builder.Connect(plant.get_body_spatial_velocities_output_port(), reward.GetInputPort("body_spatial_velocities"))
+    reward = add_task_reward(builder, world, scenario)
     builder.Connect(statistics.GetOutputPort("step_peak_contact_force"), reward.GetInputPort("step_contact_force"))
     builder.ExportOutput(reward.GetOutputPort("stage"), "task.stage")
     builder.ExportOutput(reward.GetOutputPort("peg_in_hole"), "task.peg_in_hole")

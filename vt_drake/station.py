@@ -491,6 +491,31 @@ def add_ft_sensor(builder: DiagramBuilder, world: World, scenario: Scenario) -> 
     return ft
 
 
+def add_task_reward(builder: DiagramBuilder, world: World, scenario: Scenario) -> TaskReward:
+    """``TaskReward`` (``task_reward``: the staged reward and the outcome stage, the plant's truth), wired to the
+    plant; its ``step_contact_force`` input is the caller's (``EpisodeStatistics``')."""
+    plant, arm, box = world.plant, world.arm, world.box
+    reward = builder.AddNamedSystem(
+        "task_reward",
+        TaskReward(
+            plant,
+            arm.frame_E,
+            box.frame_H,
+            plant.GetCollisionGeometriesForBody(arm.peg_body),
+            box.geometries,
+            scenario.box.hole_depth,
+            scenario.reward,
+            scenario.control.control_period,
+            R_HE_INSERTED,
+            scenario.peg.clearance / 2,
+        ),
+    )
+    builder.Connect(plant.get_body_poses_output_port(), reward.GetInputPort("body_poses"))
+    builder.Connect(plant.get_contact_results_output_port(), reward.GetInputPort("contact_results"))
+    builder.Connect(plant.get_body_spatial_velocities_output_port(), reward.GetInputPort("body_spatial_velocities"))
+    return reward
+
+
 def add_episode_statistics(
     builder: DiagramBuilder, world: World, scenario: Scenario, saturation, external_torque=None
 ) -> EpisodeStatistics:
@@ -596,31 +621,11 @@ def build_station(scenario: Scenario, meshcat=None):
         builder, scenario, controller_plant, controller_arm, proprio, plant.get_state_output_port(arm.instance)
     )
     builder.Connect(osc.GetOutputPort("torque"), plant.get_actuation_input_port(arm.instance))
-    add = builder.AddNamedSystem
-    control = scenario.control
 
     ft = add_ft_sensor(builder, world, scenario)
     sensed = add_sensor_noise(builder, scenario, ft, proprio)
 
-    peg_geometries = plant.GetCollisionGeometriesForBody(arm.peg_body)
-    reward = add(
-        "task_reward",
-        TaskReward(
-            plant,
-            arm.frame_E,
-            box.frame_H,
-            peg_geometries,
-            box.geometries,
-            scenario.box.hole_depth,
-            scenario.reward,
-            control.control_period,
-            R_HE_INSERTED,
-            scenario.peg.clearance / 2,
-        ),
-    )
-    builder.Connect(plant.get_body_poses_output_port(), reward.GetInputPort("body_poses"))
-    builder.Connect(plant.get_contact_results_output_port(), reward.GetInputPort("contact_results"))
-    builder.Connect(plant.get_body_spatial_velocities_output_port(), reward.GetInputPort("body_spatial_velocities"))
+    reward = add_task_reward(builder, world, scenario)
 
     statistics = add_episode_statistics(builder, world, scenario, osc.GetOutputPort("saturation"))
     builder.Connect(statistics.GetOutputPort("step_peak_contact_force"), reward.GetInputPort("step_contact_force"))
