@@ -1,4 +1,4 @@
-"""F/T sensor: closed form and 1 kHz window on fixed inputs; free space and pressing in the station."""
+"""F/T sensor (PlantMonitor): closed form and 1 kHz window on fixed inputs; free space and pressing in the station."""
 
 import dataclasses
 
@@ -7,6 +7,7 @@ import pytest
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RotationMatrix
 from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.plant import ContactResults
 from pydrake.systems.analysis import Simulator
 
 from vt_drake.closed_loop import build_closed_loop, run_episode
@@ -14,18 +15,22 @@ from vt_drake.policies import make_constant_policy
 from vt_drake.probes import fixed_scenario
 from vt_drake.scenario import SafetyConfig
 from vt_drake.systems.episode_statistics import peg_contact_force
-from vt_drake.systems.force_torque_sensor import ForceTorqueSensor
+from vt_drake.systems.plant_monitor import PlantMonitor
 
 
 def test_window_is_oldest_first_and_updates_at_1khz(station):
     plant, weld = station.plant, station.arm.weld
-    sensor = ForceTorqueSensor(plant, weld, 0.001, 32)
+    peg = weld.child_body()
+    sensor = PlantMonitor(plant, weld, 0.001, 32, plant.GetCollisionGeometriesForBody(peg), 0.001, 0.005, 0.05)
     simulator = Simulator(sensor)
     context = simulator.get_mutable_context()
     plant_context = plant.CreateDefaultContext()
     poses = plant.get_body_poses_output_port().Eval(plant_context)
     sensor.GetInputPort("body_poses").FixValue(context, poses)
-    peg = weld.child_body()
+    sensor.GetInputPort("contact_results").FixValue(context, ContactResults())
+    for name in ("external_torque", "contact_torque"):
+        sensor.GetInputPort(name).FixValue(context, np.zeros(7))
+    sensor.GetInputPort("saturation").FixValue(context, [0.0])
     R_WS = poses[int(peg.index())].rotation()
     m, p_com = peg.default_spatial_inertia().get_mass(), peg.default_spatial_inertia().get_com()
     weight_S = R_WS.inverse() @ (m * np.array([0, 0, -9.81]))
@@ -39,6 +44,7 @@ def test_window_is_oldest_first_and_updates_at_1khz(station):
     for row, k in zip(window, range(8, 40), strict=True):
         np.testing.assert_allclose(row, [-k, 0, 0, 0, 0, -0.5 * k] - expected_weight, atol=1e-9)
     np.testing.assert_allclose(sensor.GetOutputPort("wrench").Eval(context), window[-1])
+    assert sensor.GetOutputPort("peak_contact_force").Eval(context)[0] == 0.0  # nothing touched
 
 
 def hold_scenario(scenario, offset_x):

@@ -1,10 +1,12 @@
-"""The protective stop (scenario.safety, systems/episode_statistics.py) against the plant's ground truth."""
+"""The protective stop (scenario.safety, systems/plant_monitor.py) against the plant's ground truth."""
 
 import dataclasses
 
 import numpy as np
 import pytest
 from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, EventStatus, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput
 
 from sims.mcap_cli import main as mcap
@@ -14,6 +16,7 @@ from vt_drake.probes import fixed_scenario
 from vt_drake.recording.reader import open_log
 from vt_drake.recording.recorder import McapSink
 from vt_drake.scenario import SafetyConfig, load_scenario_string, validate
+from vt_drake.systems.episode_statistics import peg_contact_force
 
 BESIDE_THE_HOLE = 0.03  # m in x from the hole's centre: the peg lands on the box top
 
@@ -44,9 +47,6 @@ def test_a_full_speed_descent_onto_the_box_top_trips_joint_2_at_the_impact(scena
 
 def first_contact_time(scenario) -> float:
     """When the unstopped full-speed descent first touches (s): a 1 kHz log of the peak contact force."""
-    from pydrake.systems.analysis import Simulator
-    from pydrake.systems.framework import DiagramBuilder
-
     loop = descent(scenario, 0.01, enabled=False)
     builder = DiagramBuilder()
     builder.AddSystem(loop.diagram)
@@ -91,6 +91,46 @@ def test_the_external_torque_is_the_transpose_jacobian_of_the_contact_wrenches(s
     assert np.abs(arm).max() > 1.0  # the press loads the arm
     assert np.all(result.peak_external_torque >= np.abs(measured) - 1e-9)
     assert np.all(result.peak_external_torque < np.array(SafetyConfig().external_torque_limits))
+
+
+class PeakOfEveryStep(LeafSystem):
+    """The largest |net contact force| on the peg over every plant step, from the contact results of each."""
+
+    def __init__(self, plant, peg, period):
+        super().__init__()
+        geometries, body = frozenset(plant.GetCollisionGeometriesForBody(peg)), int(peg.index())
+        contacts = self.DeclareAbstractInputPort("contact_results", plant.get_contact_results_output_port().Allocate())
+
+        def update(context, state):
+            force = np.linalg.norm(peg_contact_force(contacts.Eval(context), geometries, body))
+            state.set_value(0, [max(context.get_discrete_state_vector()[0], force)])
+            return EventStatus.Succeeded()
+
+        self.DeclareStateOutputPort("peak", self.DeclareDiscreteState(1))
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, update)
+
+
+def test_the_peak_force_is_that_of_every_steps_contact_results(scenario):
+    """The monitor reads the contact results only while the arm's generalized contact forces are not all zero
+    (something touches the arm or the peg): at every millisecond of a landing, free space then a press, its
+    peak contact force equals the peak over every step's contact results, bit for bit."""
+    loop = descent(scenario, 0.0005, height=0.01)
+    builder = DiagramBuilder()
+    builder.AddSystem(loop.diagram)
+    plant, step = loop.station.plant, scenario.plant_config.time_step
+    reference = builder.AddSystem(PeakOfEveryStep(plant, loop.station.arm.peg_body, step))
+    builder.Connect(loop.diagram.GetOutputPort("plant.contact_results"), reference.get_input_port())
+    logs = [
+        LogVectorOutput(port, builder, publish_period=step)
+        for port in (loop.diagram.GetOutputPort("task.peak_contact_force"), reference.get_output_port())
+    ]
+    simulator = Simulator(builder.Build())
+    context = simulator.get_mutable_context()
+    loop.reset(context, 0)
+    simulator.AdvanceTo(1.5)
+    monitor, expected = (log.FindLog(context).data()[0] for log in logs)
+    np.testing.assert_array_equal(monitor, expected)
+    assert expected[0] == 0.0 and expected[-1] > 10.0  # free space first, then the press
 
 
 def test_a_contact_force_limit_trips_on_its_own_and_a_disabled_stop_never_does(scenario):

@@ -115,6 +115,7 @@ def reward_rig(station, config=C, half_clearance=0.0):
     X_PE = station.arm.frame_E.GetFixedPoseInBodyFrame()
     peg = int(station.arm.peg_body.index())
     system.GetInputPort("contact_results").FixValue(context, ContactResults())
+    system.GetInputPort("contact_torque").FixValue(context, np.zeros(7))  # nothing touches the arm or the peg
 
     def place(X_HE):
         poses[peg] = X_WH @ X_HE @ X_PE.inverse()

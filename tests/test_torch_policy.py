@@ -179,7 +179,7 @@ def test_vt_sim_draws_the_diagram(tmp_path):
     simulate(["--duration", "0.05", "--diagram", str(path)])
     svg = path.read_text()
     assert svg.lstrip().startswith("<?xml") and "<svg" in svg
-    for name in ("operational_space_controller", "episode_statistics", "task_reward", "ft_sensor", "policy.action"):
+    for name in ("operational_space_controller", "plant_monitor", "task_reward", "policy.action"):
         assert name in svg, name
 
 

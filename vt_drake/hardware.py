@@ -41,8 +41,7 @@ from vt_drake.station import (
     Station,
     add_camera,
     add_controllers,
-    add_episode_statistics,
-    add_ft_sensor,
+    add_plant_monitor,
     add_task_reward,
     add_world,
     controller_model,
@@ -254,9 +253,19 @@ def build_sim_driver(scenario: Scenario, lcm) -> Station:
         "status_publisher", hardware.status_channel, lcmt_iiwa_status, status.get_output_port(), hardware.status_period
     )
 
-    ft = add_ft_sensor(builder, world, scenario)
+    # The F/T sensor, the plant's truth, and the driver's stop (on the torque it publishes, as the real driver
+    # checks it).
+    no_saturation = add("no_saturation", ConstantVectorSource([0.0])).get_output_port()
+    limits = dataclasses.replace(scenario.safety, max_contact_force=0.0)
+    monitor = add_plant_monitor(
+        builder,
+        world,
+        dataclasses.replace(scenario, safety=limits),
+        no_saturation,
+        driver.GetOutputPort("torque_external"),
+    )
     encoder = add("ft_encoder", ForceTorqueEncoder())
-    builder.Connect(ft.GetOutputPort("wrench"), encoder.get_input_port())
+    builder.Connect(monitor.GetOutputPort("wrench"), encoder.get_input_port())
     publish("ft_publisher", hardware.ft_channel, lcmt_force_torque, encoder.get_output_port(), scenario.ft.period)
     camera, _ = add_camera(builder, world, scenario.camera)
     images = add("image_encoder", ImageToLcmImageArrayT())
@@ -270,23 +279,13 @@ def build_sim_driver(scenario: Scenario, lcm) -> Station:
         1.0 / scenario.camera.fps,
     )
 
-    # The plant's truth, and the driver's stop (on the torque it publishes, as the real driver checks it).
-    no_saturation = add("no_saturation", ConstantVectorSource([0.0])).get_output_port()
-    limits = dataclasses.replace(scenario.safety, max_contact_force=0.0)
-    statistics = add_episode_statistics(
-        builder,
-        world,
-        dataclasses.replace(scenario, safety=limits),
-        no_saturation,
-        driver.GetOutputPort("torque_external"),
-    )
     reward = add_task_reward(builder, world, scenario)
-    builder.Connect(statistics.GetOutputPort("step_peak_contact_force"), reward.GetInputPort("step_contact_force"))
+    builder.Connect(monitor.GetOutputPort("step_peak_contact_force"), reward.GetInputPort("step_contact_force"))
     builder.ExportOutput(reward.GetOutputPort("stage"), "task.stage")
     builder.ExportOutput(reward.GetOutputPort("peg_in_hole"), "task.peg_in_hole")
-    builder.ExportOutput(statistics.GetOutputPort("peak_contact_force"), "task.peak_contact_force")
-    builder.ExportOutput(statistics.GetOutputPort("peak_external_torque"), "task.peak_external_torque")
-    builder.ExportOutput(statistics.GetOutputPort("protective_stop"), "task.protective_stop")
+    builder.ExportOutput(monitor.GetOutputPort("peak_contact_force"), "task.peak_contact_force")
+    builder.ExportOutput(monitor.GetOutputPort("peak_external_torque"), "task.peak_external_torque")
+    builder.ExportOutput(monitor.GetOutputPort("protective_stop"), "task.protective_stop")
     builder.ExportOutput(decoder.GetOutputPort("expired"), "driver.expired")
     builder.ExportOutput(driver.GetOutputPort("torque_commanded"), "driver.torque_commanded")
     builder.ExportOutput(plant.get_state_output_port(arm.instance), "robot.joint_state")

@@ -170,7 +170,7 @@ IIWA_EXTERNAL_TORQUE_LIMITS = [60.0, 60.0, 60.0, 30.0, 12.0, 12.0, 6.0]
 
 @dataclasses.dataclass
 class SafetyConfig:
-    """The protective stop of a real iiwa's driver (systems/episode_statistics.py).
+    """The protective stop of a real iiwa's driver (systems/plant_monitor.py).
 
     Every plant step the external torque on each arm joint (the generalized contact forces on the arm's
     joints, plant ground truth: Jᵀ of every contact wrench on the arm and the peg) is compared with its

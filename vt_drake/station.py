@@ -42,8 +42,6 @@ from pydrake.systems.sensors import RgbdSensor
 from vt_drake.geometry import PegHoleGeometry, convex_prism, make_peg_hole, square
 from vt_drake.scenario import Scenario
 from vt_drake.systems.cartesian_impedance import CartesianImpedance
-from vt_drake.systems.episode_statistics import EpisodeStatistics
-from vt_drake.systems.force_torque_sensor import ForceTorqueSensor
 from vt_drake.systems.operational_space_controller import OperationalSpaceController
 from vt_drake.systems.perturbations import (
     CameraOcclusion,
@@ -52,6 +50,7 @@ from vt_drake.systems.perturbations import (
     ProprioceptionNoise,
     Push,
 )
+from vt_drake.systems.plant_monitor import PlantMonitor
 from vt_drake.systems.proprioception import Proprioception
 from vt_drake.systems.render_poses import RenderPoses
 from vt_drake.systems.rgb_image import RgbImage
@@ -480,17 +479,6 @@ def safety_limits(scenario: Scenario) -> tuple[np.ndarray, float]:
     return np.asarray(safety.external_torque_limits, dtype=float), safety.max_contact_force or np.inf
 
 
-def add_ft_sensor(builder: DiagramBuilder, world: World, scenario: Scenario) -> ForceTorqueSensor:
-    """The wrist F/T sensor (``ft_sensor``) on the weld between sensor and peg, wired to the plant."""
-    plant = world.plant
-    ft = builder.AddNamedSystem(
-        "ft_sensor", ForceTorqueSensor(plant, world.arm.weld, scenario.ft.period, scenario.ft.window)
-    )
-    builder.Connect(plant.get_reaction_forces_output_port(), ft.GetInputPort("reaction_forces"))
-    builder.Connect(plant.get_body_poses_output_port(), ft.GetInputPort("body_poses"))
-    return ft
-
-
 def add_task_reward(builder: DiagramBuilder, world: World, scenario: Scenario) -> TaskReward:
     """``TaskReward`` (``task_reward``: the staged reward and the outcome stage, the plant's truth), wired to the
     plant; its ``step_contact_force`` input is the caller's (``EpisodeStatistics``')."""
@@ -513,34 +501,42 @@ def add_task_reward(builder: DiagramBuilder, world: World, scenario: Scenario) -
     builder.Connect(plant.get_body_poses_output_port(), reward.GetInputPort("body_poses"))
     builder.Connect(plant.get_contact_results_output_port(), reward.GetInputPort("contact_results"))
     builder.Connect(plant.get_body_spatial_velocities_output_port(), reward.GetInputPort("body_spatial_velocities"))
+    builder.Connect(
+        plant.get_generalized_contact_forces_output_port(arm.instance), reward.GetInputPort("contact_torque")
+    )
     return reward
 
 
-def add_episode_statistics(
+def add_plant_monitor(
     builder: DiagramBuilder, world: World, scenario: Scenario, saturation, external_torque=None
-) -> EpisodeStatistics:
-    """``EpisodeStatistics`` (``episode_statistics``: peak forces and the protective stop, every plant step),
-    wired to the plant and to ``saturation`` (an output port: the OSC's); the stop reads ``external_torque``
-    (an output port; default: the plant's generalized contact forces on the arm)."""
+) -> PlantMonitor:
+    """``PlantMonitor`` (``plant_monitor``: the wrist F/T sensor on the weld between sensor and peg, the peak
+    forces and the protective stop, every plant step), wired to the plant and to ``saturation`` (an output
+    port: the OSC's); the stop reads ``external_torque`` (an output port; default: the plant's generalized
+    contact forces on the arm)."""
     plant, arm, control = world.plant, world.arm, scenario.control
-    statistics = builder.AddNamedSystem(
-        "episode_statistics",
-        EpisodeStatistics(
+    monitor = builder.AddNamedSystem(
+        "plant_monitor",
+        PlantMonitor(
             plant,
+            arm.weld,
+            scenario.ft.period,
+            scenario.ft.window,
             plant.GetCollisionGeometriesForBody(arm.peg_body),
-            int(arm.peg_body.index()),
             scenario.plant_config.time_step,
             control.control_period,
             control.policy_period,
             *safety_limits(scenario),
         ),
     )
-    builder.Connect(plant.get_contact_results_output_port(), statistics.GetInputPort("contact_results"))
-    if external_torque is None:
-        external_torque = plant.get_generalized_contact_forces_output_port(arm.instance)
-    builder.Connect(external_torque, statistics.GetInputPort("external_torque"))
-    builder.Connect(saturation, statistics.GetInputPort("saturation"))
-    return statistics
+    builder.Connect(plant.get_reaction_forces_output_port(), monitor.GetInputPort("reaction_forces"))
+    builder.Connect(plant.get_body_poses_output_port(), monitor.GetInputPort("body_poses"))
+    builder.Connect(plant.get_contact_results_output_port(), monitor.GetInputPort("contact_results"))
+    contact_torque = plant.get_generalized_contact_forces_output_port(arm.instance)
+    builder.Connect(contact_torque, monitor.GetInputPort("contact_torque"))
+    builder.Connect(external_torque or contact_torque, monitor.GetInputPort("external_torque"))
+    builder.Connect(saturation, monitor.GetInputPort("saturation"))
+    return monitor
 
 
 def controller_model(scenario: Scenario, geometry: PegHoleGeometry) -> tuple[MultibodyPlant, Arm]:
@@ -622,13 +618,11 @@ def build_station(scenario: Scenario, meshcat=None):
     )
     builder.Connect(osc.GetOutputPort("torque"), plant.get_actuation_input_port(arm.instance))
 
-    ft = add_ft_sensor(builder, world, scenario)
-    sensed = add_sensor_noise(builder, scenario, ft, proprio)
+    monitor = add_plant_monitor(builder, world, scenario, osc.GetOutputPort("saturation"))
+    sensed = add_sensor_noise(builder, scenario, monitor, proprio)
 
     reward = add_task_reward(builder, world, scenario)
-
-    statistics = add_episode_statistics(builder, world, scenario, osc.GetOutputPort("saturation"))
-    builder.Connect(statistics.GetOutputPort("step_peak_contact_force"), reward.GetInputPort("step_contact_force"))
+    builder.Connect(monitor.GetOutputPort("step_peak_contact_force"), reward.GetInputPort("step_contact_force"))
 
     camera, rgb = add_camera(builder, world, scenario.camera)
     rgb_port, occluded, push_force = add_perturbations(builder, plant, rgb.get_output_port(), scenario)
@@ -650,16 +644,16 @@ def build_station(scenario: Scenario, meshcat=None):
         "task.stage": reward.GetOutputPort("stage"),
         "task.peg_in_hole": reward.GetOutputPort("peg_in_hole"),
         "task.contact": reward.GetOutputPort("contact"),
-        "task.peak_contact_force": statistics.GetOutputPort("peak_contact_force"),
-        "task.peak_external_torque": statistics.GetOutputPort("peak_external_torque"),
-        "task.step_peak_contact_force": statistics.GetOutputPort("step_peak_contact_force"),
-        "task.protective_stop": statistics.GetOutputPort("protective_stop"),
+        "task.peak_contact_force": monitor.GetOutputPort("peak_contact_force"),
+        "task.peak_external_torque": monitor.GetOutputPort("peak_external_torque"),
+        "task.step_peak_contact_force": monitor.GetOutputPort("step_peak_contact_force"),
+        "task.protective_stop": monitor.GetOutputPort("protective_stop"),
         "control.desired_state": interpolator.GetOutputPort("desired_state"),
         "control.target": interpolator.GetOutputPort("target"),
         "control.acceleration": impedance.GetOutputPort("acceleration"),
         "control.torque": osc.GetOutputPort("torque"),
         "control.saturated": osc.GetOutputPort("saturation"),
-        "control.saturation_share": statistics.GetOutputPort("saturation_share"),
+        "control.saturation_share": monitor.GetOutputPort("saturation_share"),
         "plant.body_poses": plant.get_body_poses_output_port(),
         "plant.contact_results": plant.get_contact_results_output_port(),
         "perturbation.occluded": occluded,

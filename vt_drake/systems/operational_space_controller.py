@@ -70,6 +70,9 @@ class OperationalSpaceController(LeafSystem):
         self._kp_null, self._kv_null = kp_nullspace, kv_nullspace
         n = plant.num_velocities()
         self._effort = np.array([plant.get_joint_actuator(i).effort_limit() for i in plant.GetJointActuatorIndices()])
+        self._negative_effort = -self._effort
+        self._world = plant.world_frame()
+        self._origin = np.zeros(3)  # p_EoE: the Jacobian and bias of E's origin
         self._state = self.DeclareVectorInputPort("joint_state", 2 * n)
         self._acceleration = self.DeclareVectorInputPort("acceleration", 6)
         self._blocked = self.DeclareVectorInputPort("blocked", 6)
@@ -83,12 +86,11 @@ class OperationalSpaceController(LeafSystem):
 
     def terms(self, context):
         """(M, J, J̇v, Cv, τ_g) at the sampled joint state."""
-        plant, ctx = self._plant, self._plant_context.Eval(context)
-        world = plant.world_frame()
+        plant, ctx, world, origin = self._plant, self._plant_context.Eval(context), self._world, self._origin
         M = plant.CalcMassMatrix(ctx)
-        J = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, self._frame_E, np.zeros(3), world, world)
+        J = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, self._frame_E, origin, world, world)
         Jdot_v = plant.CalcBiasSpatialAcceleration(
-            ctx, JacobianWrtVariable.kV, self._frame_E, np.zeros(3), world, world
+            ctx, JacobianWrtVariable.kV, self._frame_E, origin, world, world
         ).get_coeffs()
         return M, J, Jdot_v, plant.CalcBiasTerm(ctx), plant.CalcGravityGeneralizedForces(ctx)
 
@@ -111,7 +113,7 @@ class OperationalSpaceController(LeafSystem):
         if self._decoupled:
             a_blocked = self._blocked.Eval(context)
             Lambda = np.linalg.inv(J_M_inv[:, :6])
-            F = Lambda @ (a_u - a_blocked - Jdot_v - J_M_inv[:, 6]) + np.diag(Lambda) * a_blocked
+            F = Lambda @ (a_u - a_blocked - Jdot_v - J_M_inv[:, 6]) + Lambda.diagonal() * a_blocked
         else:
             F = np.linalg.solve(J_M_inv[:, :6], a_u - Jdot_v - J_M_inv[:, 6])
         tau_task = J.T @ F + tau0
@@ -120,10 +122,9 @@ class OperationalSpaceController(LeafSystem):
 
     def limit_scale(self, tau_bias, tau_task) -> float:
         """The largest s ∈ [0, 1] with |τ_bias + s τ_task| ≤ the effort limit on every joint."""
-        bound = np.where(tau_task > 0, self._effort - tau_bias, -self._effort - tau_bias)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratios = np.where(tau_task != 0, bound / tau_task, np.inf)
-        return float(np.clip(ratios.min(initial=1.0), 0.0, 1.0))
+        bound = np.where(tau_task > 0, self._effort - tau_bias, self._negative_effort - tau_bias)
+        moved = tau_task != 0  # a joint the task does not move sets no bound
+        return min(max(float((bound[moved] / tau_task[moved]).min(initial=1.0)), 0.0), 1.0)
 
     def _update(self, context, discrete_state):
         tau, saturation = self.compute(context)

@@ -19,7 +19,7 @@ class Stage(enum.IntEnum):
 
 
 # Every outcome an episode can end in: the furthest stage (best first), or a protective stop that ended it
-# (systems/episode_statistics.py), which counts as none of the stages.
+# (systems/plant_monitor.py), which counts as none of the stages.
 OUTCOMES = (*(s.name.lower() for s in reversed(Stage)), "stopped")
 
 
@@ -111,6 +111,7 @@ class TaskReward(LeafSystem):
     | contact_results | in  | abstract (plant's ContactResults)          | — | W |
     | body_spatial_velocities | in | abstract (plant's per-body SpatialVelocity) | m/s | W |
     | step_contact_force | in | 1  | N (largest net contact force on the peg this policy step) | W |
+    | contact_torque  | in  | 7    | N·m (the plant's generalized contact forces on the arm's joints) | joints |
     | reward          | out | 1    | — (staged_reward − landing_penalty) | —  |
     | stage           | out | 1    | Stage code 0..3                  | —     |
     | peg_in_hole     | out | 7    | m, quaternion wxyz (p_HE, R_HE; sign: q · q_ref ≥ 0) | H |
@@ -151,6 +152,7 @@ class TaskReward(LeafSystem):
         self._contacts = self.DeclareAbstractInputPort(
             "contact_results", plant.get_contact_results_output_port().Allocate()
         )
+        self._contact_torque = self.DeclareVectorInputPort("contact_torque", 7)
         self._stage = self.DeclareDiscreteState(1)
         self.DeclareVectorOutputPort("reward", 1, self._calc_reward)
         self.DeclareStateOutputPort("stage", self._stage)
@@ -165,7 +167,11 @@ class TaskReward(LeafSystem):
         return (poses[self._box_body] @ self._X_BH).inverse() @ poses[self._peg_body] @ self._X_PE
 
     def peg_contacts(self, context) -> tuple[bool, bool]:
-        """(the peg touches the box, the peg touches anything), from the contact results."""
+        """(the peg touches the box, the peg touches anything), from the contact results; while the plant's
+        generalized contact forces on the arm are all zero nothing touches the peg, and the contact results (a
+        costly output) are not read."""
+        if not self._contact_torque.Eval(context).any():
+            return False, False
         results = self._contacts.Eval(context)
         with_box = with_any = False
         for i in range(results.num_hydroelastic_contacts()):
