@@ -229,6 +229,29 @@ def test_a_row_task_runs_torch_on_the_cpus_it_holds(tmp_path):
         torch.set_num_threads(threads)
 
 
+def test_a_protocol_sets_the_evaluations_seed_sets_and_names(tmp_path):
+    """``protocol: report``: every cell is held out on the protocol's three report sets (50 episodes, 500 steps
+    each), at each clearance, in files named as ``vt-evaluate --protocol report`` names them; an evaluation
+    setting beside a protocol is refused by name."""
+    from vt_drake.rl.evaluation import PROTOCOLS
+
+    config = AblationConfig(out=str(tmp_path), modalities=["state"], clearances=[0.001], protocol="report")
+    evaluations = cells(config)["state"][2].evaluations
+    report = PROTOCOLS["report"]
+    assert [(e.name, e.clearance) for e in evaluations] == [
+        ("policy.report-mean", None),
+        ("policy.report-mean-1mm", 0.001),
+    ]
+    assert all(
+        (e.seeds, e.episodes, e.max_steps) == (list(report.seeds), report.episodes, report.max_steps)
+        for e in evaluations
+    )
+    with pytest.raises(ValueError, match="evaluation_seed"):
+        run_ablation(dataclasses.replace(config, evaluation_seed=3 * 10**6), progress=False)
+    with pytest.raises(ValueError, match="protocol"):
+        run_ablation(dataclasses.replace(config, protocol="held_out"), progress=False)
+
+
 def test_unknown_modalities_are_rejected(tmp_path):
     with pytest.raises(ValueError, match="no_touch"):
         run_ablation(AblationConfig(out=str(tmp_path), modalities=["full", "no_touch"]), progress=False)

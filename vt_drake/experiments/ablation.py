@@ -18,7 +18,8 @@ curves (``training_curves.png``) and stacked outcome bars (``outcomes.png``). Wi
 seed sets (first seeds ``evaluation_seed + k·10⁶``) or ``clearances``, a line per cell and clearance
 (its sets pooled, each set's completed share beside) and a line per row and clearance pooled over its
 training seeds (``seed`` "pooled"), each share with its 95 % interval over episodes, and
-``outcomes.png`` of the pooled lines.
+``outcomes.png`` of the pooled lines. ``protocol`` (a name of ``rl.evaluation.PROTOCOLS``) takes the seed
+sets, episodes and length from the evaluation protocol instead: ``report`` for a table.
 """
 
 import dataclasses
@@ -34,7 +35,7 @@ from vt_drake.learning.checkpoint import load_checkpoint
 from vt_drake.learning.model import PRESETS
 from vt_drake.learning.train import TrainConfig
 from vt_drake.reporting import read_csv, write_csv, write_text
-from vt_drake.rl.evaluation import evaluation_name, pool, t_interval
+from vt_drake.rl.evaluation import PROTOCOLS, evaluation_name, pool, t_interval
 from vt_drake.rl.trpo import TrpoConfig
 from vt_drake.run_config import COUNT, POSITIVE, SEED, check_limits, guard_run, load_presets
 
@@ -74,12 +75,17 @@ class AblationConfig:
     evaluation_sets: int = 1  # seed sets of evaluation_episodes each, pooled
     clearances: list[float] = dataclasses.field(default_factory=list)  # m: evaluated too, beside the scenario's
     evaluation_scenario: str | None = None  # None: the policy's (training) scenario
+    # A name of rl.evaluation.PROTOCOLS (report: the tables' three sets; validation: the set recipes are chosen
+    # on): its seed sets, episodes and length in place of the four evaluation_* settings above, its files
+    # named as vt-evaluate --protocol names them; None: those settings (the runs before the protocol).
+    protocol: str | None = None
 
     LIMITS: ClassVar[dict] = {
         **dict.fromkeys(("evaluation_episodes", "evaluation_max_steps", "evaluation_sets"), COUNT),
         **dict.fromkeys(("evaluation_seed", "seeds"), SEED),
         "clearances": POSITIVE,
         "modalities": ROWS,
+        "protocol": tuple(PROTOCOLS),
     }
 
 
@@ -92,18 +98,37 @@ def first_reaching(curve: list[dict], share: float) -> float:
 
 
 def _paper_table(config: AblationConfig) -> bool:
-    return config.evaluation_sets == 1 and not config.clearances
+    return config.protocol is None and config.evaluation_sets == 1 and not config.clearances
+
+
+def _check_protocol(config: AblationConfig) -> None:
+    """A protocol sets the seeds, episodes and length: the evaluation_* settings beside it must be left alone."""
+    if config.protocol is None:
+        return
+    defaults = AblationConfig()
+    for name in ("evaluation_episodes", "evaluation_max_steps", "evaluation_seed", "evaluation_sets"):
+        if getattr(config, name) != getattr(defaults, name):
+            raise ValueError(f"ablation {name}: set by protocol {config.protocol!r}; leave it out")
 
 
 def _evaluations(config: AblationConfig) -> list[Evaluation]:
     scenario = config.evaluation_scenario or config.policy.scenario
-    seeds = [config.evaluation_seed + k * SET_SPACING for k in range(config.evaluation_sets)]
-    episodes, steps = config.evaluation_episodes, config.evaluation_max_steps
+    if config.protocol is not None:
+        protocol = PROTOCOLS[config.protocol]
+        seeds, episodes, steps = list(protocol.seeds), protocol.episodes, protocol.max_steps
+    else:
+        seeds = [config.evaluation_seed + k * SET_SPACING for k in range(config.evaluation_sets)]
+        episodes, steps = config.evaluation_episodes, config.evaluation_max_steps
     if _paper_table(config):
         return [Evaluation("evaluation", scenario, episodes, seeds, steps)]
     return [
         Evaluation(
-            evaluation_name("policy", episodes, clearance=clearance), scenario, episodes, seeds, steps, clearance
+            evaluation_name("policy", episodes, clearance=clearance, protocol=config.protocol),
+            scenario,
+            episodes,
+            seeds,
+            steps,
+            clearance,
         )
         for clearance in [None, *config.clearances]
     ]
@@ -181,6 +206,7 @@ def run_ablation(
     ``max_minutes`` a cell's policy stage stops that long after the run began (the rerun continues it), and
     a cell reached after that starts nothing; cells not finished are left out of the table."""
     check_limits(config)  # before cells() reads the rows
+    _check_protocol(config)
     out = Path(config.out)
     every = cells(config)
     todo = {name: cell for name, cell in every.items() if not cell[2].done(out)}
