@@ -74,6 +74,7 @@ def test_bad_values_are_named():
         ("duration: 1.0e9", "duration"),
         ("camera: {width: 100000, height: 100000}", "camera.width x camera.height"),
         ("ft: {window: 1000000000}", "ft.window"),
+        ("heuristic: {search: random}", "heuristic.search: 'random' is not one of"),
         ("peg: {shape: square}\npeg: {shape: round}\n", "duplicate key 'peg'"),
         ("peg: {size: 0.02, size: 0.03}", "duplicate key 'size'"),
         ("x: !!python/object/apply:os.system [echo hacked]", "python/object/apply"),

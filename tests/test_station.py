@@ -1,5 +1,7 @@
 """The diagram in short runs: every scenario, exported ports, determinism, bad input."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I, ImageRgb8U
@@ -7,7 +9,7 @@ from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I, ImageRgb8U
 from vt_drake.closed_loop import build_closed_loop, run_episode
 from vt_drake.policies import make_constant_policy
 from vt_drake.policies.heuristic import HeuristicPolicy
-from vt_drake.scenario import load_scenario, shipped_scenarios
+from vt_drake.scenario import SEARCHES, load_scenario, shipped_scenarios
 from vt_drake.station import STATION_PORTS
 
 
@@ -104,14 +106,39 @@ def test_heuristic_inserts_end_to_end(scenario):
 
 
 @pytest.mark.slow
-def test_heuristic_searches_when_its_belief_is_off(scenario):
-    """4 mm off (twice the clearance): it lands on the rim, spirals, finds the hole, inserts."""
+@pytest.mark.parametrize("search", SEARCHES)
+def test_heuristic_searches_when_its_belief_is_off(scenario, search):
+    """4 mm off (twice the clearance): it lands on the rim, spirals (on its clock, or from the tip's offset),
+    finds the hole, inserts."""
+    scenario = dataclasses.replace(scenario, heuristic=dataclasses.replace(scenario.heuristic, search=search))
     policy = HeuristicPolicy(scenario, belief_error=(0.004, 0.0))
     loop = build_closed_loop(scenario, policy)
     result = run_episode(loop, seed=0, duration=scenario.duration)
     _, search_steps = policy.memory(policy.GetMyContextFromRoot(result.context))
     assert search_steps > 50  # it did search...
     assert result.stage.name == "COMPLETED"  # ...and found the hole
+
+
+def test_the_clock_free_spiral_walks_the_archimedean_spiral(scenario):
+    """``search: offset``: from any offset the next point is turned by v / r and moved out by b v / r (b = pitch
+    / 2π): about v a step; iterated from the centre it traces r = b θ out to spiral_max, with no clock."""
+    policy = HeuristicPolicy(scenario)
+    c = scenario.heuristic
+    b, v = c.spiral_pitch / (2 * np.pi), c.spiral_speed
+    r = 0.003
+    point = policy.spiral_from([0.0, r])
+    np.testing.assert_allclose(np.hypot(*point), r + b * v / r, rtol=1e-12)
+    np.testing.assert_allclose(np.arctan2(point[1], point[0]), np.pi / 2 + v / r, rtol=1e-12)
+    assert np.hypot(*(point - [0.0, r])) == pytest.approx(v, rel=0.01)
+    offset, turned = np.zeros(2), 0.0
+    for _ in range(1000):  # about 800 steps (40 s) out to 8 mm: arc b θ² / 2 at v a step
+        following = policy.spiral_from(offset)
+        turned += (np.arctan2(following[1], following[0]) - np.arctan2(offset[1], offset[0])) % (2 * np.pi)
+        offset = following
+        if np.hypot(*offset) >= c.spiral_max:
+            break
+        assert np.hypot(*offset) == pytest.approx(b * turned, abs=1.5 * b)  # r = b θ, from radius b at the start
+    assert np.hypot(*offset) == pytest.approx(c.spiral_max)
 
 
 @pytest.mark.parametrize("duration, steps", [(0.3, 6), (0.7, 14), (1.0, 20)])

@@ -125,6 +125,13 @@ class HeuristicConfig:
     spiral_pitch: float = 0.0005  # m between the search spiral's turns (below the 1 mm play)
     spiral_speed: float = 0.0005  # m per step along the spiral (1 cm/s)
     spiral_max: float = 0.008  # m, the spiral's largest radius
+    # How the search finds its next point: "clock", the spiral's point after the search's step count (a state
+    # no observation carries); "offset", the command's target's offset from the believed centre turned along
+    # the spiral (a function of the tip, the command's lead and the belief: a student can imitate it).
+    search: str = "clock"
+
+
+SEARCHES = ("clock", "offset")  # HeuristicConfig.search
 
 
 @dataclasses.dataclass
@@ -446,6 +453,8 @@ def validate(scenario: Scenario, source: str = "<scenario>") -> Scenario:
         problems.append(f"camera.fps: {camera.fps} must be positive")
     if c.max_action <= 0:
         problems.append("control.max_action must be positive")
+    if scenario.heuristic.search not in SEARCHES:
+        problems.append(f"heuristic.search: {scenario.heuristic.search!r} is not one of {SEARCHES}")
     if c.smoothing_steps < 1:
         problems.append("control.smoothing_steps must be >= 1")
     if (

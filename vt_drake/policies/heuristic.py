@@ -100,6 +100,19 @@ class HeuristicPolicy(PolicySystem):
         theta = np.sqrt(2 * c.spiral_speed * steps / b)
         return min(b * theta, c.spiral_max) * np.array([np.cos(theta), np.sin(theta)])
 
+    def spiral_from(self, offset) -> np.ndarray:
+        """The search's next xy point (m, about the believed centre) from the ``offset`` of the command's
+        target T from it (``search: offset``; a student observes T as the tip plus the command's lead):
+        turned about the centre by v / r and moved out by b v / r (b = pitch / 2π, v the speed), so that any
+        offset walks the Archimedean spiral r = b θ at about v a step, whatever the steps before; an offset
+        inside radius b starts at b. (The tip's own offset would not do: pressed on the surface it lags its
+        target, and a spiral stepped from where it lags walks out past the hole.)"""
+        c = self._config
+        b = c.spiral_pitch / (2 * np.pi)
+        r = max(float(np.hypot(offset[0], offset[1])), b)
+        theta = float(np.arctan2(offset[1], offset[0])) + c.spiral_speed / r
+        return min(r + b * c.spiral_speed / r, c.spiral_max) * np.array([np.cos(theta), np.sin(theta)])
+
     def _descent(self, z: float) -> float:
         """Downward step (m) from height z (H): slow near the rim and near the bottom.
 
@@ -144,7 +157,8 @@ class HeuristicPolicy(PolicySystem):
             if phase == Phase.SEARCH:
                 steps += 1
                 press = -wrench[2]  # pressing the tip down reads negative f_z in S
-                setpoint = centre + [*self.spiral(steps), 0.0]
+                point = self.spiral(steps) if c.search == "clock" else self.spiral_from(target[:2] - centre[:2])
+                setpoint = centre + [*point, 0.0]
                 setpoint[2] = target[2] - c.force_gain * (c.press_force - press)
             else:
                 guided = steps > 0 or not above  # a search found the hole, or the tip is in it
