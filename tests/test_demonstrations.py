@@ -117,8 +117,9 @@ def test_a_run_of_no_episodes_is_the_clone_and_no_trpo_update(tmp_path):
 
 
 def test_the_training_scenario_takes_the_runs_reward_and_heuristic_settings(tmp_path):
-    """reward and heuristic (the demonstrations' teacher) settings go into the run's scenario.yaml; a key
-    that is no such setting is a named error."""
+    """reward and heuristic (the demonstrations' teacher) settings go into the run's scenario.yaml, numbers
+    and words (search: offset) alike; a key that is no such setting, or a value of the wrong type or outside
+    the scenario's choices, is a named error."""
     from vt_drake.rl.trpo import TrpoConfig, _training_scenario
     from vt_drake.scenario import load_scenario
 
@@ -128,6 +129,12 @@ def test_the_training_scenario_takes_the_runs_reward_and_heuristic_settings(tmp_
     assert scenario.heuristic.aligned == load_scenario("square").heuristic.aligned
     with pytest.raises(ValueError, match=r"heuristic: \['gain_typo'\] are not heuristic settings"):
         _training_scenario(TrpoConfig(heuristic={"gain_typo": 1.0}), tmp_path)
+    searching = load_scenario(_training_scenario(TrpoConfig(heuristic={"search": "offset", "gain": 0.2}), tmp_path))
+    assert (searching.heuristic.search, searching.heuristic.gain) == ("offset", 0.2)
+    with pytest.raises(ValueError, match=r"heuristic \{'gain': 'fast'\}: could not convert"):
+        _training_scenario(TrpoConfig(heuristic={"gain": "fast"}), tmp_path)
+    with pytest.raises(ValueError, match=r"heuristic.search: 'spiral' is not one of"):
+        _training_scenario(TrpoConfig(heuristic={"search": "spiral"}), tmp_path)
 
 
 @pytest.mark.slow

@@ -29,6 +29,7 @@ from typing import ClassVar
 
 import numpy as np
 import torch
+from pydrake.common.yaml import yaml_dump, yaml_load_typed
 
 from vt_drake.policies.observation import OBSERVATIONS
 from vt_drake.policies.torch_policy import ACTION_MAPS, PolicyNetwork, save_policy
@@ -61,8 +62,8 @@ class TrpoConfig:
     # ...), over the scenario's; the evaluation scenario keeps its own reward.
     reward: dict[str, float] = dataclasses.field(default_factory=dict)
     # The same for the training scenario's heuristic (scenario.HeuristicConfig fields): the teacher of
-    # ``demonstrations`` (e.g. label_aligned).
-    heuristic: dict[str, float] = dataclasses.field(default_factory=dict)
+    # ``demonstrations`` (e.g. label_aligned, or search: offset).
+    heuristic: dict[str, float | str] = dataclasses.field(default_factory=dict)
     eval_every: int = 10  # training episodes between evaluations
     eval_trials: int = 10
     n_steps: int = 2048  # environment steps per TRPO update (per env)
@@ -132,8 +133,11 @@ def _training_scenario(config: TrpoConfig, out: Path) -> str:
         if unknown:
             kind = type(current).__name__
             raise ValueError(f"policy config {section}: {unknown} are not {section} settings (scenario.{kind})")
-        if given:
-            scenario = validate(dataclasses.replace(scenario, **{section: dataclasses.replace(current, **given)}))
+        try:  # the typed loader over the scenario's section: a value of the wrong type (gain: fast) is an error
+            changed = yaml_load_typed(schema=type(current), data=yaml_dump(given), defaults=current)
+        except (RuntimeError, ValueError) as error:
+            raise ValueError(f"policy config {section} {given}: {error}") from None
+        scenario = validate(dataclasses.replace(scenario, **{section: changed}))
     path = out / "scenario.yaml"
     path.write_text(dump_scenario(scenario))
     return str(path)
