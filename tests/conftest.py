@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from vt_drake.closed_loop import build_closed_loop, run_episode
+from vt_drake.policies.observation import hole_memory
 from vt_drake.recording.recorder import McapSink
 from vt_drake.scenario import RecordingConfig, TopicConfig, load_scenario
 from vt_drake.station import build_station
@@ -71,6 +72,7 @@ def _features_alongside(env, loop, simulator, steps: int):
     (evaluated on the loop's Context) after checking that the deployed policy's features are exactly it."""
     context = simulator.get_mutable_context()
     env._loop, env._context = loop, context
+    env._memory = hole_memory(env.observation_kind, env.encoder)  # a new episode's, as env.reset makes it
     for k in range(steps):
         if k:
             simulator.AdvanceTo(k * 0.05)

@@ -108,18 +108,34 @@ def test_head_observation_is_the_tip_from_the_hole_z_places_and_proprio_ft_adds_
     assert observation_size("representation_proprio_ft", model) == len(with_ft) == 128 + 19
     np.testing.assert_array_equal(with_ft[:141], observe("representation_proprio", values, model))
     np.testing.assert_array_equal(with_ft[141:], touch)
-    led = observe("representation_head_lead", values | {"control.target": pose[:3] + [0.001, -0.002, -0.003]}, model)
+    led_target = pose[:3] + [0.001, -0.002, -0.003]
+    led = observe("representation_head_lead", values | {"control.target": led_target}, model)
     assert observation_size("representation_head_lead", model) == len(led) == 128 + 15
     np.testing.assert_array_equal(led[:140], observation)
     np.testing.assert_allclose(led[140:], [0.001, -0.002, -0.003], atol=1e-7)  # the command's lead
-    for kind in ("representation_head", "representation_head_lead"):
+    memory = hole_memory("representation_head_first_lead", model)  # the first observation's hole, held
+    first = observe("representation_head_first_lead", values | {"control.target": led_target}, model, memory)
+    np.testing.assert_array_equal(first, led)
+    np.testing.assert_allclose(memory[0], hole, atol=1e-7)
+    memory[0] = [0.61, 0.02]  # as if the episode's first observation had placed the hole there
+    moved_pose = pose + [0.05, -0.03, -0.05, 0, 0, 0, 0]
+    moved = values | {"camera.rgb": samples["image"][1], "robot.ee_pose": moved_pose, "control.target": led_target}
+    later = observe("representation_head_first_lead", moved, model, memory)
+    each = observe("representation_head_lead", moved, model)
+    np.testing.assert_allclose(later[128:131], moved_pose[:3] - [0.61, 0.02, 0.0], atol=1e-7)  # the held hole
+    np.testing.assert_array_equal(np.concatenate([later[:128], later[130:]]), np.concatenate([each[:128], each[130:]]))
+    with pytest.raises(ValueError, match="needs the episode's memory"):
+        observe("representation_head_first_lead", moved, model)
+    for kind in ("representation_head", "representation_head_lead", "representation_head_first_lead"):
         with pytest.raises(ValueError, match="hole head"):
             observation_ports(kind, MultimodalModel())
 
 
-def test_deployed_head_policy_with_the_lead_sees_what_the_env_sees(scenario, tmp_path, features_alongside):
+@pytest.mark.parametrize("kind", ["representation_head_lead", "representation_head_first_lead"])
+def test_deployed_head_policy_with_the_lead_sees_what_the_env_sees(kind, scenario, tmp_path, features_alongside):
     """The deployed policy reads the generator's target through the diagram as the env reads the station's:
-    its features at step k are the env's observation, the lead included."""
+    its features at step k are the env's observation, the lead included (and the first step's hole, held in
+    the policy's Context, for the first-hole kind)."""
     from pydrake.systems.analysis import Simulator
 
     from vt_drake.closed_loop import build_closed_loop
@@ -127,7 +143,6 @@ def test_deployed_head_policy_with_the_lead_sees_what_the_env_sees(scenario, tmp
 
     torch.manual_seed(0)
     save_checkpoint(tmp_path / "head.pt", MultimodalModel(ModelConfig(hole_head=True)), None, 0)
-    kind = "representation_head_lead"
     save_policy(tmp_path / "policy.pt", tmp_path / "head.pt", PolicyNetwork(143), kind)
     loop = build_closed_loop(scenario, make_torch_policy(tmp_path / "policy.pt", scenario))
     simulator = Simulator(loop.diagram)

@@ -9,6 +9,7 @@ Kinds (``OBSERVATIONS``), each a float32 vector computed from station outputs:
 | representation_proprio_ft | z_dim+19 | representation_proprio, then the newest F/T sample (N, N·m, S)  |
 | representation_head     | z_dim+12 | as representation_located, the hole from z: p_WE − (head(z), 0), v_WE, F/T |
 | representation_head_lead | z_dim+15 | representation_head, then the command's lead p_WT − p_WE (m, W)    |
+| representation_head_first_lead | z_dim+15 | the same, with the head's hole of the episode's first observation |
 | representation_located  | z_dim+12 | z, then p_WE − p̂_WH (m, W: tip from the located hole), v_WE (m/s), newest F/T |
 | located                 | 12       | the locator alone: representation_located without z              |
 | state                   | 12       | privileged: p_HE (m, hole H), v_HE (m/s, in H), newest F/T sample (N, N·m, S) |
@@ -30,6 +31,9 @@ xy; the height is the table top's (W's z = 0), so the third entry is the tip's h
 ``representation_head_lead`` adds where the robot's own command stands, the trajectory generator's target
 T (``control.target``, the sum of the policy's clipped actions) from the tip: what the DAgger teacher's
 labels depend on (``HeuristicPolicy`` with ``follow_target``) and a memoryless policy cannot otherwise know.
+``representation_head_first_lead`` places the hole where the head put it from the episode's first
+observation and holds it (``hole_memory``): the belief of a teacher on the head (``rl.env``'s
+``expert_belief="head"``), which the per-step estimate leaves by millimetres once the peg nears the box.
 With a locator ``memory`` of K > 1 the hole is the median of the last K
 estimates of the episode (``hole_memory``: NaN where there is none yet).
 """
@@ -46,11 +50,13 @@ OBSERVATIONS = (
     "representation_located",
     "representation_head",
     "representation_head_lead",
+    "representation_head_first_lead",
     "located",
     "state",
 )
 LOCATED = ("representation_located", "located")  # the kinds that read the checkpoint's hole locator
-HEADED = ("representation_head", "representation_head_lead")  # the kinds that read the hole head
+LEAD = ("representation_head_lead", "representation_head_first_lead")  # the kinds that read the command's lead
+HEADED = ("representation_head", *LEAD)  # the kinds that read the hole head
 STATE_SIZE = 12
 BLACK = np.zeros((128, 128, 3), dtype=np.uint8)
 
@@ -68,7 +74,7 @@ def observation_ports(kind: str, encoder=None) -> tuple[str, ...]:
     if kind in HEADED and not encoder.config.hole_head:
         raise ValueError(f"observation {kind!r} needs a representation with a hole head (vt-train-repr --hole-locator)")
     vision = ("camera.rgb",) if encoder.use_vision else ()
-    lead = ("control.target",) if kind == "representation_head_lead" else ()
+    lead = ("control.target",) if kind in LEAD else ()
     return (*vision, "ft.window", "robot.ee_pose", "robot.ee_velocity", *lead)
 
 
@@ -83,6 +89,7 @@ def observation_size(kind: str, encoder=None) -> int:
         "representation_located": STATE_SIZE,
         "representation_head": STATE_SIZE,
         "representation_head_lead": STATE_SIZE + 3,
+        "representation_head_first_lead": STATE_SIZE + 3,
     }
     return encoder.config.z_dim + extra[kind]
 
@@ -97,7 +104,10 @@ def state_vector(peg_in_hole, ee_pose, ee_velocity, ft_window) -> np.ndarray:
 
 
 def hole_memory(kind: str, encoder=None) -> np.ndarray | None:
-    """A new episode's memory of hole estimates for ``observe`` ((K, 2), NaN), or None when it keeps none."""
+    """A new episode's memory of hole estimates for ``observe`` ((K, 2), NaN), or None when it keeps none:
+    the first estimate for ``representation_head_first_lead`` (K = 1), a locator's last K."""
+    if kind == "representation_head_first_lead":
+        return np.full((1, 2), np.nan, dtype=np.float32)
     if kind not in LOCATED or encoder.locator.config.memory <= 1:
         return None
     return np.full((encoder.locator.config.memory, 2), np.nan, dtype=np.float32)
@@ -131,12 +141,18 @@ def observe(kind: str, values: dict, encoder=None, memory: np.ndarray | None = N
             p_WH = head_hole(encoder, z)
         else:
             p_WH = encoder.locator.locate(rgb[None])[0] if encoder.use_vision else encoder.locator.prior
-        if memory is not None:
+        if kind == "representation_head_first_lead":
+            if memory is None:
+                raise ValueError(f"observation {kind!r} needs the episode's memory (hole_memory)")
+            if np.isnan(memory).any():  # the episode's first observation
+                memory[0] = p_WH[:2]
+            p_WH = np.array([*memory[0], p_WH[2]], dtype=np.float32)
+        elif memory is not None:
             memory[:-1], memory[-1] = memory[1:].copy(), p_WH[:2]
             p_WH = np.array([*np.nanmedian(memory, axis=0), p_WH[2]], dtype=np.float32)
         p_WE = np.asarray(values["robot.ee_pose"][:3], dtype=np.float32)
         located = [z, p_WE - p_WH, np.asarray(values["robot.ee_velocity"][:3], dtype=np.float32), newest]
-        if kind == "representation_head_lead":
+        if kind in LEAD:
             located.append(np.asarray(values["control.target"], dtype=np.float32) - p_WE)
         return np.concatenate(located)
     proprio = np.concatenate([values["robot.ee_pose"], values["robot.ee_velocity"]]).astype(np.float32)

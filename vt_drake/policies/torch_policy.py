@@ -134,7 +134,7 @@ class TorchPolicy(PolicySystem):
     | robot.ee_pose     | in  | 7         | m, quaternion wxyz           | W     |
     | robot.ee_velocity | in  | 6         | m/s, rad/s                   | W     |
     | task.peg_in_hole  | in  | 7         | m, quaternion (``state`` only: ground truth) | H |
-    | control.target    | in  | 3         | m (``representation_head_lead`` only: the generator's target) | W |
+    | control.target    | in  | 3         | m (the lead kinds only: the generator's target) | W |
     | noise             | in  | 3         | standard normal              | —     |
     | action            | out | 3         | m (Δx per step)              | W     |
     | features          | out | obs size  | — (the observation the action came from) | — |
