@@ -6,7 +6,10 @@ The heuristic believes the hole where the representation's hole head places it f
 observation (``PegInsertionEnv(expert="drives", expert_belief="head")``), with the hole policy's teacher
 settings (``label_aligned`` 2 mm, ``slow_zone`` 8 mm: results/hole/policy-zhole-head-lead-slow8/) and each
 ``heuristic.search`` mode; episodes from env seeds 1000, 1001, ... of ``--max-steps`` steps, ending at the
-completion. Prints the outcomes and the median steps per mode (results/belief/README.md).
+completion. Prints the outcomes and the median steps per mode, and how far the head's per-step estimate of
+the hole (what ``representation_head_lead`` shows a student) is from the teacher's belief (the first
+observation's estimate, what ``representation_head_first_lead`` holds), per stage: median and 90th
+percentile over the steps, in mm (results/belief/README.md).
 """
 
 import argparse
@@ -39,16 +42,26 @@ def main():
             expert="drives",
             expert_belief="head",
         )
-        outcomes, steps = collections.Counter(), []
+        outcomes, steps, drift = collections.Counter(), [], collections.defaultdict(list)
         for episode in range(args.episodes):
-            env.reset(seed=1000 + episode)
+            observation, _ = env.reset(seed=1000 + episode)
+            first = hole(env, observation)
             while True:
-                _, _, terminated, truncated, info = env.step(np.zeros(3))  # the heuristic drives
+                observation, _, terminated, truncated, info = env.step(np.zeros(3))  # the heuristic drives
+                drift[info["stage"]].append(1000 * np.linalg.norm(hole(env, observation) - first))
                 if terminated or truncated:
                     break
             outcomes[info["outcome"]] += 1
             steps.append(info["steps"])
         print(f"{search}: {dict(outcomes)}, median steps {int(np.median(steps))}", flush=True)
+        apart = {stage: f"{np.median(mm):.1f}/{np.percentile(mm, 90):.1f}" for stage, mm in drift.items()}
+        print(f"  the per-step head from the teacher's belief (mm, median/90 %, by stage): {apart}", flush=True)
+
+
+def hole(env, observation) -> np.ndarray:
+    """The hole's xy (m, W) that the observation shows: the tip less its offset from the head's hole."""
+    offset = observation[env.encoder.config.z_dim : env.encoder.config.z_dim + 2]
+    return np.asarray(env.station_output("robot.ee_pose"))[:2] - offset
 
 
 if __name__ == "__main__":
