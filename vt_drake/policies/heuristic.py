@@ -31,7 +31,9 @@ class HeuristicPolicy(PolicySystem):
     - REACH: the setpoint walks to (0, 0, hover) above the believed centre, at
       most ``gain`` of the remaining distance per step.
     - DESCEND: the setpoint goes down ``push`` per step (from the lower of T and
-      the tip, so a blocked press does not wind up), slowing to ``approach_push``
+      the tip, so a tip that drops ahead of T is not pulled back; a blocked press
+      winds T down to the station's ``control.max_lead``, where the OSC's
+      ``max_position_error`` bounds the force), slowing to ``approach_push``
       (1 cm/s) once that base is within ``slow_zone`` of the rim or of the
       hole's bottom, so
       touching the box is a gentle contact, not an impact. Its xy is the
@@ -162,7 +164,7 @@ class HeuristicPolicy(PolicySystem):
                 setpoint[2] = target[2] - c.force_gain * (c.press_force - press)
             else:
                 guided = steps > 0 or not above  # a search found the hole, or the tip is in it
-                base = min(target[2], s[2])  # the lower: a blocked press does not wind up
+                base = min(target[2], s[2])  # the lower: a tip that drops ahead of T is not pulled back
                 setpoint = np.array([*(s[:2] if guided else centre[:2]), base - self._descent(base)])
 
         action = np.clip(R_WH @ (setpoint - target), -self._max, self._max)
