@@ -238,6 +238,21 @@ def test_a_failed_reset_draws_another_seed(scenario, monkeypatch, caplog):
     assert "no start posture" in caplog.text
 
 
+def test_a_given_episode_seed_runs_that_episode_and_its_failure_is_raised(scenario, monkeypatch):
+    env = PegInsertionEnv(scenario, max_steps=5, observation="state")
+    drawn, info = env.reset(seed=5)
+    given, info_given = env.reset(seed=9, options={"episode_seed": info["episode_seed"]})
+    assert info_given["episode_seed"] == info["episode_seed"]
+    np.testing.assert_array_equal(given, drawn)
+
+    def failing(loop, context, seed):
+        raise RuntimeError("IK: no start posture")
+
+    monkeypatch.setattr(type(env._loop), "reset", failing)
+    with pytest.raises(RuntimeError, match="no start posture"):  # not replaced by another episode
+        env.reset(options={"episode_seed": 7})
+
+
 @pytest.mark.slow
 def test_short_trpo_run_writes_its_outputs_and_evaluates(scenario, representation, tmp_path):
     import json

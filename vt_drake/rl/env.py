@@ -24,8 +24,10 @@ Observations: the raw modalities (a Dict: image uint8 128×128×3, F/T window
 ``policies.observation.OBSERVATIONS`` (the frozen representation's z, z beside
 proprio, or the privileged ``state``, which needs no checkpoint and renders
 nothing). Seeding follows Gymnasium: ``reset(seed=s)`` draws the episode's
-Drake seed from the env's generator. A reset whose start state fails (an IK
-or solver error) is retried with the next seed, and a step whose simulation
+Drake seed from the env's generator; ``reset(options={"episode_seed": n})`` starts
+from Drake seed n itself: the box pose and start state of an evaluation's seed n
+(``closed_loop.run_episode(loop, n)``). A reset whose start state fails (an IK or solver error) is
+retried with the next seed (with a given episode seed it is raised), and a step whose simulation
 fails ends the episode (truncated, ``info["error"]``), each with a logged
 warning, so that hours of training survive one bad episode.
 
@@ -182,8 +184,9 @@ class PegInsertionEnv(gym.Env):
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
-        for attempt in range(RESET_ATTEMPTS):
-            episode_seed = int(self.np_random.integers(2**31 - 1))
+        given = (options or {}).get("episode_seed")  # an evaluation's seed: its box pose and start (run_episode's)
+        for attempt in range(1 if given is not None else RESET_ATTEMPTS):
+            episode_seed = int(self.np_random.integers(2**31 - 1)) if given is None else int(given)
             try:
                 self._loop.reset(self._context, episode_seed)
                 self._set_action(np.zeros(3))
@@ -196,7 +199,7 @@ class PegInsertionEnv(gym.Env):
                 break
             except RuntimeError as error:  # the start posture's IK, or the first step's solver
                 LOG.warning("reset: episode seed %d failed (%s); drawing another", episode_seed, error)
-                if attempt == RESET_ATTEMPTS - 1:
+                if given is not None or attempt == RESET_ATTEMPTS - 1:
                     raise
         self._steps, self._reward_sum = 0, 0.0
         if self.observation_kind != "raw":
