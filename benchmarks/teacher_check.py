@@ -6,10 +6,17 @@ The heuristic believes the hole where the representation's hole head places it f
 observation (``PegInsertionEnv(expert="drives", expert_belief="head")``), with the hole policy's teacher
 settings (``label_aligned`` 2 mm, ``slow_zone`` 8 mm: results/hole/policy-zhole-head-lead-slow8/) and each
 ``heuristic.search`` mode; episodes from env seeds 1000, 1001, ... of ``--max-steps`` steps, ending at the
-completion. Prints the outcomes and the median steps per mode, and how far the head's per-step estimate of
+completion (``--evaluation-seed N``: the evaluation's episodes N, N+1, ..., e.g. the validation set's 5 x 10^6,
+at 500 steps: the ceiling of a clone of this teacher). Prints the outcomes and the median steps per mode,
+the head's error at the start (mm) of the completed episodes and of the others, and how far its per-step estimate of
 the hole (what ``representation_head_lead`` shows a student) is from the teacher's belief (the first
 observation's estimate, what ``representation_head_first_lead`` holds), per stage: median and 90th
 percentile over the steps, in mm (results/belief/README.md).
+
+With ``--student POLICY`` (a cloned ``policy.pt`` on a head observation) the student drives with its mean
+action and the teacher labels each step (``expert="labels"``), as in a DAgger round: it prints each
+episode's outcome and steps, and per stage the median distance between the student's action and the
+teacher's label (mm a step), where the student leaves its teacher.
 """
 
 import argparse
@@ -17,7 +24,9 @@ import collections
 import dataclasses
 
 import numpy as np
+import torch
 
+from vt_drake.policies.torch_policy import load_policy
 from vt_drake.rl.env import PegInsertionEnv
 from vt_drake.scenario import SEARCHES, load_scenario
 
@@ -29,33 +38,60 @@ def main():
     parser.add_argument("--representation", default="results/hole/representation-hole.pt")
     parser.add_argument("--episodes", type=int, default=12)
     parser.add_argument("--max-steps", type=int, default=200)
+    parser.add_argument("--evaluation-seed", type=int, help="episode seeds from here; else env seeds 1000+")
+    parser.add_argument("--student", help="a policy.pt that drives, the teacher labelling")
     args = parser.parse_args()
     base = load_scenario(args.scenario)
+    student, observation_kind = None, "representation_head_lead"
+    if args.student:
+        student, _, observation_kind = load_policy(args.student)
     for search in args.search:
         heuristic = dataclasses.replace(base.heuristic, search=search, label_aligned=0.002, slow_zone=0.008)
         env = PegInsertionEnv(
             dataclasses.replace(base, heuristic=heuristic),
             args.representation,
             max_steps=args.max_steps,
-            observation="representation_head_lead",
+            observation=observation_kind,
             end_at_completion=True,
-            expert="drives",
+            expert="drives" if student is None else "labels",
             expert_belief="head",
         )
         outcomes, steps, drift = collections.Counter(), [], collections.defaultdict(list)
+        start_error = collections.defaultdict(list)  # mm, by whether the episode completed
+        apart_from_label = collections.defaultdict(list)  # mm a step, by stage: the student's action from the label
         for episode in range(args.episodes):
-            observation, _ = env.reset(seed=1000 + episode)
-            first = hole(env, observation)
+            if args.evaluation_seed is None:
+                observation, _ = env.reset(seed=1000 + episode)
+            else:
+                observation, _ = env.reset(options={"episode_seed": args.evaluation_seed + episode})
+            first, error = hole(env, observation), 1000 * np.linalg.norm(env.head_belief_error())
             while True:
-                observation, _, terminated, truncated, info = env.step(np.zeros(3))  # the heuristic drives
+                action = np.zeros(3)  # the heuristic drives, or labels the student's action
+                if student is not None:
+                    with torch.no_grad():
+                        action = student.act(observation, None)
+                observation, _, terminated, truncated, info = env.step(action.astype(np.float32))
+                if student is not None:
+                    apart_from_label[info["stage"]].append(1000 * np.linalg.norm(action - info["expert_action"]))
                 drift[info["stage"]].append(1000 * np.linalg.norm(hole(env, observation) - first))
                 if terminated or truncated:
                     break
             outcomes[info["outcome"]] += 1
             steps.append(info["steps"])
+            start_error[info["outcome"] == "completed"].append(error)
+            if student is not None:
+                print(f"  episode {episode}: {info['outcome']} in {info['steps']} steps", flush=True)
         print(f"{search}: {dict(outcomes)}, median steps {int(np.median(steps))}", flush=True)
+        for completed, mm in sorted(start_error.items(), reverse=True):
+            which = "completed" if completed else "the others"
+            print(f"  the head's error at the start, {which}: {np.round(sorted(mm), 1).tolist()} mm", flush=True)
         apart = {stage: f"{np.median(mm):.1f}/{np.percentile(mm, 90):.1f}" for stage, mm in drift.items()}
         print(f"  the per-step head from the teacher's belief (mm, median/90 %, by stage): {apart}", flush=True)
+        if student is not None:
+            apart = {
+                stage: f"{np.median(mm):.2f}/{np.percentile(mm, 90):.2f}" for stage, mm in apart_from_label.items()
+            }
+            print(f"  the student's action from the teacher's label (mm, median/90 %, by stage): {apart}", flush=True)
 
 
 def hole(env, observation) -> np.ndarray:
