@@ -141,6 +141,35 @@ def test_the_clock_free_spiral_walks_the_archimedean_spiral(scenario):
     assert np.hypot(*offset) == pytest.approx(c.spiral_max)
 
 
+def test_the_arm_spiral_steps_along_its_arm_and_undoes_a_radial_error(scenario):
+    """``search: arm``: the next point lies on r = b θ, v on from the arm through the offset's angle (arc of
+    the spiral, to 1 %); an offset off that arm by under half the pitch, inward or outward, gives the same
+    point; iterated from the centre with a steady inward error of 0.05 mm a step it still reaches spiral_max
+    in the steps it takes without one, where the offset spiral (growing by b v / r, 0.013 mm at 3 mm) stalls."""
+    policy = HeuristicPolicy(scenario)
+    c = scenario.heuristic
+    b, v = c.spiral_pitch / (2 * np.pi), c.spiral_speed
+    theta = 2 * np.pi * 6 + 1.0  # on the arm: r = b θ, about 3 mm
+    on_arm = b * theta * np.array([np.cos(theta), np.sin(theta)])
+    point = policy.spiral_arm(on_arm)
+    following = theta + v / (b * theta)
+    np.testing.assert_allclose(point, b * following * np.array([np.cos(following), np.sin(following)]), rtol=1e-12)
+    assert np.hypot(*(point - on_arm)) == pytest.approx(v, rel=0.01)
+    for error in (-0.45, -0.2, 0.2, 0.45):  # in pitches, radially
+        off_arm = on_arm * (1 + error * c.spiral_pitch / (b * theta))
+        np.testing.assert_allclose(policy.spiral_arm(off_arm), point, rtol=1e-12)
+    for step_from, reached in ((policy.spiral_arm, c.spiral_max - 1e-4), (policy.spiral_from, 0.001)):
+        offset, steps = np.zeros(2), 0
+        while np.hypot(*offset) < reached and steps < 2000:
+            offset = step_from(offset)
+            offset = offset - 5e-5 * offset / np.hypot(*offset)  # the student's steady inward bias
+            steps += 1
+        if step_from == policy.spiral_arm:
+            assert steps <= 800  # the spiral's own 781 steps out, bias or none
+        else:
+            assert steps == 2000  # the offset spiral stalls: it never leaves 1 mm
+
+
 @pytest.mark.parametrize("duration, steps", [(0.3, 6), (0.7, 14), (1.0, 20)])
 def test_every_policy_step_counts_whatever_the_float_grid(scenario, duration, steps):
     """6 · 0.05 is 0.30000000000000004 > 0.3: Drake has not dispatched the step at 0.3 when it stops."""

@@ -127,11 +127,13 @@ class HeuristicConfig:
     spiral_max: float = 0.008  # m, the spiral's largest radius
     # How the search finds its next point: "clock", the spiral's point after the search's step count (a state
     # no observation carries); "offset", the command's target's offset from the believed centre turned along
-    # the spiral (a function of the tip, the command's lead and the belief: a student can imitate it).
+    # the spiral (a function of the tip, the command's lead and the belief: a student can imitate it); "arm",
+    # the same from the spiral's arm nearest that offset, so that a radial error under half the pitch is undone
+    # at the next step (a student's small steady bias does not add up over a search).
     search: str = "clock"
 
 
-SEARCHES = ("clock", "offset")  # HeuristicConfig.search
+SEARCHES = ("clock", "offset", "arm")  # HeuristicConfig.search
 
 
 @dataclasses.dataclass

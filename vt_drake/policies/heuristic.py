@@ -45,7 +45,8 @@ class HeuristicPolicy(PolicySystem):
       against ``press_force``), so the force settles where asked whatever the
       surface's height, while its xy walks a spiral around the believed centre
       (``spiral_pitch`` between turns, at ``spiral_speed`` per step, out to
-      ``spiral_max``). The pitch is below the hole's play, and the speed slow
+      ``spiral_max``; ``search``: by its step count, from the target's offset, or
+      from the arm nearest that offset). The pitch is below the hole's play, and the speed slow
       enough for the pressed peg to drop in as it passes. The search ends when
       the press gives way (the peg drops into the hole) or the tip is below
       −``entry_depth``: back to DESCEND.
@@ -115,6 +116,21 @@ class HeuristicPolicy(PolicySystem):
         theta = float(np.arctan2(offset[1], offset[0])) + c.spiral_speed / r
         return min(r + b * c.spiral_speed / r, c.spiral_max) * np.array([np.cos(theta), np.sin(theta)])
 
+    def spiral_arm(self, offset) -> np.ndarray:
+        """The search's next xy point (m, about the believed centre) from the spiral's arm nearest the
+        ``offset`` of the command's target T (``search: arm``): the arm of r = b θ through the offset's angle φ
+        at θ = φ + 2π k, k the nearest turn (θ ≥ 0), stepped on by v / max(b θ, b) along the spiral. The point
+        depends on the offset's angle and turn only: an offset off its arm by under half the pitch gives the
+        same next point, so an imitating student's small radial bias is undone each step instead of adding up
+        (against ``spiral_from``, where a bias of b v / r a step, 0.013 mm at 3 mm, stops the spiral's growth)."""
+        c = self._config
+        b = c.spiral_pitch / (2 * np.pi)
+        phi = float(np.arctan2(offset[1], offset[0])) % (2 * np.pi)
+        turn = max(round((float(np.hypot(offset[0], offset[1])) / b - phi) / (2 * np.pi)), 0)
+        theta = phi + 2 * np.pi * turn
+        theta += c.spiral_speed / max(b * theta, b)
+        return min(b * theta, c.spiral_max) * np.array([np.cos(theta), np.sin(theta)])
+
     def _descent(self, z: float) -> float:
         """Downward step (m) from height z (H): slow near the rim and near the bottom.
 
@@ -159,7 +175,11 @@ class HeuristicPolicy(PolicySystem):
             if phase == Phase.SEARCH:
                 steps += 1
                 press = -wrench[2]  # pressing the tip down reads negative f_z in S
-                point = self.spiral(steps) if c.search == "clock" else self.spiral_from(target[:2] - centre[:2])
+                if c.search == "clock":
+                    point = self.spiral(steps)
+                else:
+                    step_from = self.spiral_from if c.search == "offset" else self.spiral_arm
+                    point = step_from(target[:2] - centre[:2])
                 setpoint = centre + [*point, 0.0]
                 setpoint[2] = target[2] - c.force_gain * (c.press_force - press)
             else:
