@@ -16,11 +16,15 @@ percentile over the steps, in mm (results/belief/README.md).
 With ``--student POLICY`` (a cloned ``policy.pt`` on a head observation) the student drives with its mean
 action and the teacher labels each step (``expert="labels"``), as in a DAgger round: it prints each
 episode's outcome and steps, and per stage the median distance between the student's action and the
-teacher's label (mm a step), where the student leaves its teacher.
+teacher's label (mm a step), where the student leaves its teacher. ``--trace CSV`` writes every step: the
+tip's and the command's target's distance from the believed hole and the tip's from the true one (mm), the tip's
+height over the hole (mm), the newest F/T force z (N), the action and the label (mm); ``--episode I [I ...]``
+runs those episode indices only.
 """
 
 import argparse
 import collections
+import csv
 import dataclasses
 
 import numpy as np
@@ -40,6 +44,9 @@ def main():
     parser.add_argument("--max-steps", type=int, default=200)
     parser.add_argument("--evaluation-seed", type=int, help="episode seeds from here; else env seeds 1000+")
     parser.add_argument("--student", help="a policy.pt that drives, the teacher labelling")
+    parser.add_argument("--pitch", type=float, help="heuristic.spiral_pitch (m; default the scenario's)")
+    parser.add_argument("--episode", type=int, nargs="+", help="these episode indices only (default: all)")
+    parser.add_argument("--trace", help="a CSV of every step (the columns: TRACE)")
     args = parser.parse_args()
     base = load_scenario(args.scenario)
     student, observation_kind = None, "representation_head_lead"
@@ -47,6 +54,8 @@ def main():
         student, _, observation_kind = load_policy(args.student)
     for search in args.search:
         heuristic = dataclasses.replace(base.heuristic, search=search, label_aligned=0.002, slow_zone=0.008)
+        if args.pitch:
+            heuristic = dataclasses.replace(heuristic, spiral_pitch=args.pitch)
         env = PegInsertionEnv(
             dataclasses.replace(base, heuristic=heuristic),
             args.representation,
@@ -59,7 +68,10 @@ def main():
         outcomes, steps, drift = collections.Counter(), [], collections.defaultdict(list)
         start_error = collections.defaultdict(list)  # mm, by whether the episode completed
         apart_from_label = collections.defaultdict(list)  # mm a step, by stage: the student's action from the label
-        for episode in range(args.episodes):
+        trace = csv.writer(open(args.trace, "w", newline="")) if args.trace else None
+        if trace:
+            trace.writerow(("search", "episode", *TRACE))
+        for episode in args.episode or range(args.episodes):
             if args.evaluation_seed is None:
                 observation, _ = env.reset(seed=1000 + episode)
             else:
@@ -74,6 +86,8 @@ def main():
                 if student is not None:
                     apart_from_label[info["stage"]].append(1000 * np.linalg.norm(action - info["expert_action"]))
                 drift[info["stage"]].append(1000 * np.linalg.norm(hole(env, observation) - first))
+                if trace:
+                    trace.writerow((search, episode, *traced(env, observation, first, action, info)))
                 if terminated or truncated:
                     break
             outcomes[info["outcome"]] += 1
@@ -92,6 +106,22 @@ def main():
                 stage: f"{np.median(mm):.2f}/{np.percentile(mm, 90):.2f}" for stage, mm in apart_from_label.items()
             }
             print(f"  the student's action from the teacher's label (mm, median/90 %, by stage): {apart}", flush=True)
+
+
+TRACE = ("step", "stage", "tip_from_belief", "target_from_belief", "tip_from_hole", "tip_height", "force_z")
+TRACE += ("action_x", "action_y", "label_x", "label_y")
+
+
+def traced(env, observation, belief, action, info) -> tuple:
+    """The trace's row (``TRACE``) of the step just taken: mm and N, rounded."""
+    tip = np.asarray(env.station_output("robot.ee_pose"))[:2]
+    target = np.asarray(env.station_output("control.target"))[:2]
+    p_HE = np.asarray(env.station_output("task.peg_in_hole"))[:3]
+    force_z = observation[env.encoder.config.z_dim + 8]
+    label = info.get("expert_action", np.zeros(3))[:2]
+    mm = 1000 * np.array([*[np.linalg.norm(p - belief) for p in (tip, target)], np.linalg.norm(p_HE[:2]), p_HE[2]])
+    values = [*mm, force_z, *(1000 * np.asarray(action[:2])), *(1000 * label)]
+    return (info["steps"], info["stage"], *np.round(values, 3))
 
 
 def hole(env, observation) -> np.ndarray:
