@@ -126,12 +126,23 @@ def test_head_observation_is_the_tip_from_the_hole_z_places_and_proprio_ft_adds_
     np.testing.assert_array_equal(np.concatenate([later[:128], later[130:]]), np.concatenate([each[:128], each[130:]]))
     with pytest.raises(ValueError, match="needs the episode's memory"):
         observe("representation_head_first_lead", moved, model)
+    searched = observe("representation_head_first_search", moved, model, memory)  # the target from the held hole
+    assert observation_size("representation_head_first_search", model) == len(searched) == 128 + 17
+    np.testing.assert_array_equal(searched[:143], later)
+    target_from_hole = np.clip(led_target[:2] - [0.61, 0.02], -0.01, 0.01)
+    np.testing.assert_allclose(searched[143:], target_from_hole, atol=1e-7)
+    near = values | {"control.target": [0.612, 0.0185, 0.1], "robot.ee_pose": np.array([0.6, 0.01, 0.2, 1, 0, 0, 0])}
+    np.testing.assert_allclose(
+        observe("representation_head_first_search", near, model, memory)[143:], [0.002, -0.0015], atol=1e-7
+    )
     for kind in ("representation_head", "representation_head_lead", "representation_head_first_lead"):
         with pytest.raises(ValueError, match="hole head"):
             observation_ports(kind, MultimodalModel())
 
 
-@pytest.mark.parametrize("kind", ["representation_head_lead", "representation_head_first_lead"])
+@pytest.mark.parametrize(
+    "kind", ["representation_head_lead", "representation_head_first_lead", "representation_head_first_search"]
+)
 def test_deployed_head_policy_with_the_lead_sees_what_the_env_sees(kind, scenario, tmp_path, features_alongside):
     """The deployed policy reads the generator's target through the diagram as the env reads the station's:
     its features at step k are the env's observation, the lead included (and the first step's hole, held in
@@ -142,14 +153,15 @@ def test_deployed_head_policy_with_the_lead_sees_what_the_env_sees(kind, scenari
     from vt_drake.policies.torch_policy import PolicyNetwork, make_torch_policy, save_policy
 
     torch.manual_seed(0)
-    save_checkpoint(tmp_path / "head.pt", MultimodalModel(ModelConfig(hole_head=True)), None, 0)
-    save_policy(tmp_path / "policy.pt", tmp_path / "head.pt", PolicyNetwork(143), kind)
+    model = MultimodalModel(ModelConfig(hole_head=True))
+    save_checkpoint(tmp_path / "head.pt", model, None, 0)
+    save_policy(tmp_path / "policy.pt", tmp_path / "head.pt", PolicyNetwork(observation_size(kind, model)), kind)
     loop = build_closed_loop(scenario, make_torch_policy(tmp_path / "policy.pt", scenario))
     simulator = Simulator(loop.diagram)
     loop.reset(simulator.get_mutable_context(), 7)
     simulator.Initialize()
     env = PegInsertionEnv(scenario, checkpoint=tmp_path / "head.pt", observation=kind)
-    leads = [observation[140:] for observation in features_alongside(env, loop, simulator, 4)]
+    leads = [observation[140:143] for observation in features_alongside(env, loop, simulator, 4)]
     assert np.abs(leads[-1]).max() > 1e-4  # the policy's actions moved the target away from the tip
 
 

@@ -10,6 +10,7 @@ Kinds (``OBSERVATIONS``), each a float32 vector computed from station outputs:
 | representation_head     | z_dim+12 | as representation_located, the hole from z: p_WE − (head(z), 0), v_WE, F/T |
 | representation_head_lead | z_dim+15 | representation_head, then the command's lead p_WT − p_WE (m, W)    |
 | representation_head_first_lead | z_dim+15 | the same, with the head's hole of the episode's first observation |
+| representation_head_first_search | z_dim+17 | that, then p_WT − p_WH (xy, the target from that hole), ±1 cm |
 | representation_located  | z_dim+12 | z, then p_WE − p̂_WH (m, W: tip from the located hole), v_WE (m/s), newest F/T |
 | located                 | 12       | the locator alone: representation_located without z              |
 | state                   | 12       | privileged: p_HE (m, hole H), v_HE (m/s, in H), newest F/T sample (N, N·m, S) |
@@ -34,6 +35,10 @@ labels depend on (``HeuristicPolicy`` with ``follow_target``) and a memoryless p
 ``representation_head_first_lead`` places the hole where the head put it from the episode's first
 observation and holds it (``hole_memory``): the belief of a teacher on the head (``rl.env``'s
 ``expert_belief="head"``), which the per-step estimate leaves by millimetres once the peg nears the box.
+``representation_head_first_search`` adds the sum of two of its entries, the command's target from the believed
+hole (xy, clipped to ``SEARCH_WINDOW``): the point a search by touch moves, on the millimetre scale of the
+search, where the tip's offset alone spans the whole approach (a normalised input too coarse to carry a
+0.01 mm radial step).
 With a locator ``memory`` of K > 1 the hole is the median of the last K
 estimates of the episode (``hole_memory``: NaN where there is none yet).
 """
@@ -51,11 +56,14 @@ OBSERVATIONS = (
     "representation_head",
     "representation_head_lead",
     "representation_head_first_lead",
+    "representation_head_first_search",
     "located",
     "state",
 )
 LOCATED = ("representation_located", "located")  # the kinds that read the checkpoint's hole locator
-LEAD = ("representation_head_lead", "representation_head_first_lead")  # the kinds that read the command's lead
+FIRST = ("representation_head_first_lead", "representation_head_first_search")  # the kinds that hold the first hole
+LEAD = ("representation_head_lead", *FIRST)  # the kinds that read the command's lead
+SEARCH_WINDOW = 0.01  # m, the clip of representation_head_first_search's target offset (spiral_max is 8 mm)
 HEADED = ("representation_head", *LEAD)  # the kinds that read the hole head
 STATE_SIZE = 12
 BLACK = np.zeros((128, 128, 3), dtype=np.uint8)
@@ -90,6 +98,7 @@ def observation_size(kind: str, encoder=None) -> int:
         "representation_head": STATE_SIZE,
         "representation_head_lead": STATE_SIZE + 3,
         "representation_head_first_lead": STATE_SIZE + 3,
+        "representation_head_first_search": STATE_SIZE + 5,
     }
     return encoder.config.z_dim + extra[kind]
 
@@ -105,8 +114,8 @@ def state_vector(peg_in_hole, ee_pose, ee_velocity, ft_window) -> np.ndarray:
 
 def hole_memory(kind: str, encoder=None) -> np.ndarray | None:
     """A new episode's memory of hole estimates for ``observe`` ((K, 2), NaN), or None when it keeps none:
-    the first estimate for ``representation_head_first_lead`` (K = 1), a locator's last K."""
-    if kind == "representation_head_first_lead":
+    the first estimate for the ``FIRST`` kinds (K = 1), a locator's last K."""
+    if kind in FIRST:
         return np.full((1, 2), np.nan, dtype=np.float32)
     if kind not in LOCATED or encoder.locator.config.memory <= 1:
         return None
@@ -141,7 +150,7 @@ def observe(kind: str, values: dict, encoder=None, memory: np.ndarray | None = N
             p_WH = head_hole(encoder, z)
         else:
             p_WH = encoder.locator.locate(rgb[None])[0] if encoder.use_vision else encoder.locator.prior
-        if kind == "representation_head_first_lead":
+        if kind in FIRST:
             if memory is None:
                 raise ValueError(f"observation {kind!r} needs the episode's memory (hole_memory)")
             if np.isnan(memory).any():  # the episode's first observation
@@ -154,6 +163,8 @@ def observe(kind: str, values: dict, encoder=None, memory: np.ndarray | None = N
         located = [z, p_WE - p_WH, np.asarray(values["robot.ee_velocity"][:3], dtype=np.float32), newest]
         if kind in LEAD:
             located.append(np.asarray(values["control.target"], dtype=np.float32) - p_WE)
+        if kind == "representation_head_first_search":
+            located.append(np.clip(located[1][:2] + located[-1][:2], -SEARCH_WINDOW, SEARCH_WINDOW))
         return np.concatenate(located)
     proprio = np.concatenate([values["robot.ee_pose"], values["robot.ee_velocity"]]).astype(np.float32)
     return np.concatenate([z, proprio, newest] if kind == "representation_proprio_ft" else [z, proprio])
