@@ -341,7 +341,7 @@ class Scenario:
             # Output ports computed from the current state, not sampled into the state at each
             # step: Drake's sampling step is an unrestricted update, which invalidates every
             # cache once per ms, so the 200 Hz controllers and the recorder computed the same
-            # values twice (7 % of the closed loop's time; benchmarks/bench_station.py).
+            # values twice (docs/speed.md).
             use_sampled_output_ports=False,
         )
     )

@@ -180,10 +180,9 @@ def add_box(plant: MultibodyPlant, scenario: Scenario, geometry: PegHoleGeometry
         for i, p in enumerate(geometry.wall_pieces)
     ]
     # The floor is a prism too, not a Box: Drake meshes a rigid Box with a vertex at each face
-    # centre, i.e. right under the hole. At bench_station.py's contact snapshot (square peg at
-    # the bottom) the peg's tetrahedra cut 18 contact polygons (SAP constraints) from a Box's
-    # top face and 13 from the prism's, for the same pressure field; the bare plant in contact
-    # runs about 8 % faster.
+    # centre, i.e. right under the hole, so the peg's tetrahedra cut more contact polygons (SAP
+    # constraints) from a Box's top face than from the prism's, for the same pressure field
+    # (docs/speed.md).
     floor = convex_prism(square(config.size / 2), 0.0, config.bottom_thickness, "bottom.obj")
     pieces.append(("bottom", floor, RigidTransform()))
     ids = []

@@ -135,7 +135,7 @@ def _cell(item) -> tuple[dict[str, bytes], list[dict], str | None]:
 
     name, pipeline, links, files, began_run, deadline = item
     # The task holds cpus_of CPUs; Ray reuses worker processes, and a task before may have left torch at
-    # one thread (the No vision representation stage then ran on one thread, 11 min an epoch).
+    # one thread.
     torch.set_num_threads(cpus_of(pipeline))
     node = ray.get_runtime_context().get_node_id()[:12] if ray.is_initialized() else "local"
     stages, previous = [], os.getcwd()
