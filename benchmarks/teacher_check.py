@@ -6,20 +6,24 @@ The heuristic believes the hole where the representation's hole head places it f
 observation (``PegInsertionEnv(expert="drives", expert_belief="head")``), with the hole policy's teacher
 settings (``label_aligned`` 2 mm, ``slow_zone`` 8 mm: results/hole/policy-zhole-head-lead-slow8/) and each
 ``heuristic.search`` mode; episodes from env seeds 1000, 1001, ... of ``--max-steps`` steps, ending at the
-completion (``--evaluation-seed N``: the evaluation's episodes N, N+1, ..., e.g. the validation set's 5 x 10^6,
-at 500 steps: the ceiling of a clone of this teacher). Prints the outcomes and the median steps per mode,
-the head's error at the start (mm) of the completed episodes and of the others, and how far its per-step estimate of
-the hole (what ``representation_head_lead`` shows a student) is from the teacher's belief (the first
-observation's estimate, what ``representation_head_first_lead`` holds), per stage: median and 90th
-percentile over the steps, in mm (results/belief/README.md).
+completion. ``--evaluation-seed N`` runs the evaluation's episodes N, N+1, ... instead (e.g. the validation
+set's 5 x 10^6, at 500 steps: the ceiling of a clone of this teacher): the heuristic's episodes, or with
+``--deployed`` a learned policy's (its loop draws the box pose and the start after its noise source's
+number: ``ClosedLoop.reset``). Prints the outcomes and the median steps per mode, the head's error at the
+start (mm) of the completed episodes and of the others, and how far its per-step estimate of the hole (what
+``representation_head_lead`` shows a student) is from the teacher's belief (the first observation's
+estimate, what ``representation_head_first_lead`` holds), per stage: median and 90th percentile over the
+steps, in mm (results/belief/README.md).
 
 With ``--student POLICY`` (a cloned ``policy.pt`` on a head observation) the student drives with its mean
-action and the teacher labels each step (``expert="labels"``), as in a DAgger round: it prints each
-episode's outcome and steps, and per stage the median distance between the student's action and the
-teacher's label (mm a step), where the student leaves its teacher. ``--trace CSV`` writes every step: the
-tip's and the command's target's distance from the believed hole and the tip's from the true one (mm), the tip's
-height over the hole (mm), the newest F/T force z (N), the action and the label (mm); ``--episode I [I ...]``
-runs those episode indices only.
+action and the teacher labels each step (``expert="labels"``), as in a DAgger round, on the student's own
+evaluation episodes: it prints each episode's outcome and steps, the head's error and the search's reach
+(the command's target's largest distance from the believed hole while touched: a search that stalls short
+of the head's error cannot find the hole), and per stage the median distance between the student's action
+and the teacher's label (mm a step), where the student leaves its teacher. ``--trace CSV`` writes every
+step: the tip's and the command's target's distance from the believed hole and the tip's from the true one
+(mm), the tip's height over the hole (mm), the newest F/T force z (N), the action and the label (mm);
+``--episode I [I ...]`` runs those episode indices only.
 """
 
 import argparse
@@ -44,6 +48,11 @@ def main():
     parser.add_argument("--max-steps", type=int, default=200)
     parser.add_argument("--evaluation-seed", type=int, help="episode seeds from here; else env seeds 1000+")
     parser.add_argument("--student", help="a policy.pt that drives, the teacher labelling")
+    parser.add_argument(
+        "--deployed",
+        action="store_true",
+        help="with --evaluation-seed: a learned policy's episodes, not the heuristic's (always with --student)",
+    )
     parser.add_argument("--pitch", type=float, help="heuristic.spiral_pitch (m; default the scenario's)")
     parser.add_argument("--episode", type=int, nargs="+", help="these episode indices only (default: all)")
     parser.add_argument("--trace", help="a CSV of every step (the columns: TRACE)")
@@ -75,8 +84,10 @@ def main():
             if args.evaluation_seed is None:
                 observation, _ = env.reset(seed=1000 + episode)
             else:
-                observation, _ = env.reset(options={"episode_seed": args.evaluation_seed + episode})
+                seed = args.evaluation_seed + episode
+                observation, _ = env.reset(options={"episode_seed": seed, "deployed": args.deployed or bool(student)})
             first, error = hole(env, observation), 1000 * np.linalg.norm(env.head_belief_error())
+            reach = 0.0  # mm, the command's target's largest distance from the believed hole while touched
             while True:
                 action = np.zeros(3)  # the heuristic drives, or labels the student's action
                 if student is not None:
@@ -86,6 +97,9 @@ def main():
                 if student is not None:
                     apart_from_label[info["stage"]].append(1000 * np.linalg.norm(action - info["expert_action"]))
                 drift[info["stage"]].append(1000 * np.linalg.norm(hole(env, observation) - first))
+                if info["stage"] == "touched":
+                    target = np.asarray(env.station_output("control.target"))[:2]
+                    reach = max(reach, 1000 * np.linalg.norm(target - first))
                 if trace:
                     trace.writerow((search, episode, *traced(env, observation, first, action, info)))
                 if terminated or truncated:
@@ -94,7 +108,11 @@ def main():
             steps.append(info["steps"])
             start_error[info["outcome"] == "completed"].append(error)
             if student is not None:
-                print(f"  episode {episode}: {info['outcome']} in {info['steps']} steps", flush=True)
+                print(
+                    f"  episode {episode}: {info['outcome']} in {info['steps']} steps; the head's error {error:.1f} mm,"
+                    f" the search's reach {reach:.1f} mm",
+                    flush=True,
+                )
         print(f"{search}: {dict(outcomes)}, median steps {int(np.median(steps))}", flush=True)
         for completed, mm in sorted(start_error.items(), reverse=True):
             which = "completed" if completed else "the others"

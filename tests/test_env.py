@@ -226,11 +226,11 @@ def test_a_failed_reset_draws_another_seed(scenario, monkeypatch, caplog):
     loop_type = type(env._loop)
     reset, calls = loop_type.reset, []
 
-    def failing_once(loop, context, seed):
+    def failing_once(loop, context, seed, draws):
         calls.append(seed)
         if len(calls) == 1:
             raise RuntimeError("IK: no start posture")
-        reset(loop, context, seed)
+        reset(loop, context, seed, draws)
 
     monkeypatch.setattr(loop_type, "reset", failing_once)
     _, info = env.reset(seed=0)
@@ -245,12 +245,38 @@ def test_a_given_episode_seed_runs_that_episode_and_its_failure_is_raised(scenar
     assert info_given["episode_seed"] == info["episode_seed"]
     np.testing.assert_array_equal(given, drawn)
 
-    def failing(loop, context, seed):
+    def failing(loop, context, seed, draws):
         raise RuntimeError("IK: no start posture")
 
     monkeypatch.setattr(type(env._loop), "reset", failing)
     with pytest.raises(RuntimeError, match="no start posture"):  # not replaced by another episode
         env.reset(options={"episode_seed": 7})
+
+
+def test_an_episode_seed_starts_the_heuristic_episode_or_with_deployed_the_learned_policy_episode(scenario, tmp_path):
+    """A learned policy's noise source takes a number from the seed's generator before the box pose and the
+    start are drawn: its evaluation episode n is not the heuristic's, and ``deployed`` starts the env there."""
+    from vt_drake.closed_loop import build_closed_loop
+    from vt_drake.policies.torch_policy import PolicyNetwork, make_torch_policy, save_policy
+
+    save_policy(tmp_path / "policy.pt", None, PolicyNetwork(12), "state")
+    env = PegInsertionEnv(scenario, max_steps=5, observation="state")
+
+    def start(loop, context):  # the box's pose and the arm's positions
+        plant = loop.station.plant.GetMyContextFromRoot(context)
+        X_WH = loop.station.box.frame_H.CalcPoseInWorld(plant)
+        return np.concatenate([X_WH.translation(), loop.station.plant.GetPositions(plant, loop.station.arm.instance)])
+
+    starts = {}
+    for name, policy in (("heuristic", "heuristic"), ("learned", make_torch_policy(tmp_path / "policy.pt", scenario))):
+        loop = build_closed_loop(scenario, policy)
+        context = loop.diagram.CreateDefaultContext()
+        loop.reset(context, 11)
+        starts[name] = start(loop, context)
+    assert np.linalg.norm(starts["heuristic"][:2] - starts["learned"][:2]) > 1e-3  # another box pose
+    for options, name in (({"episode_seed": 11}, "heuristic"), ({"episode_seed": 11, "deployed": True}, "learned")):
+        env.reset(options=options)
+        np.testing.assert_array_equal(start(env._loop, env._context), starts[name])
 
 
 @pytest.mark.slow

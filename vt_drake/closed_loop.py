@@ -30,15 +30,22 @@ class ClosedLoop:
     simulator: object  # the loop's one Simulator: every episode reuses it and its Context (below)
     recorder: object = None  # McapRecorder, when built with record=True
 
-    def reset(self, root_context, seed: int) -> None:
+    def reset(self, root_context, seed: int, draws: int = 0) -> None:
         """Time 0 and a fresh random state drawn from ``seed`` (same seed, same state).
 
-        ``root_context`` is the root Context of whatever diagram holds this loop.
+        ``root_context`` is the root Context of whatever diagram holds this loop. The diagram's random
+        sources take their numbers from the seed's generator before the box pose and the arm's start are
+        drawn, so a seed's episode depends on the policy: a learned policy's noise source
+        (``TorchPolicy``) takes one (``torch_policy.SEED_DRAWS``), the heuristic none. ``draws`` more
+        numbers are taken first: a loop without that source then starts from the episode a learned
+        policy's loop has for ``seed`` (``PegInsertionEnv.reset``'s ``deployed`` option).
         """
         root_context.SetTime(0.0)
         self.reward_log.FindMutableLog(root_context).Clear()
         generator = RandomGenerator(seed)
         self.diagram.SetRandomContext(self.diagram.GetMyMutableContextFromRoot(root_context), generator)
+        for _ in range(draws):
+            generator()
         self.station.sample_initial_state(root_context, generator)
 
 

@@ -174,6 +174,9 @@ class TorchPolicy(PolicySystem):
         return self.network.act(features, self._noise.Eval(context) if self.stochastic else None)
 
 
+SEED_DRAWS = 1  # numbers the noise source takes from an episode's generator (ClosedLoop.reset), stochastic or not
+
+
 def make_torch_policy(checkpoint, scenario, stochastic: bool = False, locator_memory: int | None = None):
     """Diagram: Drake RandomSource (Gaussian, re-drawn every policy period) -> TorchPolicy (``locator_memory``:
     ``load_checkpoint``'s)."""

@@ -25,11 +25,12 @@ Observations: the raw modalities (a Dict: image uint8 128×128×3, F/T window
 proprio, or the privileged ``state``, which needs no checkpoint and renders
 nothing). Seeding follows Gymnasium: ``reset(seed=s)`` draws the episode's
 Drake seed from the env's generator; ``reset(options={"episode_seed": n})`` starts
-from Drake seed n itself: the box pose and start state of an evaluation's seed n
-(``closed_loop.run_episode(loop, n)``). A reset whose start state fails (an IK or solver error) is
-retried with the next seed (with a given episode seed it is raised), and a step whose simulation
-fails ends the episode (truncated, ``info["error"]``), each with a logged
-warning, so that hours of training survive one bad episode.
+from Drake seed n itself: the box pose and start state of the heuristic's evaluation episode n
+(``closed_loop.run_episode(loop, n)``), and with ``"deployed": True`` those of a learned policy's
+evaluation episode n (whose noise source takes a number from the seed first: ``ClosedLoop.reset``).
+A reset whose start state fails (an IK or solver error) is retried with the next seed (with a given
+episode seed it is raised), and a step whose simulation fails ends the episode (truncated,
+``info["error"]``), each with a logged warning, so that hours of training survive one bad episode.
 
 An ``expert`` (the scripted heuristic) gives, in ``info["expert_action"]``, the Δx (m, W) it commands
 for each step, decided from the observations at the step's start as a learned action is, beside the
@@ -65,6 +66,7 @@ from vt_drake.policies.observation import (
     observation_size,
     observe,
 )
+from vt_drake.policies.torch_policy import SEED_DRAWS
 from vt_drake.scenario import Scenario, load_scenario
 from vt_drake.systems.episode_statistics import stop_reason
 from vt_drake.systems.task_reward import Stage, normalized_return
@@ -185,10 +187,11 @@ class PegInsertionEnv(gym.Env):
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
         given = (options or {}).get("episode_seed")  # an evaluation's seed: its box pose and start (run_episode's)
+        draws = SEED_DRAWS if (options or {}).get("deployed") else 0  # as a learned policy's loop draws them
         for attempt in range(1 if given is not None else RESET_ATTEMPTS):
             episode_seed = int(self.np_random.integers(2**31 - 1)) if given is None else int(given)
             try:
-                self._loop.reset(self._context, episode_seed)
+                self._loop.reset(self._context, episode_seed, draws)
                 self._set_action(np.zeros(3))
                 if self.expert_error:
                     belief = self.np_random.normal(0.0, self.expert_error, 2)
