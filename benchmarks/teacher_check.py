@@ -54,6 +54,7 @@ def main():
         help="with --evaluation-seed: a learned policy's episodes, not the heuristic's (always with --student)",
     )
     parser.add_argument("--pitch", type=float, help="heuristic.spiral_pitch (m; default the scenario's)")
+    parser.add_argument("--speed", type=float, help="heuristic.spiral_speed (m a step; default the scenario's)")
     parser.add_argument("--episode", type=int, nargs="+", help="these episode indices only (default: all)")
     parser.add_argument("--trace", help="a CSV of every step (the columns: TRACE)")
     args = parser.parse_args()
@@ -65,6 +66,8 @@ def main():
         heuristic = dataclasses.replace(base.heuristic, search=search, label_aligned=0.002, slow_zone=0.008)
         if args.pitch:
             heuristic = dataclasses.replace(heuristic, spiral_pitch=args.pitch)
+        if args.speed:
+            heuristic = dataclasses.replace(heuristic, spiral_speed=args.speed)
         env = PegInsertionEnv(
             dataclasses.replace(base, heuristic=heuristic),
             args.representation,
