@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from vt_drake.policies.observation import SEARCH_WINDOW
+from vt_drake.policies.observation import SEARCH_WINDOW, z_size
 from vt_drake.policies.torch_policy import ACTION_MAPS, load_policy
 
 VARIANTS = ("as is", "offset", "no z", "no z offset")
@@ -32,10 +32,10 @@ def main():
     parser.add_argument("variants", nargs="+", choices=VARIANTS)
     parser.add_argument("--epochs", type=int, default=100)
     args = parser.parse_args()
-    network, model, _ = load_policy(args.run / "clone.pt")
+    network, model, kind = load_policy(args.run / "clone.pt")
     with np.load(args.run / "demonstrations.npz", allow_pickle=False) as saved:
         observation, action, episode = saved["observation"], saved["action"], saved["episode"]
-    z = model.config.z_dim
+    z = z_size(kind, model)
     offset = observation[:, z : z + 2] + observation[:, z + 12 : z + 14]  # the target's from the believed hole
     r = np.linalg.norm(offset, axis=1)
     searching = (np.abs(observation[:, z + 8]) > SEARCHING_FORCE) & (r > 0.001) & (r < 0.009)

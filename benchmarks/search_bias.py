@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from vt_drake.policies.observation import LEAD
+from vt_drake.policies.observation import LEAD, z_size
 from vt_drake.policies.torch_policy import ACTION_MAPS, load_policy
 
 SEARCHING_FORCE = 5.0  # N, |f_z| of the newest F/T sample
@@ -36,7 +36,7 @@ def main():
         raise SystemExit(f"{args.run}/clone.pt observes {kind!r}: expected one of {LEAD}")
     with np.load(args.run / "demonstrations.npz", allow_pickle=False) as saved:
         observation, action, episode = saved["observation"], saved["action"], saved["episode"]
-    z = model.config.z_dim
+    z = z_size(kind, model)
     label = network.max_action * ACTION_MAPS[network.action_map](np.clip(action, -1.0, 1.0))
     with torch.no_grad():
         clone = np.stack([network.act(o, None) for o in observation])

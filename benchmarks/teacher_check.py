@@ -34,6 +34,7 @@ import dataclasses
 import numpy as np
 import torch
 
+from vt_drake.policies.observation import z_size
 from vt_drake.policies.torch_policy import load_policy
 from vt_drake.rl.env import PegInsertionEnv
 from vt_drake.scenario import SEARCHES, load_scenario
@@ -138,7 +139,7 @@ def traced(env, observation, belief, action, info) -> tuple:
     tip = np.asarray(env.station_output("robot.ee_pose"))[:2]
     target = np.asarray(env.station_output("control.target"))[:2]
     p_HE = np.asarray(env.station_output("task.peg_in_hole"))[:3]
-    force_z = observation[env.encoder.config.z_dim + 8]
+    force_z = observation[z_size(env.observation_kind, env.encoder) + 8]
     label = info.get("expert_action", np.zeros(3))[:2]
     mm = 1000 * np.array([*[np.linalg.norm(p - belief) for p in (tip, target)], np.linalg.norm(p_HE[:2]), p_HE[2]])
     values = [*mm, force_z, *(1000 * np.asarray(action[:2])), *(1000 * label)]
@@ -147,7 +148,8 @@ def traced(env, observation, belief, action, info) -> tuple:
 
 def hole(env, observation) -> np.ndarray:
     """The hole's xy (m, W) that the observation shows: the tip less its offset from the head's hole."""
-    offset = observation[env.encoder.config.z_dim : env.encoder.config.z_dim + 2]
+    z = z_size(env.observation_kind, env.encoder)
+    offset = observation[z : z + 2]
     return np.asarray(env.station_output("robot.ee_pose"))[:2] - offset
 
 

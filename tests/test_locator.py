@@ -15,7 +15,7 @@ from vt_drake.learning.checkpoint import load_checkpoint, save_checkpoint
 from vt_drake.learning.locator import HoleLocator, SpatialSoftmax, locate_all
 from vt_drake.learning.locator_training import LocatorTrainConfig, check_locator, train_locator
 from vt_drake.learning.model import ModelConfig, MultimodalModel
-from vt_drake.policies.observation import hole_memory, observation_ports, observation_size, observe
+from vt_drake.policies.observation import hole_memory, observation_ports, observation_size, observe, z_size
 from vt_drake.rl.env import PegInsertionEnv
 from vt_drake.scenario import dump_scenario
 
@@ -135,13 +135,23 @@ def test_head_observation_is_the_tip_from_the_hole_z_places_and_proprio_ft_adds_
     np.testing.assert_allclose(
         observe("representation_head_first_search", near, model, memory)[143:], [0.002, -0.0015], atol=1e-7
     )
+    alone = observe("head_first_search", moved, model, memory)  # the ablation's No z: the same without z
+    assert observation_size("head_first_search", model) == len(alone) == 17
+    assert (z_size("head_first_search", model), z_size("representation_head_first_search", model)) == (0, 128)
+    np.testing.assert_array_equal(alone, searched[128:])
     for kind in ("representation_head", "representation_head_lead", "representation_head_first_lead"):
         with pytest.raises(ValueError, match="hole head"):
             observation_ports(kind, MultimodalModel())
 
 
 @pytest.mark.parametrize(
-    "kind", ["representation_head_lead", "representation_head_first_lead", "representation_head_first_search"]
+    "kind",
+    [
+        "representation_head_lead",
+        "representation_head_first_lead",
+        "representation_head_first_search",
+        "head_first_search",
+    ],
 )
 def test_deployed_head_policy_with_the_lead_sees_what_the_env_sees(kind, scenario, tmp_path, features_alongside):
     """The deployed policy reads the generator's target through the diagram as the env reads the station's:
@@ -161,7 +171,8 @@ def test_deployed_head_policy_with_the_lead_sees_what_the_env_sees(kind, scenari
     loop.reset(simulator.get_mutable_context(), 7)
     simulator.Initialize()
     env = PegInsertionEnv(scenario, checkpoint=tmp_path / "head.pt", observation=kind)
-    leads = [observation[140:143] for observation in features_alongside(env, loop, simulator, 4)]
+    lead = z_size(kind, model) + 12  # where the lead starts: after z, the tip's offset, v_WE and F/T
+    leads = [observation[lead : lead + 3] for observation in features_alongside(env, loop, simulator, 4)]
     assert np.abs(leads[-1]).max() > 1e-4  # the policy's actions moved the target away from the tip
 
 

@@ -13,6 +13,7 @@ Kinds (``OBSERVATIONS``), each a float32 vector computed from station outputs:
 | representation_head_first_search | z_dim+17 | that, then p_WT − p_WH (xy, the target from that hole), ±1 cm |
 | representation_located  | z_dim+12 | z, then p_WE − p̂_WH (m, W: tip from the located hole), v_WE (m/s), newest F/T |
 | located                 | 12       | the locator alone: representation_located without z              |
+| head_first_search       | 17       | representation_head_first_search without z (z's head alone)      |
 | state                   | 12       | privileged: p_HE (m, hole H), v_HE (m/s, in H), newest F/T sample (N, N·m, S) |
 
 ``state`` is the oracle: it reads the plant's ground truth of where the hole
@@ -25,6 +26,8 @@ plant, beside z; masked as the encoder masks: without vision the hole is the
 locator's prior (the training mean), without haptics the F/T sample is zero.
 ``located`` is that without z (the ablation's "locator alone" row: what the
 located hole and touch give a policy without the representation).
+``head_first_search`` is ``representation_head_first_search`` without z: the hole z's head places, the
+arm's kinematics and touch, without the other dimensions of z (the ablation's "No z" row).
 ``representation_head`` is the same vector with the hole placed by z itself: the representation's hole
 head (``ModelConfig.hole_head``, trained on the robot's own measurements, no plant truth) gives the
 xy; the height is the table top's (W's z = 0), so the third entry is the tip's height.
@@ -58,10 +61,12 @@ OBSERVATIONS = (
     "representation_head_first_lead",
     "representation_head_first_search",
     "located",
+    "head_first_search",
     "state",
 )
 LOCATED = ("representation_located", "located")  # the kinds that read the checkpoint's hole locator
-FIRST = ("representation_head_first_lead", "representation_head_first_search")  # the kinds that hold the first hole
+SEARCH = ("representation_head_first_search", "head_first_search")  # the kinds with the target's offset
+FIRST = ("representation_head_first_lead", *SEARCH)  # the kinds that hold the first hole
 LEAD = ("representation_head_lead", *FIRST)  # the kinds that read the command's lead
 SEARCH_WINDOW = 0.01  # m, the clip of representation_head_first_search's target offset (spiral_max is 8 mm)
 HEADED = ("representation_head", *LEAD)  # the kinds that read the hole head
@@ -88,8 +93,6 @@ def observation_ports(kind: str, encoder=None) -> tuple[str, ...]:
 
 def observation_size(kind: str, encoder=None) -> int:
     observation_ports(kind, encoder)  # checks kind and encoder
-    if kind in ("state", "located"):
-        return STATE_SIZE
     extra = {
         "representation": 0,
         "representation_proprio": 13,
@@ -99,8 +102,16 @@ def observation_size(kind: str, encoder=None) -> int:
         "representation_head_lead": STATE_SIZE + 3,
         "representation_head_first_lead": STATE_SIZE + 3,
         "representation_head_first_search": STATE_SIZE + 5,
+        "located": STATE_SIZE,
+        "head_first_search": STATE_SIZE + 5,
+        "state": STATE_SIZE,
     }
-    return encoder.config.z_dim + extra[kind]
+    return z_size(kind, encoder) + extra[kind]
+
+
+def z_size(kind: str, encoder=None) -> int:
+    """How many entries of z open ``kind``'s vector (0 for the kinds without z): the index of the tip's offset."""
+    return 0 if kind in ("state", "located", "head_first_search") else encoder.config.z_dim
 
 
 def state_vector(peg_in_hole, ee_pose, ee_velocity, ft_window) -> np.ndarray:
@@ -163,8 +174,8 @@ def observe(kind: str, values: dict, encoder=None, memory: np.ndarray | None = N
         located = [z, p_WE - p_WH, np.asarray(values["robot.ee_velocity"][:3], dtype=np.float32), newest]
         if kind in LEAD:
             located.append(np.asarray(values["control.target"], dtype=np.float32) - p_WE)
-        if kind == "representation_head_first_search":
+        if kind in SEARCH:
             located.append(np.clip(located[1][:2] + located[-1][:2], -SEARCH_WINDOW, SEARCH_WINDOW))
-        return np.concatenate(located)
+        return np.concatenate(located[1:] if kind == "head_first_search" else located)
     proprio = np.concatenate([values["robot.ee_pose"], values["robot.ee_velocity"]]).astype(np.float32)
     return np.concatenate([z, proprio, newest] if kind == "representation_proprio_ft" else [z, proprio])
