@@ -468,6 +468,18 @@ def test_a_run_can_start_from_another_runs_policy(tmp_path):
     with pytest.raises(FileNotFoundError, match="has no trpo.zip"):
         train_policy(dataclasses.replace(config, out=str(tmp_path / "other"), init_from=str(tmp_path)), progress=False)
 
+    def statistics(run):
+        with np.load(tmp_path / run / "vecnormalize.npz") as saved:
+            return {key: saved[key] for key in ("obs_mean", "obs_var", "obs_count", "ret_count")}
+
+    frozen = dataclasses.replace(config, out=str(tmp_path / "frozen"), freeze_observation_statistics=True)
+    train_policy(frozen, progress=False)
+    before, after = statistics("first"), statistics("frozen")
+    for key in ("obs_mean", "obs_var", "obs_count"):  # the observations' statistics as loaded
+        np.testing.assert_array_equal(after[key], before[key])
+    assert after["ret_count"] >= before["ret_count"] + 10  # the returns' still run
+    assert not np.array_equal(statistics("tuned")["obs_mean"], before["obs_mean"])  # unfrozen, they move
+
 
 def test_the_heuristic_expert_drives_or_labels_the_same_actions(scenario):
     """expert="drives": the heuristic drives and info["expert_action"] is what it commanded; replayed as the

@@ -161,6 +161,21 @@ def load_normalizer(folder, venv):
     return normalizer
 
 
+def freeze_observation_statistics(normalizer) -> None:
+    """Keeps a ``VecNormalize``'s observation mean and variance as they are from now on (its returns'
+    statistics still run): its ``obs_rms`` becomes one whose ``update`` changes nothing, and values set on
+    it later (the demonstrations' statistics, ``rl.demonstrations.clone``) hold."""
+    from stable_baselines3.common.running_mean_std import RunningMeanStd
+
+    class Frozen(RunningMeanStd):
+        def update(self, arr) -> None:
+            pass
+
+    frozen = Frozen(shape=normalizer.obs_rms.mean.shape)
+    frozen.mean, frozen.var, frozen.count = normalizer.obs_rms.mean, normalizer.obs_rms.var, normalizer.obs_rms.count
+    normalizer.obs_rms = frozen
+
+
 def convert_run(folder) -> list[str]:
     """Converts a run folder of the old format in place: reads its pickles (``TRPO.load``'s data and
     ``vecnormalize.pkl``; only for a folder its user trusts), writes ``vecnormalize.npz`` and the stripped

@@ -38,6 +38,7 @@ from vt_drake.rl.env import PegInsertionEnv, make_vector_env, training_env
 from vt_drake.rl.evaluation import evaluate_network
 from vt_drake.rl.run_state import (
     check_format,
+    freeze_observation_statistics,
     load_model,
     load_normalizer,
     policy_parameters,
@@ -75,6 +76,10 @@ class TrpoConfig:
     target_kl: float = 0.01
     log_std_init: float = 0.0  # of the normalised action: 0 is a std of max_action
     normalize: bool = False  # VecNormalize observations and rewards
+    # With ``normalize``: the observations' mean and variance stay as loaded from ``init_from`` or as the
+    # demonstrations set them, so TRPO changes the policy's actions only through its own steps; False: sb3's
+    # running statistics, which move a cloned policy's actions as much as its first TRPO updates do.
+    freeze_observation_statistics: bool = False
     hidden: int = 64
     envs: int = 1  # training environments; more than one run in worker processes, a core each
     vec_env: str = "subprocess"  # the workers: sb3's SubprocVecEnv, or "ray" (RayVecEnv: any node of a cluster)
@@ -234,6 +239,8 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
             env = load_normalizer(start, env)
         else:
             env = VecNormalize(env, norm_obs=True, norm_reward=True, gamma=config.gamma)
+        if config.freeze_observation_statistics:
+            freeze_observation_statistics(env)
     hyperparameters = {
         "n_steps": config.n_steps,
         "batch_size": min(config.batch_size, config.n_steps * config.envs),
