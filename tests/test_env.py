@@ -411,24 +411,33 @@ def test_ray_vector_env_matches_subprocess_for_the_same_seeds(scenario):
 def test_a_resumed_run_sees_the_episode_seeds_of_a_run_in_one_stage(tmp_path):
     """sb3 re-seeds the environments when it builds or loads a model; the episode seeds follow from each
     worker's count of finished episodes instead, so a run stopped after its first evaluation and resumed sees
-    the same training episodes (worker, number, seed) as the same run in one stage, and no seed twice."""
+    the same training episodes (worker, number, seed) as the same run in one stage, and no seed twice. A
+    finished run continued to more episodes does too (its config.json then says how many); to fewer, it
+    is refused."""
     import csv
 
     from vt_drake.rl.trpo import TrpoConfig, train_policy
 
-    def run(out, stages):
-        config = TrpoConfig(
-            observation="state", representation=None, out=str(out), episodes=6, max_steps=4, eval_every=2,
-            eval_trials=1, n_steps=4, envs=2,
+    def config(out, episodes):
+        return TrpoConfig(
+            observation="state", representation=None, out=str(out), episodes=episodes, max_steps=4,
+            eval_every=2, eval_trials=1, n_steps=4, envs=2,
         )  # fmt: skip
-        for minutes in stages:
-            train_policy(config, progress=False, max_minutes=minutes)
+
+    def run(out, stages):  # stages: (episodes, max_minutes)
+        for episodes, minutes in stages:
+            train_policy(config(out, episodes), progress=False, max_minutes=minutes)
         with open(out / "training_episodes.csv") as f:
             return sorted((int(r["worker"]), int(r["episode"]), int(r["episode_seed"])) for r in csv.DictReader(f))
 
-    whole, staged = run(tmp_path / "one", [None]), run(tmp_path / "two", [0.0, None])
-    assert len(whole) >= 6 and staged == whole
+    whole = run(tmp_path / "one", [(6, None)])
+    staged = run(tmp_path / "two", [(6, 0.0), (6, None)])
+    continued = run(tmp_path / "three", [(2, None), (6, None)])
+    assert len(whole) >= 6 and staged == whole and continued == whole
     assert len({seed for _, _, seed in whole}) == len(whole)
+    assert json.loads((tmp_path / "three" / "config.json").read_text())["episodes"] == 6
+    with pytest.raises(ValueError, match=r"other settings \(episodes\)"):
+        train_policy(config(tmp_path / "three", 4), progress=False)
 
 
 def test_gym_make_builds_the_registered_environment():

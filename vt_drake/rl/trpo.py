@@ -16,8 +16,9 @@ unless it says otherwise), stopping at completion with the remaining steps
 counted at the completion reward (the paper's normalised reward); a row of
 ``curve.csv`` each. The run is resumable: every evaluation also saves the sb3
 model, the normaliser (``rl.run_state``: formats that run no code when read) and
-``progress.json``; rerunning the same config continues where it stopped, and
-``max_minutes`` ends a stage cleanly.
+``progress.json``; rerunning the same config continues where it stopped (with
+more ``episodes``, a finished run goes on), and ``max_minutes`` ends a stage
+cleanly.
 """
 
 import dataclasses
@@ -188,10 +189,14 @@ def train_policy(config: TrpoConfig, progress: bool = True, max_minutes: float |
     if config.episodes < 0 or (config.episodes == 0 and not config.demonstrations):
         raise ValueError(f"policy config episodes {config.episodes}: expected > 0 (0 with demonstrations: the clone)")
 
-    def ignored(saved):  # a resumed stage: the same settings, anywhere
-        return WHERE_IT_RUNS | ({"representation"} if "representation_sha256" in saved else set())
+    def ignored(saved):  # a resumed stage: the same settings, anywhere, and perhaps more episodes
+        skip = WHERE_IT_RUNS | ({"representation"} if "representation_sha256" in saved else set())
+        return skip | ({"episodes"} if config.episodes >= saved.get("episodes", 0) else set())
 
     guard_run(out, config, "policy", ignored, extra)
+    saved = json.loads((out / "config.json").read_text())
+    if saved["episodes"] != config.episodes:  # continued to more episodes: nothing so far depends on the total
+        (out / "config.json").write_text(json.dumps({**saved, "episodes": config.episodes}, indent=1))
     state = out / "progress.json"
     done = json.loads(state.read_text()) if state.exists() else {"episodes": 0, "seconds": 0.0}
     # Each worker's finished training episodes: its next episode's seed follows from them (rl.env.EpisodeSeeds).
