@@ -209,6 +209,24 @@ def test_hardware_settings_are_checked():
             validate(dataclasses.replace(scenario, hardware=dataclasses.replace(scenario.hardware, **change)))
 
 
+def test_a_seed_is_one_episode_in_both_loops_whatever_the_policy(scenario):
+    """A learned policy's noise source takes a number from the seed's generator before the box and the arm's
+    start are drawn (``ClosedLoop.reset``), so its episode of a seed is not the heuristic's; the bridge's
+    arm side takes it too, so both loops start the same plant for every policy (until 2026-12-25 the bridge
+    started a learned policy on the heuristic's episode, and compared it with another one)."""
+    starts = {}
+    for policy in ("heuristic", "learned"):
+        loop, bridge = build_closed_loop(scenario, policy), Bridge(scenario, policy)
+        context = loop.simulator.get_mutable_context()
+        loop.reset(context, SEED)
+        bridge._start(SEED, calibrate=False)
+        plant, driver_plant = loop.station.plant, bridge.driver.plant
+        starts[policy] = plant.GetPositions(plant.GetMyContextFromRoot(context))
+        bridged = driver_plant.GetPositions(driver_plant.GetMyContextFromRoot(bridge.driver_simulator.get_context()))
+        np.testing.assert_array_equal(bridged, starts[policy])
+    assert np.abs(starts["learned"] - starts["heuristic"]).max() > 1e-3  # two episodes: the draw matters
+
+
 @pytest.mark.slow
 def test_the_shipped_policy_completes_through_lcm_as_in_the_direct_loop(scenario):
     direct = run_episode(build_closed_loop(scenario, "learned"), SEED, scenario.duration, settle=2.0)

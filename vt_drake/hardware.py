@@ -425,19 +425,23 @@ class Bridge:
 
     def _start(self, seed: int, calibrate: bool) -> None:
         """Both sides at time 0: the driver's plant from ``seed`` (the direct loop's box and start), its first
-        messages across, then the arm side initialised on them."""
-        driver_context = self.driver_simulator.get_mutable_context()
+        messages across, then the arm side initialised on them. The arm side's random sources (a learned
+        policy's noise) take their numbers from the seed's generator before the box and the start are drawn,
+        as they do in the direct loop's one diagram (``ClosedLoop.reset``): so a seed is one episode in both."""
+        driver_context, arm_context = (
+            self.driver_simulator.get_mutable_context(),
+            self.arm_simulator.get_mutable_context(),
+        )
         driver_context.SetTime(0.0)
         generator = RandomGenerator(seed)
         self.driver.diagram.SetRandomContext(driver_context, generator)
+        self.arm_diagram.SetRandomContext(arm_context, generator)
         self.driver.sample_initial_state(driver_context, generator)
         self.driver_simulator.Initialize()
         self.driver.diagram.ForcedPublish(driver_context)  # the driver's first status, F/T and image
         self._cross()  # reach the arm side before it initialises
-        arm_context = self.arm_simulator.get_mutable_context()
         arm_context.SetTime(0.0)
         self._stale_log.FindMutableLog(arm_context).Clear()
-        self.arm_diagram.SetRandomContext(arm_context, RandomGenerator(seed))
         if calibrate:
             plant_context = self.driver.plant.GetMyContextFromRoot(driver_context)
             p_WH = self.driver.box.frame_H.CalcPoseInWorld(plant_context).translation()
