@@ -1,7 +1,8 @@
 """Evaluate a policy: ``vt-evaluate --policy logs/policy/policy.pt --episodes 50 [--perturb all]``.
 
 Runs N seeded episodes (seeds --seed, --seed+1, ...) of a policy checkpoint
-(representation + actor, as training saves it; ``learned`` is the shipped one)
+(representation + actor, as training saves it; ``learned`` is the shipped one,
+``learned-locator`` and ``learned-no-stop`` the earlier ones)
 as the TorchPolicy system in the closed loop, or of ``heuristic`` as a
 reference, on the scenario's reward (the paper's for the shipped scenarios,
 whatever the policy trained on); prints and saves (JSON next to the policy,
@@ -56,7 +57,9 @@ def _line(name: str, result: dict) -> str:
 def main(argv=None):
     parser = Parser(prog="vt-evaluate", description=__doc__)
     parser.add_argument(
-        "--policy", required=True, help="policy.pt (vt-train-policy), 'learned', 'learned-no-stop' or 'heuristic'"
+        "--policy",
+        required=True,
+        help="policy.pt (vt-train-policy), 'learned', 'learned-locator', 'learned-no-stop' or 'heuristic'",
     )
     parser.add_argument("--scenario", default="square")
     parser.add_argument("--protocol", choices=sorted(PROTOCOLS), help="the tables' seed sets and lengths (above)")

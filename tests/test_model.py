@@ -185,7 +185,8 @@ def test_checkpoints_load_without_executing_code_and_refuse_a_foreign_file(tmp_p
 
     before_the_format = read_checkpoint(SHIPPED_POLICIES["learned-no-stop"])
     assert "format" not in before_the_format and {"model", "model_config", "policy"} <= set(before_the_format)
-    assert read_checkpoint(SHIPPED_POLICIES["learned"])["format"] == FORMAT_VERSION
+    for name in ("learned", "learned-locator"):
+        assert read_checkpoint(SHIPPED_POLICIES[name])["format"] == FORMAT_VERSION
     save_checkpoint(tmp_path / "new.pt", MultimodalModel(), None, 0)
     assert read_checkpoint(tmp_path / "new.pt")["format"] == FORMAT_VERSION
     torch.save({"model": {}, "format": FORMAT_VERSION + 1}, tmp_path / "future.pt")

@@ -13,14 +13,18 @@ cd "$(dirname "$0")/../.."
 HOLE=results/hole/policy-zhole-head-lead-slow8
 ABLATION=results/safety/ablation
 declare -A POLICY=(
-    [shipped]=learned
+    [shipped]=learned-locator
     [heuristic]=heuristic
     [oracle]=results/safety/oracle-dagger/clone.pt
     [hole-head-lead-seed0]=run:$HOLE
     [hole-head-lead-seed1]=run:$HOLE-seed1
     [hole-head-lead-seed2]=run:$HOLE-seed2
+    [self-supervised-seed0]=run:results/belief/head-first-search-pitch1-seed0
+    [self-supervised-seed1]=run:results/belief/head-first-search-pitch1-seed1
+    [self-supervised-seed2]=run:results/belief/head-first-search-pitch1-seed2
 )
 ORDER=(shipped heuristic oracle hole-head-lead-seed0 hole-head-lead-seed1 hole-head-lead-seed2 shipped+stochastic)
+ORDER+=(self-supervised-seed0 self-supervised-seed1 self-supervised-seed2)
 for cell in full-seed0 full-seed1 full-seed2 no_haptics-seed0 no_haptics-seed1 no_haptics-seed2 locator-seed0 \
     locator-seed1 state-seed0 state-seed1 no_vision-seed0 no_vision-seed1 no_vision_no_haptics-seed0 \
     no_vision_no_haptics-seed1; do
@@ -45,7 +49,7 @@ for entry in "${ROWS[@]}"; do
         policy=$copy/policy.pt
     fi
     stem=$(basename "$policy" .pt)
-    [ "$policy" = learned ] && stem=policy  # vt-evaluate names the shipped policy by its file, policy.pt
+    [ "$policy" = learned-locator ] && stem=policy  # vt-evaluate names the shipped policy by its file, policy.pt
     for clearance in "" 0.001; do
         suffix=${clearance:+-1mm}
         out=results/protocol/$row

@@ -50,7 +50,7 @@ def _ablation(label: str, cell: str, seeds) -> Row:
 
 ROWS = (
     Row(
-        "shipped Full (`learned`: z + render-trained locator, DAgger clone)",
+        "shipped locator policy (`learned-locator`: z + render-trained locator, DAgger clone)",
         ("shipped",),
         "policy",
         (
@@ -87,6 +87,11 @@ ROWS = (
         tuple(f"hole-head-lead-seed{s}" for s in (0, 1, 2)),
         "policy",
         tuple(_hole(HOLE + s) for s in ("", "-seed1", "-seed2")),
+    ),
+    Row(
+        "self-supervised (`learned`: z's hole head, a teacher on its hole searching by touch; DAgger clone)",
+        tuple(f"self-supervised-seed{s}" for s in (0, 1, 2)),
+        "policy",
     ),
     _ablation("ablation: Full", "full", (0, 1, 2)),
     _ablation("ablation: No haptics", "no_haptics", (0, 1, 2)),

@@ -13,18 +13,27 @@ from pydrake.systems.primitives import ConstantVectorSource
 from vt_drake.policies.heuristic import HeuristicPolicy
 from vt_drake.policies.random_policy import make_random_policy
 
-POLICIES = ("heuristic", "random", "learned", "learned-no-stop")
-SHIPPED = Path(__file__).resolve().parents[2] / "models" / "pretrained" / "square-full"
-# The shipped learned policies (representation + actor): ``learned``, trained under the protective stop
-# (demonstrations, DAgger: docs/policy.md), and ``learned-no-stop``, the earlier one, trained by TRPO
-# alone on the paper's task without the stop (it lands at 400-1300 N: every episode stopped under it).
-SHIPPED_POLICIES = {"learned": SHIPPED / "policy.pt", "learned-no-stop": SHIPPED / "policy-no-stop.pt"}
+POLICIES = ("heuristic", "random", "learned", "learned-locator", "learned-no-stop")
+PRETRAINED = Path(__file__).resolve().parents[2] / "models" / "pretrained"
+# The shipped learned policies (representation + actor), all trained on the square peg:
+# ``learned``, self-supervised: every learned part trained without a simulator label (z, and its hole head on
+# where the robot's completed insertions ended), cloned from a teacher that acts on that head's hole and
+# searches by touch, under the protective stop (models/pretrained/square-self-supervised/README.md);
+# ``learned-locator``, the earlier default, on a hole locator trained on simulator-labelled renders (a
+# reference row: docs/policy.md); ``learned-no-stop``, TRPO alone on the paper's task without the stop (it
+# lands at 400-1300 N: every episode stopped under it).
+SHIPPED_POLICIES = {
+    "learned": PRETRAINED / "square-self-supervised" / "policy.pt",
+    "learned-locator": PRETRAINED / "square-full" / "policy.pt",
+    "learned-no-stop": PRETRAINED / "square-full" / "policy-no-stop.pt",
+}
 
 
 def make_policy(name: str, scenario, stochastic: bool = False, locator_memory: int | None = None):
     """The named policy for ``scenario``, or the learned policy of a checkpoint file (``policy.pt``, the
     mean action unless ``stochastic``, its locator's memory ``locator_memory`` if given:
-    ``load_checkpoint``); ``learned`` and ``learned-no-stop`` are the shipped ones (``SHIPPED_POLICIES``)."""
+    ``load_checkpoint``); ``learned``, ``learned-locator`` and ``learned-no-stop`` are the shipped ones
+    (``SHIPPED_POLICIES``)."""
     if name == "heuristic":
         return HeuristicPolicy(scenario)
     if name == "random":
